@@ -1,0 +1,26 @@
+//! stemmark: locating plants by their stem emerging points (SEPs) in RGB + NIR field images.
+//!
+//! The library core, in layers (none of them imports a GUI toolkit):
+//! - [`geometry`]: points and polygons in image space; the polygon SEP.
+//! - [`dataset`]: the dataset model and format, atomic saves, validation, the plantcentroids layout.
+//! - [`ground_truth`]: Gaussian likelihood maps from SEPs.
+//! - [`detection`]: SEP extraction from a likelihood map (Otsu, 8-connected components).
+//! - [`evaluation`]: matching detections to annotations, PR curves, AP, MAD.
+//! - [`report`]: evaluation reports as JSON, CSV and plots.
+//! - [`synthetic`]: the seeded field generator behind the demo dataset, the fixtures and benches.
+//! - [`cli`]: the command-line interface, a thin adapter over the above.
+//!
+//! Conventions (DESIGN §2): x is the column and y the row, in pixels of the full-resolution image;
+//! the origin is the top-left corner of the top-left pixel, so pixel (row i, col j) has its centre
+//! at (j + 0.5, i + 0.5). Coordinates are stored as f64 and never rounded; downsampling by k maps a
+//! point p to p / k. Sigma and distances are in pixels of the image they apply to. Maps on disk are
+//! float32 `.npy` of shape (H, W) in C order.
+
+pub mod cli;
+pub mod dataset;
+pub mod detection;
+pub mod evaluation;
+pub mod geometry;
+pub mod ground_truth;
+pub mod report;
+pub mod synthetic;
