@@ -6,6 +6,7 @@
 //! - [`ground_truth`]: Gaussian likelihood maps from SEPs.
 //! - [`detection`]: SEP extraction from a likelihood map (Otsu, 8-connected components).
 //! - [`evaluation`]: matching detections to annotations, PR curves, AP, MAD.
+//! - [`map_io`]: maps on disk (`.npy`) and their previews.
 //! - [`report`]: evaluation reports as JSON, CSV and plots.
 //! - [`synthetic`]: the seeded field generator behind the demo dataset, the fixtures and benches.
 //! - [`cli`]: the command-line interface, a thin adapter over the above.
@@ -21,6 +22,7 @@ pub mod dataset;
 pub mod detection;
 pub mod evaluation;
 pub mod geometry;
+pub mod map_io;
 pub mod ground_truth;
 pub mod report;
 pub mod synthetic;
