@@ -1,1 +1,5 @@
-fn main() {}
+//! The `stemmark` binary: parses the command line and hands over to the library.
+
+fn main() -> std::process::ExitCode {
+    stemmark::cli::main()
+}

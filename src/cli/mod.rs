@@ -1,0 +1,180 @@
+//! The command-line interface: clap subcommands that only call the library core.
+//!
+//! Every batch step the GUI does is here too. Errors get their context (which file, which step)
+//! here, at the edge, and are printed once by [`main`].
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+
+mod commands;
+
+pub use commands::{DetectArgs, EvalArgs, GtArgs};
+
+/// stemmark: locate plants by their stem emerging points (SEPs) in RGB + NIR field images.
+///
+/// Annotate SEPs, render Gaussian ground-truth likelihood maps, extract SEPs from likelihood maps,
+/// and score them with precision-recall curves, as in Kraemer et al., "From Plants to Landmarks".
+#[derive(Debug, Parser)]
+#[command(name = "stemmark", version, propagate_version = true)]
+pub struct Cli {
+    /// More diagnostics on stderr (-v: debug, -vv: trace); RUST_LOG overrides
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+    /// No progress bars and no summaries, only errors
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Check a dataset against the schema and for semantic problems; exit 1 if there are any
+    Validate(ValidateArgs),
+    /// Generate a synthetic field dataset (seeded, byte-for-byte reproducible)
+    Synth(SynthArgs),
+    /// Render the ground-truth likelihood map of every annotated frame as float32 .npy
+    Gt(GtArgs),
+    /// Extract SEPs from likelihood maps (.npy) into predictions files
+    Detect(DetectArgs),
+    /// Score predictions against a dataset's annotations: PR curves, AP and MAD
+    Eval(EvalArgs),
+    /// Generate the demo dataset, then run validate, gt, detect and eval on it
+    Demo(DemoArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ValidateArgs {
+    /// The dataset folder (our format or the plantcentroids layout)
+    pub dataset: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// Output folder (must be empty, or an earlier synth output)
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Random seed: the same seed gives the same bytes
+    #[arg(long, default_value_t = crate::synthetic::SynthConfig::default().seed)]
+    pub seed: u64,
+    /// Sequence ids to generate, e.g. A-W4,B-W6 (weeks after germination from the id)
+    #[arg(long, value_delimiter = ',')]
+    pub sequences: Option<Vec<String>>,
+    /// Frames per sequence
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Bit depth of the PNG images
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(["8", "16"]))]
+    pub bit_depth: Option<String>,
+}
+
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Working folder: dataset/, gt/, pred/ and report/ go inside it
+    #[arg(long, default_value = "stemmark-demo")]
+    pub out: PathBuf,
+    /// Frames per sequence of the generated dataset
+    #[arg(long)]
+    pub frames: Option<usize>,
+}
+
+/// Parses the command line, runs the command and turns its outcome into an exit code:
+/// 0 success, 1 problems found (validate), 2 an error.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_tracing(cli.verbose, cli.quiet);
+    let ui = Ui { quiet: cli.quiet };
+    let outcome = match cli.command {
+        None => {
+            use clap::CommandFactory;
+            let _ = Cli::command().print_help();
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Command::Validate(args)) => commands::validate(&args, &ui),
+        Some(Command::Synth(args)) => commands::synth(&args, &ui).map(|()| ExitCode::SUCCESS),
+        Some(Command::Gt(args)) => commands::gt(&args, &ui).map(|_| ExitCode::SUCCESS),
+        Some(Command::Detect(args)) => commands::detect(&args, &ui).map(|_| ExitCode::SUCCESS),
+        Some(Command::Eval(args)) => commands::eval(&args, &ui).map(|_| ExitCode::SUCCESS),
+        Some(Command::Demo(args)) => commands::demo(&args, &ui).map(|()| ExitCode::SUCCESS),
+    };
+    match outcome {
+        Ok(code) => code,
+        Err(err) => {
+            eprintln!("error: {err:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn init_tracing(verbose: u8, quiet: bool) {
+    let default = match (quiet, verbose) {
+        (true, _) => "error",
+        (false, 0) => "warn",
+        (false, 1) => "stemmark=debug,warn",
+        (false, _) => "stemmark=trace,info",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .try_init();
+}
+
+/// What a command may show the user besides its files.
+pub struct Ui {
+    pub quiet: bool,
+}
+
+impl Ui {
+    /// A progress bar on stderr; hidden with `--quiet` (and by indicatif when stderr is no terminal).
+    pub fn progress(&self, len: usize, message: &str) -> ProgressBar {
+        if self.quiet {
+            return ProgressBar::hidden();
+        }
+        let bar = ProgressBar::new(len as u64);
+        if let Ok(style) = ProgressStyle::with_template(
+            "{msg:>12} [{bar:40}] {pos}/{len} {per_sec} eta {eta}",
+        ) {
+            bar.set_style(style.progress_chars("=> "));
+        }
+        bar.set_message(message.to_owned());
+        bar
+    }
+
+    /// A line for the user on stdout, unless `--quiet`.
+    pub fn say(&self, line: impl std::fmt::Display) {
+        if !self.quiet {
+            println!("{line}");
+        }
+    }
+}
+
+/// Makes sure `dir` can take a command's output without overwriting anything else: it must not
+/// exist, be empty, or hold the `marker` file an earlier run of the same command wrote.
+pub fn prepare_output_dir(dir: &Path, marker: &str, command: &str) -> Result<()> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            bail!(
+                "the output path exists and is not a folder: {}",
+                dir.display()
+            );
+        }
+        let mut entries =
+            std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
+        let empty = entries.next().is_none();
+        if !empty && !dir.join(marker).is_file() {
+            bail!(
+                "the output folder is not empty and is not an earlier `stemmark {command}` output \
+                 (no {marker}); choose another folder: {}",
+                dir.display()
+            );
+        }
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
+}
