@@ -1,1 +1,706 @@
-//! (in progress)
+//! SEP extraction from a likelihood map: Otsu's threshold, 8-connected components (DESIGN §4.3).
+//!
+//! Otsu's threshold follows `skimage.filters.threshold_otsu` bit for bit: a 256-bin histogram
+//! spanning [min, max] built like `numpy.histogram` on float32 values (float32 bin edges from
+//! `numpy.linspace`, the last bin closed), bin centres halfway between edges, and the
+//! between-class variance evaluated in float32 with sequential cumulative sums, as numpy does
+//! for float32 input. Evaluating it in f64 instead would pick a neighbouring bin on near-ties,
+//! a threshold one bin width (1/256 of the range) away from scikit-image's.
+//!
+//! The components are labelled by a hand-written one-pass union-find over two rows of labels,
+//! fused with the moment sums, rather than `imageproc::region_labelling::connected_components`
+//! followed by a moments pass. Measured on the bench input (a 648×483 map with 50 peaks, one
+//! core), the fused pass labels and sums in about a quarter of the time: imageproc needs a
+//! mask image, a full label image and a second pass over it (see `benches/maps.rs`, which
+//! times both).
+
+use ndarray::ArrayView2;
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::Point;
+
+/// Number of histogram bins of Otsu's threshold (DESIGN §4.3).
+pub const OTSU_BINS: usize = 256;
+
+/// One SEP found in a likelihood map.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Detection {
+    /// Likelihood-weighted centre of mass of the component, over pixel centres
+    /// (pixel (i, j) is at (j + 0.5, i + 0.5)).
+    pub position: Point,
+    /// Mean likelihood of the component's pixels.
+    pub score: f64,
+    /// Number of pixels in the component.
+    pub area_px: usize,
+}
+
+/// Why SEPs cannot be extracted.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum DetectionError {
+    #[error(
+        "the likelihood map holds a value that is not a finite number ({value}) at row {row}, column {col}"
+    )]
+    NonFiniteValue { row: usize, col: usize, value: f32 },
+    #[error("the downsampling factor must be a finite number above 0, not {0}")]
+    InvalidFactor(f64),
+    #[error("the threshold must be a finite number, not {0}")]
+    InvalidThreshold(f64),
+}
+
+/// The 256-bin histogram of Otsu's threshold, as scikit-image builds it for float32 values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OtsuHistogram {
+    /// Pixel counts per bin.
+    pub counts: [u64; OTSU_BINS],
+    /// Bin edges: `edges[0]` is the minimum, `edges[256]` the maximum. Bin k holds the values v
+    /// with `edges[k] <= v < edges[k + 1]`; the last bin also holds the maximum.
+    pub edges: [f32; OTSU_BINS + 1],
+    /// Bin centres, `(edges[k] + edges[k + 1]) / 2` in float32.
+    pub centres: [f32; OTSU_BINS],
+}
+
+impl OtsuHistogram {
+    /// Builds the histogram of `values`.
+    ///
+    /// `None` when `values` is empty, constant, holds a non-finite value, or spans a range that
+    /// overflows f32 (max − min = ∞).
+    pub fn new(values: &[f32]) -> Option<Self> {
+        let (min, max) = finite_min_max(values).ok()??;
+        Self::with_range(values, min, max)
+    }
+
+    /// As [`OtsuHistogram::new`], with the minimum and maximum of the (finite) values known.
+    fn with_range(values: &[f32], min: f32, max: f32) -> Option<Self> {
+        let span = max - min;
+        if !(span.is_finite() && span > 0.0) {
+            return None;
+        }
+        // numpy.linspace(min, max, 257) in float32: i · (span / 256) + min, last edge = max
+        // (and (i / 256) · span + min where the step underflows to 0, as numpy does).
+        let step = span / OTSU_BINS as f32;
+        let mut edges = [0.0f32; OTSU_BINS + 1];
+        for (i, edge) in edges.iter_mut().enumerate() {
+            *edge = if step == 0.0 {
+                i as f32 / OTSU_BINS as f32 * span + min
+            } else {
+                i as f32 * step + min
+            };
+        }
+        edges[OTSU_BINS] = max;
+        let mut centres = [0.0f32; OTSU_BINS];
+        for (k, centre) in centres.iter_mut().enumerate() {
+            *centre = (edges[k] + edges[k + 1]) / 2.0;
+        }
+        let mut counts = [0u64; OTSU_BINS];
+        let last = OTSU_BINS - 1;
+        for &v in values {
+            // numpy.histogram's uniform-bin index, then its one-step correction against the
+            // edges, so that bins agree with the edges exactly.
+            let mut k = (((v - min) / span) * OTSU_BINS as f32) as usize;
+            k = k.min(last);
+            if v < edges[k] && k > 0 {
+                k -= 1;
+            }
+            if k != last && v >= edges[k + 1] {
+                k += 1;
+            }
+            counts[k] += 1;
+        }
+        Some(Self {
+            counts,
+            edges,
+            centres,
+        })
+    }
+
+    /// The bin whose centre is Otsu's threshold: the split (bins ..= k against bins k + 1 ..)
+    /// of largest between-class variance w₁·w₂·(μ₁ − μ₂)², in float32 as scikit-image computes
+    /// it. Ties go to the lowest bin.
+    pub fn otsu_bin(&self) -> usize {
+        let counts = self.counts.map(|c| c as f32);
+        let mut moments = [0.0f32; OTSU_BINS];
+        for (m, (&c, &x)) in moments.iter_mut().zip(counts.iter().zip(&self.centres)) {
+            *m = c * x;
+        }
+        // Class 2 (bins k + 1 ..) from the top down: weight and mean, stored per first bin.
+        let mut weight2 = [0.0f32; OTSU_BINS];
+        let mut mean2 = [0.0f32; OTSU_BINS];
+        let (mut w, mut s) = (0.0f32, 0.0f32);
+        for k in (0..OTSU_BINS).rev() {
+            w += counts[k];
+            s += moments[k];
+            weight2[k] = w;
+            mean2[k] = s / w;
+        }
+        let (mut w1, mut s1) = (0.0f32, 0.0f32);
+        let mut best = (0, f32::NEG_INFINITY);
+        for k in 0..OTSU_BINS - 1 {
+            w1 += counts[k];
+            s1 += moments[k];
+            let d = s1 / w1 - mean2[k + 1];
+            let variance = w1 * weight2[k + 1] * (d * d);
+            if variance > best.1 {
+                best = (k, variance);
+            }
+        }
+        best.0
+    }
+
+    /// Otsu's threshold: the centre of [`OtsuHistogram::otsu_bin`].
+    pub fn otsu_threshold(&self) -> f64 {
+        f64::from(self.centres[self.otsu_bin()])
+    }
+}
+
+/// Otsu's threshold of `values` (DESIGN §4.3), as `skimage.filters.threshold_otsu` with 256 bins.
+///
+/// `None` when `values` is empty, constant, holds a non-finite value, or spans a range that
+/// overflows f32. The threshold is a bin centre; foreground is `value > threshold`. Like
+/// scikit-image's, the float32 moments overflow for values beyond about 1e34 in magnitude
+/// (the threshold is then a valid bin centre but not the optimum).
+pub fn otsu_threshold(values: &[f32]) -> Option<f64> {
+    OtsuHistogram::new(values).map(|h| h.otsu_threshold())
+}
+
+/// Extracts SEPs from a likelihood map (DESIGN §4.3), in the map's pixel coordinates.
+///
+/// Contract:
+/// - threshold t by [`otsu_threshold`] over all values; foreground is value > t;
+/// - 8-connected components of the foreground; each gives one [`Detection`] at its
+///   likelihood-weighted centre of mass over pixel centres (as
+///   `scipy.ndimage.center_of_mass` + 0.5), scored by the mean value of its pixels. A component
+///   whose values sum to 0 or less (only possible on maps with negative values) is placed at
+///   its unweighted centroid;
+/// - order: by the row-major position of each component's first pixel (the order of
+///   `scipy.ndimage.label`'s labels), deterministic;
+/// - an empty or constant map gives no SEPs; a non-finite value is an error naming it.
+pub fn extract_seps(map: ArrayView2<f32>) -> Result<Vec<Detection>, DetectionError> {
+    with_contiguous(map, |values, width| {
+        let Some((min, max)) = finite_min_max(values).map_err(|k| non_finite(values, width, k))?
+        else {
+            return Ok(Vec::new());
+        };
+        let Some(histogram) = OtsuHistogram::with_range(values, min, max) else {
+            return Ok(Vec::new());
+        };
+        let threshold = histogram.centres[histogram.otsu_bin()];
+        Ok(components_above(values, width, threshold))
+    })
+}
+
+/// As [`extract_seps`] with a given threshold instead of Otsu's: foreground is
+/// value > `threshold`.
+pub fn extract_seps_above(
+    map: ArrayView2<f32>,
+    threshold: f64,
+) -> Result<Vec<Detection>, DetectionError> {
+    if !threshold.is_finite() {
+        return Err(DetectionError::InvalidThreshold(threshold));
+    }
+    with_contiguous(map, |values, width| {
+        finite_min_max(values).map_err(|k| non_finite(values, width, k))?;
+        // v > t in f64 is v > t32 in f32 for t32 the largest f32 ≤ t (exact when t is an f32).
+        let mut t32 = threshold as f32;
+        if f64::from(t32) > threshold {
+            t32 = t32.next_down();
+        }
+        Ok(components_above(values, width, t32))
+    })
+}
+
+/// As [`extract_seps`], with positions mapped to full-resolution pixels: a map downsampled by
+/// `downsample` gives p · downsample (DESIGN §2). The factor must be finite and above 0.
+pub fn extract_seps_full_res(
+    map: ArrayView2<f32>,
+    downsample: f64,
+) -> Result<Vec<Detection>, DetectionError> {
+    if !(downsample.is_finite() && downsample > 0.0) {
+        return Err(DetectionError::InvalidFactor(downsample));
+    }
+    let mut detections = extract_seps(map)?;
+    for d in &mut detections {
+        d.position = d.position.upsampled(downsample);
+    }
+    Ok(detections)
+}
+
+/// Runs `f` on the map's values in row-major order as one slice, with the map's width.
+fn with_contiguous<T>(map: ArrayView2<f32>, f: impl FnOnce(&[f32], usize) -> T) -> T {
+    let width = map.ncols();
+    match map.as_slice() {
+        Some(values) => f(values, width),
+        None => {
+            let values: Vec<f32> = map.iter().copied().collect();
+            f(&values, width)
+        }
+    }
+}
+
+/// Minimum and maximum of `values`; `Ok(None)` when empty, `Err(index)` of the first non-finite
+/// value.
+fn finite_min_max(values: &[f32]) -> Result<Option<(f32, f32)>, usize> {
+    let Some(&first) = values.first() else {
+        return Ok(None);
+    };
+    // Branch-free over the bulk so that it vectorises; the culprit is searched only on failure.
+    let (mut min, mut max, mut finite) = (first, first, true);
+    for &v in values {
+        min = min.min(v);
+        max = max.max(v);
+        finite &= v.is_finite();
+    }
+    if finite {
+        Ok(Some((min, max)))
+    } else {
+        Err(values.iter().position(|v| !v.is_finite()).unwrap_or(0))
+    }
+}
+
+fn non_finite(values: &[f32], width: usize, index: usize) -> DetectionError {
+    DetectionError::NonFiniteValue {
+        row: index.checked_div(width).unwrap_or(0),
+        col: index.checked_rem(width).unwrap_or(0),
+        value: values.get(index).copied().unwrap_or(f32::NAN),
+    }
+}
+
+/// Sums over the pixels given one provisional label.
+#[derive(Clone, Copy, Default)]
+struct Moments {
+    count: usize,
+    sum_v: f64,
+    sum_vx: f64,
+    sum_vy: f64,
+    sum_x: f64,
+    sum_y: f64,
+}
+
+impl Moments {
+    fn add(&mut self, other: &Moments) {
+        self.count += other.count;
+        self.sum_v += other.sum_v;
+        self.sum_vx += other.sum_vx;
+        self.sum_vy += other.sum_vy;
+        self.sum_x += other.sum_x;
+        self.sum_y += other.sum_y;
+    }
+
+    fn detection(&self) -> Detection {
+        let n = self.count as f64;
+        let (x, y) = if self.sum_v > 0.0 {
+            (self.sum_vx / self.sum_v, self.sum_vy / self.sum_v)
+        } else {
+            (self.sum_x / n, self.sum_y / n)
+        };
+        Detection {
+            position: Point::new(x + 0.5, y + 0.5),
+            score: self.sum_v / n,
+            area_px: self.count,
+        }
+    }
+}
+
+/// Union-find over provisional labels; label 0 is the background. The root of a set is its
+/// smallest label, which is the label created at the set's first pixel in row-major order.
+struct Labels {
+    parent: Vec<usize>,
+    moments: Vec<Moments>,
+}
+
+impl Labels {
+    fn new() -> Self {
+        Self {
+            parent: vec![0],
+            moments: vec![Moments::default()],
+        }
+    }
+
+    fn create(&mut self) -> usize {
+        let label = self.parent.len();
+        self.parent.push(label);
+        self.moments.push(Moments::default());
+        label
+    }
+
+    fn find(&mut self, mut label: usize) -> usize {
+        // Path halving. Every parent is a label created earlier, so indices are in range.
+        while self.parent[label] != label {
+            let grandparent = self.parent[self.parent[label]];
+            self.parent[label] = grandparent;
+            label = grandparent;
+        }
+        label
+    }
+
+    fn union(&mut self, a: usize, b: usize) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            let (low, high) = if ra < rb { (ra, rb) } else { (rb, ra) };
+            self.parent[high] = low;
+        }
+    }
+}
+
+/// Labels the 8-connected components of `values > threshold` (row-major, `width` columns) in one
+/// pass, summing each component's moments on the way, and returns one detection per component
+/// in the order of its first pixel.
+fn components_above(values: &[f32], width: usize, threshold: f32) -> Vec<Detection> {
+    if width == 0 {
+        return Vec::new();
+    }
+    let mut labels = Labels::new();
+    // Labels of the previous and the current row, with one background column on each side so
+    // that the neighbours of the border pixels need no special case.
+    let mut previous = vec![0usize; width + 2];
+    let mut current = vec![0usize; width + 2];
+    for (i, row) in values.chunks_exact(width).enumerate() {
+        let y = i as f64;
+        current[0] = 0;
+        for (j, &v) in row.iter().enumerate() {
+            // Column j of the image is index j + 1 of the label rows.
+            let label = if v > threshold {
+                let north = previous[j + 1];
+                let label = if north != 0 {
+                    // W, NW and NE are all neighbours of N: already in its set.
+                    north
+                } else {
+                    let (west, north_west, north_east) = (current[j], previous[j], previous[j + 2]);
+                    if north_east != 0 {
+                        // W or NW and NE are not neighbours of each other: join them.
+                        if west != 0 {
+                            labels.union(west, north_east);
+                        } else if north_west != 0 {
+                            labels.union(north_west, north_east);
+                        }
+                        north_east
+                    } else if west != 0 {
+                        west
+                    } else if north_west != 0 {
+                        north_west
+                    } else {
+                        labels.create()
+                    }
+                };
+                let x = j as f64;
+                let v = f64::from(v);
+                let m = &mut labels.moments[label];
+                m.count += 1;
+                m.sum_v += v;
+                m.sum_vx += v * x;
+                m.sum_vy += v * y;
+                m.sum_x += x;
+                m.sum_y += y;
+                label
+            } else {
+                0
+            };
+            current[j + 1] = label;
+        }
+        std::mem::swap(&mut previous, &mut current);
+    }
+    // Fold every provisional label into its root; roots come out in first-pixel order.
+    let mut detections = Vec::new();
+    for label in 1..labels.parent.len() {
+        let root = labels.find(label);
+        if root == label {
+            continue;
+        }
+        let m = labels.moments[label];
+        labels.moments[root].add(&m);
+    }
+    for label in 1..labels.parent.len() {
+        if labels.parent[label] == label {
+            detections.push(labels.moments[label].detection());
+        }
+    }
+    detections
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::{Array2, array};
+
+    #[test]
+    fn otsu_of_two_values_is_the_first_bin_centre() {
+        let values = [0.0f32, 0.0, 1.0, 1.0, 0.0];
+        let t = otsu_threshold(&values).unwrap();
+        assert_eq!(t, 1.0 / 512.0);
+    }
+
+    #[test]
+    fn otsu_refusals() {
+        assert_eq!(otsu_threshold(&[]), None);
+        assert_eq!(otsu_threshold(&[0.3; 7]), None);
+        assert_eq!(otsu_threshold(&[0.3, f32::NAN]), None);
+        assert_eq!(otsu_threshold(&[0.3, f32::INFINITY]), None);
+        assert_eq!(otsu_threshold(&[-3e38, 3e38]), None);
+    }
+
+    #[test]
+    fn histogram_is_closed_at_the_top() {
+        let values = [0.0f32, 0.25, 0.5, 1.0];
+        let h = OtsuHistogram::new(&values).unwrap();
+        assert_eq!(h.counts.iter().sum::<u64>(), 4);
+        assert_eq!(h.counts[0], 1);
+        assert_eq!(h.counts[64], 1);
+        assert_eq!(h.counts[128], 1);
+        assert_eq!(h.counts[255], 1);
+        assert_eq!(h.edges[0], 0.0);
+        assert_eq!(h.edges[256], 1.0);
+    }
+
+    #[test]
+    fn diagonal_neighbours_join_and_order_is_first_pixel() {
+        let map = array![
+            [0.0f32, 0.0, 0.0, 0.0, 0.9],
+            [0.0, 0.0, 0.0, 0.9, 0.0],
+            [0.8, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0, 0.0],
+        ];
+        let d = extract_seps(map.view()).unwrap();
+        assert_eq!(d.len(), 2);
+        assert_eq!(d[0].area_px, 2);
+        assert!((d[0].position.x - 4.0).abs() < 1e-12);
+        assert!((d[0].position.y - 1.0).abs() < 1e-12);
+        assert!((d[0].score - 0.9).abs() < 1e-6);
+        assert_eq!(d[1].position, Point::new(0.5, 2.5));
+        assert_eq!(d[1].area_px, 1);
+    }
+
+    #[test]
+    fn u_shape_merges_into_one_component_ordered_by_its_first_pixel() {
+        // Two arms that meet at the bottom, and a later blob whose first pixel comes before the
+        // merge: labels must still come out in first-pixel order.
+        let map = array![
+            [1.0f32, 0.0, 1.0, 0.0, 0.0],
+            [1.0, 0.0, 1.0, 0.0, 1.0],
+            [1.0, 1.0, 1.0, 0.0, 0.0],
+        ];
+        let d = extract_seps(map.view()).unwrap();
+        assert_eq!(d.len(), 2);
+        assert_eq!(d[0].area_px, 7);
+        assert_eq!(d[1].area_px, 1);
+        assert_eq!(d[1].position, Point::new(4.5, 1.5));
+    }
+
+    #[test]
+    fn constant_empty_and_non_finite_maps() {
+        assert!(
+            extract_seps(Array2::<f32>::zeros((4, 3)).view())
+                .unwrap()
+                .is_empty()
+        );
+        assert!(
+            extract_seps(Array2::<f32>::zeros((0, 3)).view())
+                .unwrap()
+                .is_empty()
+        );
+        assert!(
+            extract_seps(Array2::<f32>::zeros((3, 0)).view())
+                .unwrap()
+                .is_empty()
+        );
+        let mut map = Array2::<f32>::zeros((4, 3));
+        map[[2, 1]] = f32::NAN;
+        assert!(matches!(
+            extract_seps(map.view()),
+            Err(DetectionError::NonFiniteValue { row: 2, col: 1, .. })
+        ));
+        assert!(matches!(
+            extract_seps_above(map.view(), 0.5),
+            Err(DetectionError::NonFiniteValue { row: 2, col: 1, .. })
+        ));
+    }
+
+    #[test]
+    fn negative_weights_fall_back_to_the_unweighted_centroid() {
+        let map = array![[-1.0f32, -1.0, -1.0], [-1.0, -1.0, -1.0]];
+        let d = extract_seps_above(map.view(), -2.0).unwrap();
+        assert_eq!(d.len(), 1);
+        assert_eq!(d[0].position, Point::new(1.5, 1.0));
+        assert_eq!(d[0].score, -1.0);
+    }
+
+    #[test]
+    fn transposed_views_are_read_in_logical_order() {
+        let map = array![[0.0f32, 1.0], [0.0, 0.0], [0.0, 0.0]];
+        let t = map.t();
+        let d = extract_seps(t).unwrap();
+        assert_eq!(d.len(), 1);
+        assert_eq!(d[0].position, Point::new(0.5, 1.5));
+    }
+
+    #[test]
+    fn full_resolution_positions_are_scaled() {
+        let map = array![[0.0f32, 0.0], [0.0, 1.0]];
+        let d = extract_seps_full_res(map.view(), 2.0).unwrap();
+        assert_eq!(d[0].position, Point::new(3.0, 3.0));
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            assert!(matches!(
+                extract_seps_full_res(map.view(), bad),
+                Err(DetectionError::InvalidFactor(_))
+            ));
+        }
+    }
+
+    #[test]
+    fn given_threshold_is_strict() {
+        let map = array![[0.5f32, 0.25], [0.0, 1.0]];
+        let d = extract_seps_above(map.view(), 0.5).unwrap();
+        assert_eq!(d.len(), 1);
+        assert_eq!(d[0].area_px, 1);
+        let d = extract_seps_above(map.view(), 0.499_999_999).unwrap();
+        assert_eq!(d[0].area_px, 2);
+        assert!(matches!(
+            extract_seps_above(map.view(), f64::NAN),
+            Err(DetectionError::InvalidThreshold(_))
+        ));
+    }
+
+    mod proptests {
+        use super::*;
+        use proptest::prelude::*;
+        use std::collections::VecDeque;
+
+        /// Values with many ties (a few levels) or spread out.
+        fn value() -> impl Strategy<Value = f32> {
+            prop_oneof![(0u8..5).prop_map(|k| f32::from(k) / 4.0), -1.0f32..2.0]
+        }
+
+        fn map() -> impl Strategy<Value = Array2<f32>> {
+            (1usize..12, 1usize..12).prop_flat_map(|(h, w)| {
+                prop::collection::vec(prop_oneof![Just(0.0f32), 0.0f32..1.0], h * w)
+                    .prop_map(move |v| Array2::from_shape_vec((h, w), v).unwrap())
+            })
+        }
+
+        /// Otsu by exhaustive search, in f64: the between-class variance of every split of the
+        /// same histogram.
+        fn exhaustive_variances(h: &OtsuHistogram) -> Vec<f64> {
+            (0..OTSU_BINS - 1)
+                .map(|k| {
+                    let (low, high) = h.counts.split_at(k + 1);
+                    let centres = h.centres.map(f64::from);
+                    let w1: f64 = low.iter().map(|&c| c as f64).sum();
+                    let w2: f64 = high.iter().map(|&c| c as f64).sum();
+                    let s1: f64 = low.iter().zip(&centres).map(|(&c, x)| c as f64 * x).sum();
+                    let s2: f64 = high
+                        .iter()
+                        .zip(&centres[k + 1..])
+                        .map(|(&c, x)| c as f64 * x)
+                        .sum();
+                    let d = s1 / w1 - s2 / w2;
+                    w1 * w2 * d * d
+                })
+                .collect()
+        }
+
+        /// 8-connected components by breadth-first flood fill from each unvisited foreground
+        /// pixel in row-major order, with their moments summed naively.
+        fn flood_fill(map: &Array2<f32>, threshold: f64) -> Vec<(f64, f64, f64, usize)> {
+            let (h, w) = map.dim();
+            let fg = |i: usize, j: usize| f64::from(map[[i, j]]) > threshold;
+            let mut seen = Array2::from_elem((h, w), false);
+            let mut out = Vec::new();
+            for i0 in 0..h {
+                for j0 in 0..w {
+                    if seen[[i0, j0]] || !fg(i0, j0) {
+                        continue;
+                    }
+                    seen[[i0, j0]] = true;
+                    let mut queue = VecDeque::from([(i0, j0)]);
+                    let (mut sv, mut sx, mut sy, mut n) = (0.0, 0.0, 0.0, 0);
+                    let (mut cx, mut cy) = (0.0, 0.0);
+                    while let Some((i, j)) = queue.pop_front() {
+                        let v = f64::from(map[[i, j]]);
+                        sv += v;
+                        sx += v * (j as f64 + 0.5);
+                        sy += v * (i as f64 + 0.5);
+                        cx += j as f64 + 0.5;
+                        cy += i as f64 + 0.5;
+                        n += 1;
+                        for di in -1i64..=1 {
+                            for dj in -1i64..=1 {
+                                let (ni, nj) = (i as i64 + di, j as i64 + dj);
+                                if ni < 0 || nj < 0 || ni >= h as i64 || nj >= w as i64 {
+                                    continue;
+                                }
+                                let (ni, nj) = (ni as usize, nj as usize);
+                                if !seen[[ni, nj]] && fg(ni, nj) {
+                                    seen[[ni, nj]] = true;
+                                    queue.push_back((ni, nj));
+                                }
+                            }
+                        }
+                    }
+                    let n_f = n as f64;
+                    // The contract's fallback: a component whose values sum to ≤ 0 is placed at
+                    // its unweighted centroid.
+                    let (x, y) = if sv > 0.0 {
+                        (sx / sv, sy / sv)
+                    } else {
+                        (cx / n_f, cy / n_f)
+                    };
+                    out.push((x, y, sv / n_f, n));
+                }
+            }
+            out
+        }
+
+        fn assert_same(found: &[Detection], want: &[(f64, f64, f64, usize)]) {
+            assert_eq!(found.len(), want.len(), "{found:?} vs {want:?}");
+            for (d, w) in found.iter().zip(want) {
+                assert_eq!(d.area_px, w.3);
+                assert!((d.position.x - w.0).abs() < 1e-9, "{d:?} vs {w:?}");
+                assert!((d.position.y - w.1).abs() < 1e-9, "{d:?} vs {w:?}");
+                assert!((d.score - w.2).abs() < 1e-9, "{d:?} vs {w:?}");
+            }
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(128))]
+
+            #[test]
+            fn histogram_and_threshold_match_exhaustive_search(
+                values in prop::collection::vec(value(), 1..200),
+            ) {
+                let Some(h) = OtsuHistogram::new(&values) else {
+                    let first = values[0];
+                    prop_assert!(values.iter().all(|&v| v == first));
+                    return Ok(());
+                };
+                // Bins by linear search over the edges.
+                let mut counts = [0u64; OTSU_BINS];
+                for &v in &values {
+                    let k = (0..OTSU_BINS)
+                        .find(|&k| v >= h.edges[k] && (v < h.edges[k + 1] || k == OTSU_BINS - 1))
+                        .unwrap();
+                    counts[k] += 1;
+                }
+                prop_assert_eq!(counts, h.counts);
+                let variances = exhaustive_variances(&h);
+                let best = variances.iter().copied().fold(0.0, f64::max);
+                let k = h.otsu_bin();
+                prop_assert!(variances[k] >= best * (1.0 - 1e-4), "{} vs {}", variances[k], best);
+                prop_assert_eq!(otsu_threshold(&values), Some(f64::from(h.centres[k])));
+            }
+
+            #[test]
+            fn components_match_flood_fill(map in map()) {
+                let found = extract_seps(map.view()).unwrap();
+                match otsu_threshold(map.as_slice().unwrap()) {
+                    Some(t) => assert_same(&found, &flood_fill(&map, t)),
+                    None => prop_assert!(found.is_empty()),
+                }
+            }
+
+            #[test]
+            fn components_above_a_threshold_match_flood_fill(map in map(), t in -0.1f64..1.0) {
+                // Negative thresholds make all-zero components, which take the fallback.
+                let found = extract_seps_above(map.view(), t).unwrap();
+                assert_same(&found, &flood_fill(&map, t));
+            }
+        }
+    }
+}
