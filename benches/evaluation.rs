@@ -1,1 +1,69 @@
-fn main() {}
+//! Speed of the evaluation: 300 frames × 50 SEPs × 60 detections at 4 thresholds (seeded data).
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use std::hint::black_box;
+use stemmark::dataset::model::ScoredSep;
+use stemmark::evaluation::{FrameInput, evaluate, evaluate_thresholds};
+use stemmark::geometry::Point;
+
+const FRAMES: usize = 300;
+const SEPS: usize = 50;
+const DETECTIONS: usize = 60;
+
+/// Frames of 1296×966 px; every tenth SEP uncertain; 45 detections scattered around SEPs
+/// (σ = 6 px), 15 anywhere.
+fn frames(seed: u64) -> Vec<FrameInput> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let Ok(noise) = Normal::new(0.0, 6.0) else {
+        unreachable!("a valid sigma")
+    };
+    (0..FRAMES)
+        .map(|_| {
+            let seps: Vec<Point> = (0..SEPS)
+                .map(|_| Point::new(rng.random_range(0.0..1296.0), rng.random_range(0.0..966.0)))
+                .collect();
+            let detections = (0..DETECTIONS)
+                .map(|k| {
+                    let (x, y) = if k < 45 {
+                        let sep = seps[rng.random_range(0..SEPS)];
+                        (
+                            sep.x + noise.sample(&mut rng),
+                            sep.y + noise.sample(&mut rng),
+                        )
+                    } else {
+                        (rng.random_range(0.0..1296.0), rng.random_range(0.0..966.0))
+                    };
+                    ScoredSep {
+                        x,
+                        y,
+                        score: rng.random_range(0.0..1.0),
+                    }
+                })
+                .collect();
+            let (uncertain, gt): (Vec<(usize, Point)>, Vec<(usize, Point)>) =
+                seps.into_iter().enumerate().partition(|(i, _)| i % 10 == 9);
+            FrameInput {
+                gt: gt.into_iter().map(|(_, p)| p).collect(),
+                uncertain: uncertain.into_iter().map(|(_, p)| p).collect(),
+                detections,
+            }
+        })
+        .collect()
+}
+
+fn bench(c: &mut Criterion) {
+    let data = frames(7);
+    let thresholds = [12.0, 24.0, 36.0, 40.0];
+    c.bench_function("evaluate_thresholds 300x50x60 at 4 thresholds", |b| {
+        b.iter(|| evaluate_thresholds(black_box(&data), black_box(&thresholds)))
+    });
+    c.bench_function("evaluate 300x50x60 at 1 threshold", |b| {
+        b.iter(|| evaluate(black_box(&data), black_box(40.0)))
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

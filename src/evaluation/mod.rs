@@ -52,6 +52,21 @@ pub struct FrameInput {
 }
 
 impl FrameInput {
+    /// Checks that every coordinate and score is a finite number.
+    pub fn validate(&self) -> Result<(), FrameInputError> {
+        if let Some(i) = self.gt.iter().position(|p| !p.is_finite()) {
+            return Err(FrameInputError::NonFiniteSep(i));
+        }
+        if let Some(i) = self.uncertain.iter().position(|p| !p.is_finite()) {
+            return Err(FrameInputError::NonFiniteUncertainSep(i));
+        }
+        let finite = |d: &ScoredSep| d.x.is_finite() && d.y.is_finite() && d.score.is_finite();
+        if let Some(i) = self.detections.iter().position(|d| !finite(d)) {
+            return Err(FrameInputError::NonFiniteDetection(i));
+        }
+        Ok(())
+    }
+
     /// A frame's certain and uncertain SEPs from its annotation, with its detections.
     pub fn from_annotation(annotation: &FrameAnnotation, detections: Vec<ScoredSep>) -> Self {
         Self {
@@ -122,19 +137,27 @@ pub struct Evaluation {
     pub missed: Vec<(usize, usize)>,
 }
 
-/// Input the evaluation refuses rather than turn into garbage numbers.
+/// A frame the evaluation refuses rather than turn into garbage numbers.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum FrameInputError {
+    #[error("annotated SEP {0} has a coordinate that is not a finite number")]
+    NonFiniteSep(usize),
+    #[error("uncertain SEP {0} has a coordinate that is not a finite number")]
+    NonFiniteUncertainSep(usize),
+    #[error("detection {0} has a coordinate or score that is not a finite number")]
+    NonFiniteDetection(usize),
+}
+
+/// Input the evaluation refuses.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum EvaluationError {
     #[error("the distance threshold must be a finite number of px ≥ 0, got {0}")]
     BadThreshold(f64),
-    #[error("frame {frame}: annotated SEP {index} has a coordinate that is not a finite number")]
-    NonFiniteSep { frame: usize, index: usize },
-    #[error("frame {frame}: uncertain SEP {index} has a coordinate that is not a finite number")]
-    NonFiniteUncertainSep { frame: usize, index: usize },
-    #[error(
-        "frame {frame}: detection {index} has a coordinate or score that is not a finite number"
-    )]
-    NonFiniteDetection { frame: usize, index: usize },
+    #[error("frame {frame}: {problem}")]
+    BadFrame {
+        frame: usize,
+        problem: FrameInputError,
+    },
 }
 
 /// Evaluates `frames` at one threshold (full-resolution px, inclusive) by the rule in the
@@ -172,19 +195,9 @@ fn check_threshold(threshold_px: f64) -> Result<(), EvaluationError> {
 
 fn validate(frames: &[FrameInput]) -> Result<(), EvaluationError> {
     for (frame, input) in frames.iter().enumerate() {
-        if let Some(index) = input.gt.iter().position(|p| !p.is_finite()) {
-            return Err(EvaluationError::NonFiniteSep { frame, index });
-        }
-        if let Some(index) = input.uncertain.iter().position(|p| !p.is_finite()) {
-            return Err(EvaluationError::NonFiniteUncertainSep { frame, index });
-        }
-        if let Some(index) = input
-            .detections
-            .iter()
-            .position(|d| !(d.x.is_finite() && d.y.is_finite() && d.score.is_finite()))
-        {
-            return Err(EvaluationError::NonFiniteDetection { frame, index });
-        }
+        input
+            .validate()
+            .map_err(|problem| EvaluationError::BadFrame { frame, problem })?;
     }
     Ok(())
 }
@@ -438,17 +451,22 @@ mod tests {
         let bad_det = frame(&[[0.0, 0.0]], &[], &[[0.0, 0.0, f64::NAN]]);
         assert_eq!(
             evaluate(&[FrameInput::default(), bad_det], 10.0),
-            Err(EvaluationError::NonFiniteDetection { frame: 1, index: 0 })
+            Err(EvaluationError::BadFrame {
+                frame: 1,
+                problem: FrameInputError::NonFiniteDetection(0)
+            })
         );
         let bad_gt = frame(&[[0.0, 0.0], [f64::INFINITY, 0.0]], &[], &[]);
-        assert_eq!(
-            evaluate(&[bad_gt], 10.0),
-            Err(EvaluationError::NonFiniteSep { frame: 0, index: 1 })
-        );
+        assert_eq!(bad_gt.validate(), Err(FrameInputError::NonFiniteSep(1)));
         let bad_uncertain = frame(&[], &[[0.0, f64::NAN]], &[]);
         assert_eq!(
-            evaluate(&[bad_uncertain], 10.0),
-            Err(EvaluationError::NonFiniteUncertainSep { frame: 0, index: 0 })
+            bad_uncertain.validate(),
+            Err(FrameInputError::NonFiniteUncertainSep(0))
+        );
+        let message = evaluate(&[bad_gt], 10.0).expect_err("bad").to_string();
+        assert_eq!(
+            message,
+            "frame 0: annotated SEP 1 has a coordinate that is not a finite number"
         );
         for t in [f64::NAN, -1.0, f64::INFINITY] {
             assert!(matches!(
