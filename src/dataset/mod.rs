@@ -1,7 +1,27 @@
 //! Datasets on disk: the model, atomic saves, schema validation, loaders and the plantcentroids
 //! layout (DESIGN §3).
+//!
+//! - [`model`]: the on-disk types; [`schema`]: their JSON Schema, checking and version dispatch.
+//! - [`load`]: [`Dataset::open`] (native or plantcentroids layout), annotations, predictions.
+//! - [`frame_image`]: a frame's RGB and NIR pixels.
+//! - [`validate`]: every problem of a dataset, for `stemmark validate`.
+//! - [`io`]: atomic writes.
 
+pub mod error;
+pub mod frame_image;
 pub mod io;
+pub mod load;
 pub mod model;
+pub mod names;
+mod scan;
+pub mod schema;
+pub mod validate;
 
+pub use error::{DatasetError, Violation};
+pub use frame_image::{Channel, FrameImage, load_frame_image};
+pub use load::{
+    Dataset, Frame, Layout, Sequence, check_predictions, load_predictions, save_predictions,
+};
 pub use model::*;
+pub use names::{canonical_sequence_id, parse_weeks, sequence_ids_match};
+pub use validate::{Problem, ValidationReport, check_annotation, validate_dataset};

@@ -32,11 +32,13 @@ pub enum GeometryKind {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ClassDef {
     /// Machine name, e.g. `sugar_beet`.
+    #[schemars(length(min = 1))]
     pub name: String,
     /// Point (rosette plants) or polygon (herbaceous plants: the centroid becomes the SEP).
     pub geometry: GeometryKind,
     /// Display colour as `#rrggbb`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(regex(pattern = r"^#[0-9a-fA-F]{6}$"))]
     pub color: Option<String>,
     #[serde(flatten)]
     pub extra: Extra,
@@ -66,8 +68,11 @@ pub fn default_classes() -> Vec<ClassDef> {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Camera {
     /// Height of the optical centre above the ground, in metres.
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub height_m: f64,
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub fx_px: f64,
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub fy_px: f64,
     pub cx_px: f64,
     pub cy_px: f64,
@@ -78,16 +83,23 @@ pub struct Camera {
 /// `dataset.json`: what holds for every sequence of the dataset.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct DatasetMeta {
+    /// Format version of this file; this build writes and reads version 1.
+    #[schemars(extend("const" = 1))]
     pub schema_version: u32,
+    #[schemars(length(min = 1))]
     pub name: String,
+    #[schemars(length(min = 1))]
     pub classes: Vec<ClassDef>,
     /// Ground sampling distance: millimetres per full-resolution pixel at the nadir.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub gsd_mm_per_px: Option<f64>,
     /// Default sigma of the ground-truth likelihood, in pixels of the network's input
     /// (the full-resolution image downsampled by `network_downsample`).
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub default_sigma_px: f64,
     /// Downsampling factor from the full-resolution frame to the network's input.
+    #[schemars(range(min = 1))]
     pub network_downsample: u32,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera: Option<Camera>,
@@ -117,13 +129,17 @@ impl DatasetMeta {
 /// `sequence.json`: one image sequence, e.g. `A-W4`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct SequenceMeta {
+    /// Format version of this file; this build writes and reads version 1.
+    #[schemars(extend("const" = 1))]
     pub schema_version: u32,
     /// `A-W4`: sequence letter(s), weeks after germination.
+    #[schemars(length(min = 1))]
     pub id: String,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub weeks_after_germination: Option<u32>,
     /// Recording date, ISO 8601 (`2016-05-12`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(extend("format" = "date"))]
     pub date: Option<String>,
     /// Which field (or crop row) this sequence was recorded on, so runs of one field pair up.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -137,7 +153,9 @@ pub struct SequenceMeta {
 /// Width and height of a full-resolution frame, in pixels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct ImageSize {
+    #[schemars(range(min = 1))]
     pub width: u32,
+    #[schemars(range(min = 1))]
     pub height: u32,
 }
 
@@ -158,12 +176,14 @@ pub struct Plant {
     /// Stable id, unique within the frame.
     pub id: u64,
     /// A class name of `dataset.json`.
+    #[schemars(length(min = 1))]
     pub class: String,
     /// The stem emerging point `[x, y]` in full-resolution pixels. For a polygon plant it is the
     /// polygon's area centroid, re-derived whenever the file is loaded.
     pub sep: [f64; 2],
     /// Emergence region `[[x, y], ...]` for polygon classes (DESIGN §4.1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(length(min = 3))]
     pub polygon: Option<Vec<[f64; 2]>>,
     /// The annotator was not sure: left out of the ground truth, ignored by the evaluation.
     #[serde(default, skip_serializing_if = "is_false")]
@@ -195,6 +215,8 @@ impl Plant {
 /// `annotations/<frame>.json`: the plants of one frame.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct FrameAnnotation {
+    /// Format version of this file; this build writes and reads version 1.
+    #[schemars(extend("const" = 1))]
     pub schema_version: u32,
     pub image: ImageSize,
     #[serde(default)]
@@ -257,12 +279,15 @@ impl ScoredSep {
 /// A predictions file: the SEPs found in one frame.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Predictions {
+    /// Format version of this file; this build writes and reads version 1.
+    #[schemars(extend("const" = 1))]
     pub schema_version: u32,
     /// Sequence id, e.g. `A-W4`.
     pub sequence: String,
     /// Frame name (the image file's stem).
     pub frame: String,
     /// Downsampling factor of the map the SEPs were extracted from; SEPs are full resolution.
+    #[schemars(extend("exclusiveMinimum" = 0))]
     pub downsample: f64,
     /// The likelihood map they came from, if any.
     #[serde(default, skip_serializing_if = "Option::is_none")]

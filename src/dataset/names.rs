@@ -1,0 +1,114 @@
+//! Sequence ids (`A-W4` and its folder spelling `A_W4`), weeks after germination, natural order.
+
+use std::cmp::Ordering;
+
+/// The canonical spelling of a sequence id: `A_W4` (a plantcentroids folder name) becomes `A-W4`.
+pub fn canonical_sequence_id(name: &str) -> String {
+    name.replace('_', "-")
+}
+
+/// Whether two sequence ids name the same sequence, `_` and `-` being the same separator.
+pub fn sequence_ids_match(a: &str, b: &str) -> bool {
+    a.len() == b.len()
+        && a.chars()
+            .zip(b.chars())
+            .all(|(x, y)| x == y || (matches!(x, '-' | '_') && matches!(y, '-' | '_')))
+}
+
+/// Weeks after germination parsed from a sequence id: the last `-`/`_`-separated part of the form
+/// `W<digits>` (or `w<digits>`): `A-W4` → 4, `B_W12` → 12, `field-3` → none.
+pub fn parse_weeks(id: &str) -> Option<u32> {
+    id.rsplit(['-', '_']).find_map(|part| {
+        let digits = part.strip_prefix(['W', 'w'])?;
+        if digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+            return None;
+        }
+        digits.parse().ok()
+    })
+}
+
+/// Natural order of file names: runs of ASCII digits compare by their numeric value, so `f2`
+/// comes before `f10`. Equal-valued runs with different zero padding, and otherwise equal names,
+/// fall back to plain byte order, so the order is total and deterministic.
+///
+/// Written by hand: it is a dozen lines and the frame names are the only thing sorted this way.
+pub fn natural_cmp(a: &str, b: &str) -> Ordering {
+    let (mut x, mut y) = (a.as_bytes(), b.as_bytes());
+    loop {
+        match (x.first(), y.first()) {
+            (None, None) => return a.cmp(b),
+            (None, Some(_)) => return Ordering::Less,
+            (Some(_), None) => return Ordering::Greater,
+            (Some(cx), Some(cy)) if cx.is_ascii_digit() && cy.is_ascii_digit() => {
+                let (nx, rx) = split_digits(x);
+                let (ny, ry) = split_digits(y);
+                let (tx, ty) = (trim_zeros(nx), trim_zeros(ny));
+                let by_value = tx.len().cmp(&ty.len()).then_with(|| tx.cmp(ty));
+                if by_value != Ordering::Equal {
+                    return by_value;
+                }
+                (x, y) = (rx, ry);
+            }
+            (Some(cx), Some(cy)) => {
+                if cx != cy {
+                    return cx.cmp(cy);
+                }
+                (x, y) = (&x[1..], &y[1..]);
+            }
+        }
+    }
+}
+
+fn split_digits(s: &[u8]) -> (&[u8], &[u8]) {
+    let n = s.iter().take_while(|b| b.is_ascii_digit()).count();
+    s.split_at(n)
+}
+
+fn trim_zeros(s: &[u8]) -> &[u8] {
+    let n = s.iter().take_while(|&&b| b == b'0').count();
+    &s[n..]
+}
+
+/// The last run of ASCII digits in a name, as written: `rgb_00017` → `00017`.
+pub(crate) fn last_number(name: &str) -> Option<&str> {
+    let end = name.rfind(|c: char| c.is_ascii_digit())? + 1;
+    let start = name[..end]
+        .rfind(|c: char| !c.is_ascii_digit())
+        .map_or(0, |i| i + 1);
+    Some(&name[start..end])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ids() {
+        assert_eq!(canonical_sequence_id("A_W4"), "A-W4");
+        assert!(sequence_ids_match("A_W4", "A-W4"));
+        assert!(sequence_ids_match("A-W4", "A-W4"));
+        assert!(!sequence_ids_match("A-W4", "A-W5"));
+        assert!(!sequence_ids_match("A-W4", "A-W40"));
+        assert_eq!(parse_weeks("A-W4"), Some(4));
+        assert_eq!(parse_weeks("B_W12"), Some(12));
+        assert_eq!(parse_weeks("field-3"), None);
+        assert_eq!(parse_weeks("W"), None);
+        assert_eq!(parse_weeks("A-W99999999999"), None);
+    }
+
+    #[test]
+    fn natural_order() {
+        let mut names = vec!["f10", "f2", "f1", "f02", "e", "f", "g1"];
+        names.sort_by(|a, b| natural_cmp(a, b));
+        assert_eq!(names, ["e", "f", "f1", "f02", "f2", "f10", "g1"]);
+        assert_eq!(natural_cmp("a", "a"), Ordering::Equal);
+    }
+
+    #[test]
+    fn numbers() {
+        assert_eq!(last_number("rgb_00017"), Some("00017"));
+        assert_eq!(last_number("12ab"), Some("12"));
+        assert_eq!(last_number("abc"), None);
+        assert_eq!(last_number("a1b22"), Some("22"));
+    }
+}

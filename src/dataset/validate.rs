@@ -1,0 +1,381 @@
+//! Checking a whole dataset and listing every problem found, without changing anything.
+
+use std::collections::HashMap;
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use rayon::prelude::*;
+
+use crate::dataset::error::{DatasetError, Violation};
+use crate::dataset::frame_image::{nonzero_pixel_centres, read_png};
+use crate::dataset::load::{Dataset, Frame, Layout, load_predictions, size_of};
+use crate::dataset::model::{DatasetMeta, FrameAnnotation, GeometryKind, ImageSize};
+use crate::dataset::scan::{self, Issue};
+use crate::dataset::schema::{self, FileKind};
+use crate::geometry::polygon_sep_of;
+
+/// One problem: the file, where in it (a JSON pointer, for JSON files), and what is wrong.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Problem {
+    pub path: PathBuf,
+    pub pointer: Option<String>,
+    pub message: String,
+}
+
+impl fmt::Display for Problem {
+    /// `path: pointer: message`, or `path: message` without a pointer.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match &self.pointer {
+            Some(pointer) => write!(f, "{}: {pointer}: {}", self.path.display(), self.message),
+            None => write!(f, "{}: {}", self.path.display(), self.message),
+        }
+    }
+}
+
+/// Everything [`validate_dataset`] found.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct ValidationReport {
+    pub root: PathBuf,
+    /// `None` when `root` is not a dataset at all.
+    pub layout: Option<Layout>,
+    pub sequences: usize,
+    pub frames: usize,
+    /// In a stable order: dataset and sequence files first, then frame by frame, then predictions.
+    pub problems: Vec<Problem>,
+}
+
+impl ValidationReport {
+    pub fn is_ok(&self) -> bool {
+        self.problems.is_empty()
+    }
+}
+
+impl fmt::Display for ValidationReport {
+    /// One line per problem, then a summary line.
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        for problem in &self.problems {
+            writeln!(f, "{problem}")?;
+        }
+        let n = self.problems.len();
+        write!(
+            f,
+            "{n} problem{} in {} sequence{} and {} frame{}: {}",
+            if n == 1 { "" } else { "s" },
+            self.sequences,
+            if self.sequences == 1 { "" } else { "s" },
+            self.frames,
+            if self.frames == 1 { "" } else { "s" },
+            self.root.display()
+        )
+    }
+}
+
+/// Checks the dataset at `path` (any layout [`Dataset::open`] reads) and lists every problem, not
+/// just the first:
+///
+/// - `dataset.json` and each `sequence.json`: schema (of the declared version), unique class
+///   names, sequence id matching its folder (`A_W4` and `A-W4` match);
+/// - file names: not UTF-8 (reported, never skipped silently); NIR images or annotations without
+///   an RGB image; frames in another format than PNG;
+/// - each frame, in parallel: RGB and NIR exist, decode (a truncated PNG is found) and have the
+///   same size and a usable pixel format; the annotation passes its schema and
+///   [`check_annotation`] against the RGB image's size; plantcentroids: the label image decodes
+///   and has the RGB image's size;
+/// - every `*.json` under `predictions/`, if that folder exists: schema and finite numbers.
+///
+/// Reads only; never writes or creates anything.
+pub fn validate_dataset(path: &Path) -> ValidationReport {
+    let scanned = match scan::scan(path) {
+        Ok(scanned) => scanned,
+        Err(error) => {
+            return ValidationReport {
+                root: path.to_owned(),
+                layout: None,
+                sequences: 0,
+                frames: 0,
+                problems: problems_of(&error, path),
+            };
+        }
+    };
+    let dataset = &scanned.dataset;
+    let mut problems: Vec<Problem> = scanned
+        .issues
+        .iter()
+        .flat_map(|issue| match issue {
+            Issue::Fatal(error) => problems_of(error, &dataset.root),
+            Issue::Warning { path, message } => vec![Problem {
+                path: path.clone(),
+                pointer: None,
+                message: message.clone(),
+            }],
+        })
+        .collect();
+    let meta = scanned.meta_loaded.then_some(&dataset.meta);
+    let frames: Vec<&Frame> = dataset.sequences.iter().flat_map(|s| &s.frames).collect();
+    let frame_problems: Vec<Problem> = frames
+        .par_iter()
+        .flat_map_iter(|frame| check_frame(dataset, meta, frame))
+        .collect();
+    problems.extend(frame_problems);
+    problems.extend(check_predictions_folder(&dataset.root.join("predictions")));
+    ValidationReport {
+        root: dataset.root.clone(),
+        layout: Some(dataset.layout),
+        sequences: dataset.sequences.len(),
+        frames: frames.len(),
+        problems,
+    }
+}
+
+/// The problems an error stands for: one per violation for schema and content errors.
+pub fn problems_of(error: &DatasetError, fallback: &Path) -> Vec<Problem> {
+    let path = error.path().unwrap_or(fallback).to_owned();
+    match error {
+        DatasetError::Schema { violations, .. } | DatasetError::Invalid { violations, .. } => {
+            violations
+                .0
+                .iter()
+                .map(|v| Problem {
+                    path: path.clone(),
+                    pointer: (!v.pointer.is_empty()).then(|| v.pointer.clone()),
+                    message: v.message.clone(),
+                })
+                .collect()
+        }
+        other => vec![Problem {
+            message: message_without_path(&other.to_string(), &path),
+            path,
+            pointer: None,
+        }],
+    }
+}
+
+/// An error's message without the path it ends with (` in <path>` or `: <path>`), since a
+/// [`Problem`] shows the path first.
+fn message_without_path(message: &str, path: &Path) -> String {
+    let shown = path.display().to_string();
+    match message.strip_suffix(shown.as_str()) {
+        Some(rest) => {
+            let rest = rest.trim_end();
+            let rest = rest
+                .strip_suffix(" in")
+                .or_else(|| rest.strip_suffix(':'))
+                .unwrap_or(rest);
+            rest.to_owned()
+        }
+        None => message.to_owned(),
+    }
+}
+
+fn check_frame(dataset: &Dataset, meta: Option<&DatasetMeta>, frame: &Frame) -> Vec<Problem> {
+    let mut problems = Vec::new();
+    let mut report = |error: DatasetError| problems.extend(problems_of(&error, &frame.rgb));
+    let rgb = read_png(&frame.rgb, "RGB image").map_err(&mut report).ok();
+    let nir = read_png(&frame.nir, "NIR image").map_err(&mut report).ok();
+    let rgb_size = rgb.as_ref().map(|i| ImageSize {
+        width: i.width(),
+        height: i.height(),
+    });
+    if let (Some(rgb), Some(nir)) = (&rgb, &nir) {
+        if (rgb.width(), rgb.height()) != (nir.width(), nir.height()) {
+            report(DatasetError::RgbNirSizeMismatch {
+                rgb: frame.rgb.clone(),
+                rgb_size: crate::dataset::error::Size(rgb.width(), rgb.height()),
+                nir: frame.nir.clone(),
+                nir_size: crate::dataset::error::Size(nir.width(), nir.height()),
+            });
+        }
+    }
+    if let Some(rgb) = &rgb {
+        if let Err(error) = crate::dataset::frame_image::rgb_values(rgb, &frame.rgb) {
+            report(error);
+        }
+    }
+    if let Some(nir) = &nir {
+        if let Err(error) = crate::dataset::frame_image::nir_values(nir, &frame.nir) {
+            report(error);
+        }
+    }
+    if !frame.annotation.exists() {
+        return problems;
+    }
+    match dataset.layout {
+        Layout::Native => {
+            let path = &frame.annotation;
+            let loaded = schema::parse_file::<FrameAnnotation>(FileKind::Frame, path);
+            match loaded {
+                Ok(mut ann) => {
+                    let violations = check_annotation(&mut ann, meta, rgb_size);
+                    if !violations.is_empty() {
+                        report(DatasetError::Invalid {
+                            path: path.clone(),
+                            violations: crate::dataset::error::Violations(violations),
+                        });
+                    }
+                }
+                Err(error) => report(error),
+            }
+        }
+        Layout::PlantCentroids => match read_png(&frame.annotation, "label image") {
+            Ok(label) => {
+                let label_size = ImageSize {
+                    width: label.width(),
+                    height: label.height(),
+                };
+                if let Some(rgb_size) = rgb_size.filter(|s| *s != label_size) {
+                    report(DatasetError::LabelSizeMismatch {
+                        label: frame.annotation.clone(),
+                        label_size: size_of(label_size),
+                        rgb: frame.rgb.clone(),
+                        rgb_size: size_of(rgb_size),
+                    });
+                }
+                if let Err(error) = nonzero_pixel_centres(&label, &frame.annotation) {
+                    report(error);
+                }
+            }
+            Err(error) => report(error),
+        },
+    }
+    problems
+}
+
+fn check_predictions_folder(dir: &Path) -> Vec<Problem> {
+    if !dir.is_dir() {
+        return Vec::new();
+    }
+    let mut files = Vec::new();
+    let mut problems = Vec::new();
+    let mut pending = vec![dir.to_owned()];
+    while let Some(folder) = pending.pop() {
+        let mut issues = Vec::new();
+        match scan::list_dir(&folder, &mut issues) {
+            Ok(entries) => {
+                for entry in entries {
+                    if entry.is_dir {
+                        pending.push(entry.path);
+                    } else if entry.name.to_ascii_lowercase().ends_with(".json") {
+                        files.push(entry.path);
+                    }
+                }
+            }
+            Err(error) => problems.extend(problems_of(&error, &folder)),
+        }
+        for issue in issues {
+            if let Issue::Fatal(error) = issue {
+                problems.extend(problems_of(&error, &folder));
+            }
+        }
+    }
+    files.sort();
+    let file_problems: Vec<Problem> = files
+        .par_iter()
+        .flat_map_iter(|path| match load_predictions(path) {
+            Ok(_) => Vec::new(),
+            Err(error) => problems_of(&error, path),
+        })
+        .collect();
+    problems.extend(file_problems);
+    problems
+}
+
+/// Checks one frame's annotation beyond its schema and re-derives each polygon plant's SEP as the
+/// polygon's area centroid (DESIGN §4.1), in place. Returns every violation found:
+///
+/// - `image` equals `image_size` (the RGB image's size), when given;
+/// - plant ids are unique in the frame (the second and later uses are reported);
+/// - each polygon is valid (≥ 3 distinct vertices, area above 0.5 px², not self-intersecting);
+///   an invalid one keeps its stored `sep`;
+/// - each SEP is finite and inside the image, borders included: 0 ≤ x ≤ width, 0 ≤ y ≤ height;
+/// - with `meta`: each class is defined in `dataset.json`, and a plant with a polygon has a class
+///   of polygon geometry, a plant without one a class of point geometry.
+///
+/// Messages name the plant id; pointers are JSON pointers into the annotation file.
+pub fn check_annotation(
+    ann: &mut FrameAnnotation,
+    meta: Option<&DatasetMeta>,
+    image_size: Option<ImageSize>,
+) -> Vec<Violation> {
+    let mut violations = Vec::new();
+    if let Some(image) = image_size.filter(|s| *s != ann.image) {
+        violations.push(Violation::new(
+            "/image",
+            format!(
+                "the annotation's image size {} differs from the RGB image's {}",
+                size_of(ann.image),
+                size_of(image)
+            ),
+        ));
+    }
+    let width = f64::from(ann.image.width);
+    let height = f64::from(ann.image.height);
+    let mut first_use: HashMap<u64, usize> = HashMap::new();
+    for (i, plant) in ann.plants.iter_mut().enumerate() {
+        let at = format!("/plants/{i}");
+        let id = plant.id;
+        if let Some(&first) = first_use.get(&id) {
+            violations.push(Violation::new(
+                format!("{at}/id"),
+                format!("duplicate plant id {id} (first used at /plants/{first})"),
+            ));
+        } else {
+            first_use.insert(id, i);
+        }
+        if let Some(polygon) = &plant.polygon {
+            match polygon_sep_of(polygon) {
+                Ok(sep) => plant.sep = sep.centroid.into(),
+                Err(reason) => violations.push(Violation::new(
+                    format!("{at}/polygon"),
+                    format!("plant {id} has an invalid polygon: {reason}"),
+                )),
+            }
+        }
+        let [x, y] = plant.sep;
+        if !(x.is_finite() && y.is_finite()) {
+            violations.push(Violation::new(
+                format!("{at}/sep"),
+                format!("plant {id}: the SEP [{x}, {y}] is not a pair of finite numbers"),
+            ));
+        } else if !((0.0..=width).contains(&x) && (0.0..=height).contains(&y)) {
+            violations.push(Violation::new(
+                format!("{at}/sep"),
+                format!(
+                    "plant {id}: the SEP ({x}, {y}) is outside the {} image",
+                    size_of(ann.image)
+                ),
+            ));
+        }
+        let Some(meta) = meta else { continue };
+        match meta.class(&plant.class) {
+            None => {
+                let known: Vec<&str> = meta.classes.iter().map(|c| c.name.as_str()).collect();
+                violations.push(Violation::new(
+                    format!("{at}/class"),
+                    format!(
+                        "plant {id}: unknown class \"{}\" (dataset.json defines {})",
+                        plant.class,
+                        known.join(", ")
+                    ),
+                ));
+            }
+            Some(class) => match (class.geometry, plant.polygon.is_some()) {
+                (GeometryKind::Polygon, false) => violations.push(Violation::new(
+                    format!("{at}/class"),
+                    format!(
+                        "plant {id}: class \"{}\" is annotated with a polygon, this plant has none",
+                        class.name
+                    ),
+                )),
+                (GeometryKind::Point, true) => violations.push(Violation::new(
+                    format!("{at}/polygon"),
+                    format!(
+                        "plant {id}: class \"{}\" is annotated with a point, this plant has a polygon",
+                        class.name
+                    ),
+                )),
+                _ => {}
+            },
+        }
+    }
+    violations
+}
