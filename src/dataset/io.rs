@@ -17,6 +17,16 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         .suffix(".tmp")
         .tempfile_in(dir)?;
     tmp.write_all(bytes)?;
+    // A temporary file is created owner-only; give the new file the old file's permissions, or
+    // rw-r--r-- for a new file.
+    #[cfg(unix)]
+    {
+        let permissions = match std::fs::metadata(path) {
+            Ok(old) => old.permissions(),
+            Err(_) => default_permissions(),
+        };
+        tmp.as_file().set_permissions(permissions)?;
+    }
     tmp.as_file().sync_all()?;
     tmp.persist(path).map_err(|e| e.error)?;
     // Make the rename itself durable. Directories cannot be opened for syncing everywhere;
@@ -26,6 +36,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let _ = d.sync_all();
     }
     Ok(())
+}
+
+#[cfg(unix)]
+fn default_permissions() -> std::fs::Permissions {
+    use std::os::unix::fs::PermissionsExt;
+    // Without a libc call there is no portable way to read the umask; 0644 is what it gives for
+    // the common umask 022, and what a user expects of a data file.
+    std::fs::Permissions::from_mode(0o644)
 }
 
 /// Serializes `value` as pretty JSON (with a trailing newline) and writes it atomically.

@@ -306,3 +306,36 @@ fn sequence_report(
 
 #[cfg(test)]
 mod tests;
+
+/// The summary table as plain text for a terminal, laid out like the paper's Table I:
+/// one row per sequence and one for all of them pooled, at the table threshold.
+pub fn summary_table(report: &Report) -> String {
+    let threshold = &report.table_threshold;
+    let at = match threshold.mm {
+        Some(mm) => format!("{} px = {} mm", write::number(threshold.px), write::number(mm)),
+        None => format!("{} px", write::number(threshold.px)),
+    };
+    let mut out = format!("{} at {at}\n", report.dataset_name);
+    out.push_str(&format!(
+        "{:<10} {:>6} {:>6} {:>7} {:>8} {:>8} {:>6} {:>6} {:>6} {:>7}\n",
+        "sequence", "frames", "SEPs", "AP", "MAD px", "MAD mm", "TP", "FP", "FN", "merged"
+    ));
+    let fmt = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.2}"));
+    for seq in report.sequences.iter().chain([&report.overall]) {
+        let t = &seq.table;
+        out.push_str(&format!(
+            "{:<10} {:>6} {:>6} {:>7.3} {:>8} {:>8} {:>6} {:>6} {:>6} {:>7}\n",
+            seq.sequence,
+            seq.n_frames,
+            seq.n_gt,
+            t.ap,
+            fmt(t.mad_px),
+            fmt(t.mad_mm),
+            t.tp,
+            t.fp,
+            t.fn_count,
+            seq.merged_count
+        ));
+    }
+    out
+}
