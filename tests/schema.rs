@@ -4,6 +4,8 @@
 //! Regenerate `dataset_schema/v<current>/*.schema.json` after changing the types with
 //! `STEMMARK_REGENERATE=1 cargo test --test schema`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may unwrap.
+
 use std::path::{Path, PathBuf};
 
 use stemmark::dataset::schema::{self, FileKind};

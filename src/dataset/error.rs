@@ -124,7 +124,7 @@ pub enum DatasetError {
         nir: PathBuf,
         nir_size: Size,
     },
-    #[error("label image size {label_size} differs from the RGB image size {rgb_size} in {}, RGB {}", label.display(), rgb.display())]
+    #[error("the label image's size {label_size} differs from the RGB image's {rgb_size}: label {}, RGB {}", label.display(), rgb.display())]
     LabelSizeMismatch {
         label: PathBuf,
         label_size: Size,

@@ -278,6 +278,22 @@ pub(crate) fn folder_name(path: &Path) -> String {
         .unwrap_or_else(|| "dataset".to_owned())
 }
 
+/// Writes `<root>/dataset.json` atomically, after checking it against the schema (an invalid
+/// description is refused and nothing is written). Creates `root` if needed.
+pub fn save_dataset_meta(root: &Path, meta: &DatasetMeta) -> Result<(), DatasetError> {
+    let path = root.join("dataset.json");
+    let value = schema::to_checked_value(FileKind::Dataset, &path, meta)?;
+    write_json(&path, &value)
+}
+
+/// Writes `<dir>/sequence.json` atomically, after checking it against the schema. Creates `dir`
+/// if needed.
+pub fn save_sequence_meta(dir: &Path, meta: &SequenceMeta) -> Result<(), DatasetError> {
+    let path = dir.join("sequence.json");
+    let value = schema::to_checked_value(FileKind::Sequence, &path, meta)?;
+    write_json(&path, &value)
+}
+
 /// Loads a predictions file: checked against the schema of its version, every number finite.
 pub fn load_predictions(path: &Path) -> Result<Predictions, DatasetError> {
     let predictions: Predictions = schema::parse_file(FileKind::Predictions, path)?;

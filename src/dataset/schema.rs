@@ -21,6 +21,7 @@ use std::path::Path;
 use std::sync::OnceLock;
 
 use jsonschema::Validator;
+use jsonschema::error::ValidationErrorKind;
 use schemars::JsonSchema;
 use serde::de::DeserializeOwned;
 use serde_json::Value;
@@ -156,11 +157,32 @@ pub fn check(kind: FileKind, value: &Value) -> Result<Vec<Violation>, DatasetErr
     Ok(validator
         .iter_errors(value)
         .map(|error| {
-            let mut message = format!("{error} ({})", error.kind().keyword());
+            let pointer = error.instance_path().to_string();
+            let keyword = error.kind().keyword();
+            let mut message = match error.kind() {
+                // The crate's own message names only the first few options.
+                ValidationErrorKind::Enum { options } => {
+                    let listed = options.as_array().map(|o| {
+                        o.iter()
+                            .map(Value::to_string)
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    });
+                    format!(
+                        "{} is not one of {} ({keyword})",
+                        error.instance(),
+                        listed.unwrap_or_else(|| options.to_string())
+                    )
+                }
+                _ => format!("{error} ({keyword})"),
+            };
             if let Some(hint) = non_finite_hint(error.instance()) {
                 message.push_str(hint);
             }
-            Violation::new(error.instance_path().to_string(), message)
+            if keyword == "minItems" && pointer.ends_with("/polygon") {
+                message.push_str(": a polygon needs at least 3 vertices");
+            }
+            Violation::new(pointer, message)
         })
         .collect())
 }

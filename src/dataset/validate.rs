@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
-use crate::dataset::error::{DatasetError, Violation};
-use crate::dataset::frame_image::{nonzero_pixel_centres, read_png};
+use crate::dataset::error::{DatasetError, Size, Violation, Violations};
+use crate::dataset::frame_image::{nir_values, nonzero_pixel_centres, read_png, rgb_values};
 use crate::dataset::load::{Dataset, Frame, Layout, load_predictions, size_of};
 use crate::dataset::model::{DatasetMeta, FrameAnnotation, GeometryKind, ImageSize};
 use crate::dataset::scan::{self, Issue};
@@ -176,25 +176,25 @@ fn check_frame(dataset: &Dataset, meta: Option<&DatasetMeta>, frame: &Frame) -> 
         width: i.width(),
         height: i.height(),
     });
-    if let (Some(rgb), Some(nir)) = (&rgb, &nir) {
-        if (rgb.width(), rgb.height()) != (nir.width(), nir.height()) {
-            report(DatasetError::RgbNirSizeMismatch {
-                rgb: frame.rgb.clone(),
-                rgb_size: crate::dataset::error::Size(rgb.width(), rgb.height()),
-                nir: frame.nir.clone(),
-                nir_size: crate::dataset::error::Size(nir.width(), nir.height()),
-            });
-        }
+    if let (Some(rgb), Some(nir)) = (&rgb, &nir)
+        && (rgb.width(), rgb.height()) != (nir.width(), nir.height())
+    {
+        report(DatasetError::RgbNirSizeMismatch {
+            rgb: frame.rgb.clone(),
+            rgb_size: Size(rgb.width(), rgb.height()),
+            nir: frame.nir.clone(),
+            nir_size: Size(nir.width(), nir.height()),
+        });
     }
-    if let Some(rgb) = &rgb {
-        if let Err(error) = crate::dataset::frame_image::rgb_values(rgb, &frame.rgb) {
-            report(error);
-        }
+    if let Some(rgb) = &rgb
+        && let Err(error) = rgb_values(rgb, &frame.rgb)
+    {
+        report(error);
     }
-    if let Some(nir) = &nir {
-        if let Err(error) = crate::dataset::frame_image::nir_values(nir, &frame.nir) {
-            report(error);
-        }
+    if let Some(nir) = &nir
+        && let Err(error) = nir_values(nir, &frame.nir)
+    {
+        report(error);
     }
     if !frame.annotation.exists() {
         return problems;
@@ -209,7 +209,7 @@ fn check_frame(dataset: &Dataset, meta: Option<&DatasetMeta>, frame: &Frame) -> 
                     if !violations.is_empty() {
                         report(DatasetError::Invalid {
                             path: path.clone(),
-                            violations: crate::dataset::error::Violations(violations),
+                            violations: Violations(violations),
                         });
                     }
                 }
