@@ -72,10 +72,13 @@ fn trim_zeros(s: &[u8]) -> &[u8] {
 /// The last run of ASCII digits in a name, as written: `rgb_00017` → `00017`.
 pub(crate) fn last_number(name: &str) -> Option<&str> {
     let end = name.rfind(|c: char| c.is_ascii_digit())? + 1;
-    let start = name[..end]
-        .rfind(|c: char| !c.is_ascii_digit())
-        .map_or(0, |i| i + 1);
-    Some(&name[start..end])
+    let head = name.get(..end)?;
+    let start = head
+        .char_indices()
+        .rev()
+        .find(|(_, c)| !c.is_ascii_digit())
+        .map_or(0, |(i, c)| i + c.len_utf8());
+    head.get(start..)
 }
 
 #[cfg(test)]
@@ -110,5 +113,27 @@ mod tests {
         assert_eq!(last_number("12ab"), Some("12"));
         assert_eq!(last_number("abc"), None);
         assert_eq!(last_number("a1b22"), Some("22"));
+        assert_eq!(last_number("é12"), Some("12"));
+        assert_eq!(last_number("12é"), Some("12"));
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn natural_order_is_a_total_order(a in "[a-c0-2]{0,6}", b in "[a-c0-2]{0,6}", c in "[a-c0-2]{0,6}") {
+            proptest::prop_assert_eq!(natural_cmp(&a, &b), natural_cmp(&b, &a).reverse());
+            proptest::prop_assert_eq!(natural_cmp(&a, &b) == Ordering::Equal, a == b);
+            if natural_cmp(&a, &b) != Ordering::Greater && natural_cmp(&b, &c) != Ordering::Greater {
+                proptest::prop_assert_ne!(natural_cmp(&a, &c), Ordering::Greater);
+            }
+        }
+
+        #[test]
+        fn numbers_compare_by_value(n in 0u64..100_000, m in 0u64..100_000, pad in 0usize..4) {
+            let a = format!("frame{n:0pad$}.png");
+            let b = format!("frame{m}.png");
+            if n != m {
+                proptest::prop_assert_eq!(natural_cmp(&a, &b), n.cmp(&m));
+            }
+        }
     }
 }

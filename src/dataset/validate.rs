@@ -246,14 +246,18 @@ fn check_predictions_folder(dir: &Path) -> Vec<Problem> {
     }
     let mut files = Vec::new();
     let mut problems = Vec::new();
-    let mut pending = vec![dir.to_owned()];
-    while let Some(folder) = pending.pop() {
+    // Folders are followed through symbolic links, so the depth is bounded against loops.
+    const MAX_DEPTH: usize = 8;
+    let mut pending = vec![(dir.to_owned(), 0)];
+    while let Some((folder, depth)) = pending.pop() {
         let mut issues = Vec::new();
         match scan::list_dir(&folder, &mut issues) {
             Ok(entries) => {
                 for entry in entries {
                     if entry.is_dir {
-                        pending.push(entry.path);
+                        if depth < MAX_DEPTH {
+                            pending.push((entry.path, depth + 1));
+                        }
                     } else if entry.name.to_ascii_lowercase().ends_with(".json") {
                         files.push(entry.path);
                     }
