@@ -477,3 +477,46 @@ fn validation_lists_every_problem() {
     assert_eq!(report.problems.len(), 7, "{text}");
     assert_eq!((report.sequences, report.frames), (1, 2));
 }
+
+#[test]
+fn a_dataset_written_with_the_save_functions_opens_and_validates() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("new");
+    let meta = stemmark::dataset::DatasetMeta::new("written");
+    stemmark::dataset::save_dataset_meta(&root, &meta).unwrap();
+    let seq_dir = root.join("sequences/B-W6");
+    let mut seq = stemmark::dataset::SequenceMeta {
+        schema_version: 1,
+        id: "B-W6".into(),
+        weeks_after_germination: Some(6),
+        date: Some("2016-06-01".into()),
+        field: None,
+        notes: None,
+        extra: Default::default(),
+    };
+    stemmark::dataset::save_sequence_meta(&seq_dir, &seq).unwrap();
+    rgb8(&seq_dir.join("rgb/0001.png"), 8, 6);
+    gray8(&seq_dir.join("nir/0001.png"), 8, 6);
+    let size = ImageSize {
+        width: 8,
+        height: 6,
+    };
+    let mut ann = FrameAnnotation::new(size);
+    ann.plants
+        .push(Plant::point(1, "sugar_beet", Point::new(4.0, 3.0)));
+    let path = seq_dir.join("annotations/0001.json");
+    stemmark::dataset::save_annotation_file(&path, &ann, Some(&meta), Some(size)).unwrap();
+
+    let dataset = Dataset::open(&root).unwrap();
+    let s = dataset.sequence("B_W6").unwrap();
+    assert_eq!(dataset.load_annotation(s, &s.frames[0]).unwrap(), ann);
+    assert!(validate_dataset(&root).is_ok());
+
+    // Invalid descriptions are refused before anything is written.
+    seq.schema_version = 2;
+    assert!(stemmark::dataset::save_sequence_meta(&seq_dir, &seq).is_err());
+    let mut bad_meta = meta.clone();
+    bad_meta.default_sigma_px = f64::NAN;
+    assert!(stemmark::dataset::save_dataset_meta(&root, &bad_meta).is_err());
+    assert_eq!(Dataset::open(&root).unwrap(), dataset);
+}

@@ -1,5 +1,4 @@
-//! Opening a dataset (native layout or plantcentroids), loading and saving annotations and
-//! predictions.
+//! Opening a dataset in either layout; loading and saving annotations and predictions.
 //!
 //! Native layout (DESIGN §3):
 //! ```text
@@ -165,19 +164,31 @@ impl Dataset {
                 path: frame.annotation.clone(),
             });
         }
-        let path = &frame.annotation;
         let image = read_png_size(&frame.rgb, "RGB image")?;
-        let mut ann = ann.clone();
-        let violations = check_annotation(&mut ann, Some(&self.meta), Some(image));
-        if !violations.is_empty() {
-            return Err(DatasetError::Invalid {
-                path: path.clone(),
-                violations: Violations(violations),
-            });
-        }
-        let value = schema::to_checked_value(FileKind::Frame, path, &ann)?;
-        write_json(path, &value)
+        save_annotation_file(&frame.annotation, ann, Some(&self.meta), Some(image))
     }
+}
+
+/// Saves an annotation file atomically at `path` (creating its folder), for writers that have no
+/// opened [`Dataset`] (the synthetic generator, importers). The annotation is checked first with
+/// [`check_annotation`] (against `meta`'s classes and the image size, where given) and the
+/// schema, polygon SEPs re-derived; an invalid annotation is refused and nothing is written.
+pub fn save_annotation_file(
+    path: &Path,
+    ann: &FrameAnnotation,
+    meta: Option<&DatasetMeta>,
+    image_size: Option<ImageSize>,
+) -> Result<(), DatasetError> {
+    let mut ann = ann.clone();
+    let violations = check_annotation(&mut ann, meta, image_size);
+    if !violations.is_empty() {
+        return Err(DatasetError::Invalid {
+            path: path.to_owned(),
+            violations: Violations(violations),
+        });
+    }
+    let value = schema::to_checked_value(FileKind::Frame, path, &ann)?;
+    write_json(path, &value)
 }
 
 fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), DatasetError> {

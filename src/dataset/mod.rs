@@ -20,8 +20,8 @@ pub mod validate;
 pub use error::{DatasetError, Violation};
 pub use frame_image::{Channel, FrameImage, load_frame_image};
 pub use load::{
-    Dataset, Frame, Layout, Sequence, check_predictions, load_predictions, save_dataset_meta,
-    save_predictions, save_sequence_meta,
+    Dataset, Frame, Layout, Sequence, check_predictions, load_predictions, save_annotation_file,
+    save_dataset_meta, save_predictions, save_sequence_meta,
 };
 pub use model::*;
 pub use names::{canonical_sequence_id, parse_weeks, sequence_ids_match};
