@@ -43,11 +43,16 @@ fn frames(seed: u64) -> Vec<FrameInput> {
                     }
                 })
                 .collect();
-            let (uncertain, gt): (Vec<(usize, Point)>, Vec<(usize, Point)>) =
-                seps.into_iter().enumerate().partition(|(i, _)| i % 10 == 9);
+            let uncertain = seps.iter().skip(9).step_by(10).copied().collect();
+            let gt = seps
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| i % 10 != 9)
+                .map(|(_, p)| *p)
+                .collect();
             FrameInput {
-                gt: gt.into_iter().map(|(_, p)| p).collect(),
-                uncertain: uncertain.into_iter().map(|(_, p)| p).collect(),
+                gt,
+                uncertain,
                 detections,
             }
         })

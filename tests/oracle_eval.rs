@@ -1,5 +1,7 @@
 //! The evaluation (DESIGN §4.4) against every oracle case in `tests/fixtures/oracle/eval/`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may panic.
+
 use std::path::PathBuf;
 
 use serde::Deserialize;

@@ -374,6 +374,7 @@ pub fn average_precision(curve: &[PrPoint]) -> f64 {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)] // Tests may panic.
 mod tests {
     use super::*;
 

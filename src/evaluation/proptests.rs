@@ -1,6 +1,8 @@
 //! The evaluation against a naive reference: O(D²) selection sort, O(D·G) nearest search by
 //! explicit candidate lists, and AP by the VOC recipe with sentinels.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may panic.
+
 use proptest::prelude::*;
 
 use super::*;

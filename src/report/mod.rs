@@ -12,7 +12,10 @@ mod plot;
 mod write;
 
 pub use merge::{MergeKind, MergedPair};
-pub use write::write_report;
+pub use write::{
+    CSV_HEADER, PR_CURVES_PNG, PR_CURVES_SVG, REPORT_CSV, REPORT_JSON, TABLE_PNG, TABLE_SVG,
+    write_report,
+};
 
 use std::path::PathBuf;
 

@@ -1,5 +1,7 @@
 //! Reports built from hand-made sequences and written into a temporary folder.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may panic.
+
 use super::*;
 use crate::dataset::model::ScoredSep;
 use crate::evaluation::Outcome;
@@ -166,7 +168,7 @@ fn writes_and_reads_back_every_file() {
     let mut csv = csv::Reader::from_path(out.join("report.csv")).unwrap();
     assert_eq!(
         csv.headers().unwrap().iter().collect::<Vec<_>>(),
-        write::CSV_HEADER
+        CSV_HEADER
     );
     let rows: Vec<csv::StringRecord> = csv.records().map(Result::unwrap).collect();
     assert_eq!(rows.len(), 3 * 3);

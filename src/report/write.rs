@@ -205,6 +205,7 @@ fn json_lines(value: &serde_json::Value, depth: usize, out: &mut String) {
 const INLINE_MEMBERS: usize = 6;
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)] // Tests may panic.
 mod tests {
     use super::*;
 
