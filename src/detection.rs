@@ -4,8 +4,9 @@
 //! spanning [min, max] built like `numpy.histogram` on float32 values (float32 bin edges from
 //! `numpy.linspace`, the last bin closed), bin centres halfway between edges, and the
 //! between-class variance evaluated in float32 with sequential cumulative sums, as numpy does
-//! for float32 input. Evaluating it in f64 instead would pick a neighbouring bin on near-ties,
-//! a threshold one bin width (1/256 of the range) away from scikit-image's.
+//! for float32 input. Evaluated in f64 instead, it picks another bin on ties and near-ties
+//! (a run of empty bins has equal variances; float32 rounding decides among them): 6 of 20,000
+//! small random arrays gave a different threshold, some of them many bins away.
 //!
 //! The components are labelled by a hand-written one-pass union-find over two rows of labels,
 //! fused with the moment sums, rather than `imageproc::region_labelling::connected_components`
@@ -91,21 +92,7 @@ impl OtsuHistogram {
         for (k, centre) in centres.iter_mut().enumerate() {
             *centre = (edges[k] + edges[k + 1]) / 2.0;
         }
-        let mut counts = [0u64; OTSU_BINS];
-        let last = OTSU_BINS - 1;
-        for &v in values {
-            // numpy.histogram's uniform-bin index, then its one-step correction against the
-            // edges, so that bins agree with the edges exactly.
-            let mut k = (((v - min) / span) * OTSU_BINS as f32) as usize;
-            k = k.min(last);
-            if v < edges[k] && k > 0 {
-                k -= 1;
-            }
-            if k != last && v >= edges[k + 1] {
-                k += 1;
-            }
-            counts[k] += 1;
-        }
+        let counts = bin_counts(values, min, span, &edges);
         Some(Self {
             counts,
             edges,
@@ -150,6 +137,51 @@ impl OtsuHistogram {
     pub fn otsu_threshold(&self) -> f64 {
         f64::from(self.centres[self.otsu_bin()])
     }
+}
+
+/// Counts per bin of `values` (all in [min, min + span]), as `numpy.histogram` assigns them:
+/// the uniform-bin index ((v − min) / span) · 256 in f32, clamped to the last bin, then one
+/// step of correction against the edges.
+///
+/// Written for speed: the indices of a block are computed first, in a loop the compiler
+/// vectorises, and the counts go to four interleaved sub-histograms, so that runs of equal
+/// bins (most of a likelihood map is background) do not wait on one counter.
+fn bin_counts(
+    values: &[f32],
+    min: f32,
+    span: f32,
+    edges: &[f32; OTSU_BINS + 1],
+) -> [u64; OTSU_BINS] {
+    const BLOCK: usize = 256;
+    const LAST: usize = OTSU_BINS - 1;
+    let mut lower = [0.0f32; OTSU_BINS];
+    lower.copy_from_slice(&edges[..OTSU_BINS]);
+    let mut upper = [0.0f32; OTSU_BINS];
+    upper.copy_from_slice(&edges[1..]);
+    upper[LAST] = f32::INFINITY;
+    let mut counts = [[0u64; OTSU_BINS]; 4];
+    let mut index = [0i32; BLOCK];
+    for block in values.chunks(BLOCK) {
+        // In [0, 256] since min <= v <= min + span; i32 converts in SIMD, usize does not.
+        for (k, &v) in index.iter_mut().zip(block) {
+            *k = (((v - min) / span) * OTSU_BINS as f32) as i32;
+        }
+        for (n, (&k, &v)) in index.iter().zip(block).enumerate() {
+            let k = (k.max(0) as usize).min(LAST);
+            // numpy: k -= v < edges[k]; then k += v >= edges[k + 1] unless k is the last bin.
+            // Both tests read the estimate's own bin (lower[k] <= upper[k], so at most one
+            // holds), and upper[LAST] = ∞ stands for "unless the last bin".
+            let k = k - usize::from(v < lower[k]) + usize::from(v >= upper[k]);
+            counts[n % 4][k] += 1;
+        }
+    }
+    let mut total = [0u64; OTSU_BINS];
+    for sub in &counts {
+        for (t, &c) in total.iter_mut().zip(sub) {
+            *t += c;
+        }
+    }
+    total
 }
 
 /// Otsu's threshold of `values` (DESIGN §4.3), as `skimage.filters.threshold_otsu` with 256 bins.
@@ -243,10 +275,12 @@ fn finite_min_max(values: &[f32]) -> Result<Option<(f32, f32)>, usize> {
         return Ok(None);
     };
     // Branch-free over the bulk so that it vectorises; the culprit is searched only on failure.
+    // Comparisons rather than f32::min/max, whose NaN rules keep the loop scalar; NaN is caught
+    // by the finiteness flag instead.
     let (mut min, mut max, mut finite) = (first, first, true);
     for &v in values {
-        min = min.min(v);
-        max = max.max(v);
+        min = if v < min { v } else { min };
+        max = if v > max { v } else { max };
         finite &= v.is_finite();
     }
     if finite {
@@ -426,6 +460,46 @@ mod tests {
         let values = [0.0f32, 0.0, 1.0, 1.0, 0.0];
         let t = otsu_threshold(&values).unwrap();
         assert_eq!(t, 1.0 / 512.0);
+    }
+
+    #[test]
+    fn otsu_picks_the_float32_argmax_like_scikit_image() {
+        // Random values where the exact (f64) argmax is another bin: a run of empty bins has
+        // equal between-class variances, and float32 rounding decides which one wins.
+        let values = [
+            0.9950288,
+            0.805325,
+            0.20552029,
+            0.29732502,
+            0.9178651,
+            0.5822424,
+            0.51821375,
+            0.19147174,
+            0.8907703,
+            0.7003386,
+            0.32891157,
+            0.7471975,
+            0.7410829,
+            0.2766789,
+            0.33998457,
+            0.61609155,
+            0.8119804,
+            0.41338512,
+            0.16869172,
+            0.30332267,
+            0.45507416,
+            0.024830516,
+            0.17775431,
+            0.32247156,
+            0.9879235,
+            0.08744483,
+            0.6398183,
+            0.9743208,
+            0.5426007,
+        ];
+        let t = otsu_threshold(&values).unwrap();
+        // skimage.filters.threshold_otsu(np.array(values, dtype=np.float32))
+        assert_eq!(t, 0.454_977_035_522_460_94);
     }
 
     #[test]
