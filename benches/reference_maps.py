@@ -21,11 +21,23 @@ from skimage.filters import threshold_otsu
 
 def ground_truth(width, height, seps, sigma):
     """DESIGN 4.2, exact: exp(-d^2 / (2 sigma^2)) with d the distance from each pixel centre to
-    the nearest SEP. Vectorised the way a numpy user would: a running minimum of the squared
-    distance, one SEP at a time, over the separable dx^2 + dy^2 (the full (H, W, N) broadcast
-    needs gigabytes for 50 SEPs on a 1296x966 frame), then one exp. Float32 throughout.
-    (scipy.ndimage.distance_transform_edt measures from pixel centres, so it is exact only for
-    SEPs on pixel centres; it does not fit.)"""
+    the nearest SEP, returned as float32 like the maps on disk. Vectorised the way a numpy user
+    would: a running minimum of the squared distance, one SEP at a time, over the separable
+    dx^2 + dy^2 (the full (H, W, N) broadcast needs half a gigabyte for 50 SEPs on a 1296x966
+    frame), then one exp. Float64, as float32 coordinates alone (an ulp of 6e-5 px at x = 1000)
+    put values 2e-6 off. (scipy.ndimage.distance_transform_edt measures from pixel centres, so
+    it is exact only for SEPs on pixel centres; it does not fit.)"""
+    xs = np.arange(width) + 0.5
+    ys = np.arange(height) + 0.5
+    d2 = np.full((height, width), np.inf)
+    for x, y in seps:
+        np.minimum(d2, ((ys - y) ** 2)[:, None] + ((xs - x) ** 2)[None, :], out=d2)
+    return np.exp(d2 * (-0.5 / sigma**2)).astype(np.float32)
+
+
+def ground_truth_float32(width, height, seps, sigma):
+    """The same in float32 throughout: faster, but about 2e-6 off (float32 coordinates), outside
+    the design's 1e-6. Timed for a fair view, not used as the reference."""
     xs = np.arange(width, dtype=np.float32) + np.float32(0.5)
     ys = np.arange(height, dtype=np.float32) + np.float32(0.5)
     d2 = np.full((height, width), np.inf, dtype=np.float32)
@@ -81,18 +93,24 @@ def main():
         if same_count
         else float("inf")
     )
-    print(f"check ground truth: max abs difference to the Rust map {gt_error:.2e}")
+    print(f"check ground truth: max abs difference of the Rust map to the exact one {gt_error:.2e}")
     print(
         f"check extraction: {len(scores)} SEPs here, {len(rust)} in Rust, "
         f"max abs difference {detect_error:.2e} (same label order)"
     )
 
+    gt32_error = float(np.abs(ground_truth_float32(width, height, seps, sigma) - ours).max())
     gt_ms = best_ms(lambda: ground_truth(width, height, seps, sigma), repeats)
+    gt32_ms = best_ms(lambda: ground_truth_float32(width, height, seps, sigma), repeats)
     detect_ms = best_ms(lambda: extract_seps(likelihood), repeats)
     h, w = likelihood.shape
     print(
         f"numpy ground truth {width}x{height}, {len(seps)} SEPs, sigma {sigma}: "
         f"{gt_ms:.3f} ms/call (best of {repeats})"
+    )
+    print(
+        f"numpy ground truth in float32 (max abs difference {gt32_error:.2e}): "
+        f"{gt32_ms:.3f} ms/call (best of {repeats})"
     )
     print(
         f"scipy extraction {w}x{h} ({len(scores)} SEPs found): "
@@ -104,6 +122,7 @@ def main():
         rust_ms = json.loads(timings.read_text())
         for name, theirs, key in [
             ("ground truth", gt_ms, "ground_truth_ms"),
+            ("ground truth (numpy in float32)", gt32_ms, "ground_truth_ms"),
             ("extraction", detect_ms, "extraction_ms"),
         ]:
             mine = rust_ms[key]

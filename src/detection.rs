@@ -5,15 +5,16 @@
 //! `numpy.linspace`, the last bin closed), bin centres halfway between edges, and the
 //! between-class variance evaluated in float32 with sequential cumulative sums, as numpy does
 //! for float32 input. Evaluated in f64 instead, it picks another bin on ties and near-ties
-//! (a run of empty bins has equal variances; float32 rounding decides among them): 6 of 20,000
-//! small random arrays gave a different threshold, some of them many bins away.
+//! (across a run of empty bins the variance is constant, and float32 rounding decides): 6 of
+//! 20,000 small random arrays gave a different threshold, some of them many bins away (see the
+//! test `otsu_picks_the_float32_argmax_like_scikit_image`).
 //!
 //! The components are labelled by a hand-written one-pass union-find over two rows of labels,
 //! fused with the moment sums, rather than `imageproc::region_labelling::connected_components`
 //! followed by a moments pass. Measured on the bench input (a 648×483 map with 50 peaks, one
-//! core), the fused pass labels and sums in about a quarter of the time: imageproc needs a
-//! mask image, a full label image and a second pass over it (see `benches/maps.rs`, which
-//! times both).
+//! core), the fused pass labels and sums in about a tenth of the time (0.46 ms against 5.0 ms):
+//! imageproc needs a mask image, a union-find forest over every pixel, a full label image and
+//! a second pass over it (`benches/maps.rs` times both).
 
 use ndarray::ArrayView2;
 use serde::{Deserialize, Serialize};

@@ -1,5 +1,6 @@
 //! Holds the ground truth (DESIGN §4.2), Otsu's threshold and SEP extraction (§4.3) to the oracle
 //! cases computed with numpy, scipy and scikit-image.
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may unwrap.
 
 use std::path::{Path, PathBuf};
 
