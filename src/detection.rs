@@ -65,7 +65,8 @@ impl OtsuHistogram {
     /// Builds the histogram of `values`.
     ///
     /// `None` when `values` is empty, constant, holds a non-finite value, or spans a range that
-    /// overflows f32 (max − min = ∞).
+    /// overflows f32 (max − min = ∞) or is too narrow for 256 distinct float32 bin edges (where
+    /// `numpy.histogram`, and so scikit-image, raises "Too many bins for data range").
     pub fn new(values: &[f32]) -> Option<Self> {
         let (min, max) = finite_min_max(values).ok()??;
         Self::with_range(values, min, max)
@@ -77,23 +78,24 @@ impl OtsuHistogram {
         if !(span.is_finite() && span > 0.0) {
             return None;
         }
-        // numpy.linspace(min, max, 257) in float32: i · (span / 256) + min, last edge = max
-        // (and (i / 256) · span + min where the step underflows to 0, as numpy does).
+        // numpy.linspace(min, max, 257) in float32: i · (span / 256) + min, last edge = max.
         let step = span / OTSU_BINS as f32;
         let mut edges = [0.0f32; OTSU_BINS + 1];
         for (i, edge) in edges.iter_mut().enumerate() {
-            *edge = if step == 0.0 {
-                i as f32 / OTSU_BINS as f32 * span + min
-            } else {
-                i as f32 * step + min
-            };
+            *edge = i as f32 * step + min;
         }
         edges[OTSU_BINS] = max;
+        // numpy.histogram refuses edges that do not strictly increase ("Too many bins for data
+        // range"), which happens when the span is below about 256 float32 steps of the values
+        // (a subnormal span, where the step underflows to 0, included).
+        if step == 0.0 || edges.windows(2).any(|pair| pair[0] >= pair[1]) {
+            return None;
+        }
         let mut centres = [0.0f32; OTSU_BINS];
         for (k, centre) in centres.iter_mut().enumerate() {
             *centre = (edges[k] + edges[k + 1]) / 2.0;
         }
-        let counts = bin_counts(values, min, span, &edges);
+        let counts = bin_counts(values, min, span);
         Some(Self {
             counts,
             edges,
@@ -140,40 +142,36 @@ impl OtsuHistogram {
     }
 }
 
-/// Counts per bin of `values` (all in [min, min + span]), as `numpy.histogram` assigns them:
-/// the uniform-bin index ((v − min) / span) · 256 in f32, clamped to the last bin, then one
-/// step of correction against the edges.
+/// Counts per bin of `values` (all in [min, min + span], edges strictly increasing), as
+/// `numpy.histogram` assigns them: the uniform-bin index ((v − min) / span) · 256 in f32,
+/// clamped to the last bin, then one step of correction against the edges: down when
+/// v < edges[k], else up when v ≥ edges[k + 1] and k is not the last bin.
 ///
-/// Written for speed: the indices of a block are computed first, in a loop the compiler
-/// vectorises, and the counts go to four interleaved sub-histograms, so that runs of equal
-/// bins (most of a likelihood map is background) do not wait on one counter.
-fn bin_counts(
-    values: &[f32],
-    min: f32,
-    span: f32,
-    edges: &[f32; OTSU_BINS + 1],
-) -> [u64; OTSU_BINS] {
+/// Written for speed, as this is most of [`extract_seps`]' time: the edges are recomputed with
+/// the same float32 operations that made them (k · step + min, see
+/// [`OtsuHistogram::with_range`]) rather than looked up, so that the bins of a whole block are
+/// found in one loop the compiler vectorises; the counting loop that follows spreads the counts
+/// over four interleaved sub-histograms, so that runs of equal bins (most of a likelihood map
+/// is background) do not wait on one counter.
+fn bin_counts(values: &[f32], min: f32, span: f32) -> [u64; OTSU_BINS] {
     const BLOCK: usize = 256;
     const LAST: usize = OTSU_BINS - 1;
-    let mut lower = [0.0f32; OTSU_BINS];
-    lower.copy_from_slice(&edges[..OTSU_BINS]);
-    let mut upper = [0.0f32; OTSU_BINS];
-    upper.copy_from_slice(&edges[1..]);
-    upper[LAST] = f32::INFINITY;
+    let step = span / OTSU_BINS as f32;
     let mut counts = [[0u64; OTSU_BINS]; 4];
-    let mut index = [0i32; BLOCK];
+    let mut bins = [0u8; BLOCK];
     for block in values.chunks(BLOCK) {
-        // In [0, 256] since min <= v <= min + span; i32 converts in SIMD, usize does not.
-        for (k, &v) in index.iter_mut().zip(block) {
-            *k = (((v - min) / span) * OTSU_BINS as f32) as i32;
+        for (bin, &v) in bins.iter_mut().zip(block) {
+            // In [0, 256] since min <= v <= min + span.
+            let k = ((((v - min) / span) * OTSU_BINS as f32) as i32).min(LAST as i32);
+            // edges[k] and edges[k + 1] (the latter unused for the last bin).
+            let lower = k as f32 * step + min;
+            let upper = (k + 1) as f32 * step + min;
+            // At most one of the two holds: lower < upper.
+            let k = k - i32::from(v < lower) + i32::from(v >= upper && k != LAST as i32);
+            *bin = k as u8;
         }
-        for (n, (&k, &v)) in index.iter().zip(block).enumerate() {
-            let k = (k.max(0) as usize).min(LAST);
-            // numpy: k -= v < edges[k]; then k += v >= edges[k + 1] unless k is the last bin.
-            // Both tests read the estimate's own bin (lower[k] <= upper[k], so at most one
-            // holds), and upper[LAST] = ∞ stands for "unless the last bin".
-            let k = k - usize::from(v < lower[k]) + usize::from(v >= upper[k]);
-            counts[n % 4][k] += 1;
+        for (n, &bin) in bins.iter().take(block.len()).enumerate() {
+            counts[n % 4][usize::from(bin)] += 1;
         }
     }
     let mut total = [0u64; OTSU_BINS];
@@ -188,7 +186,8 @@ fn bin_counts(
 /// Otsu's threshold of `values` (DESIGN §4.3), as `skimage.filters.threshold_otsu` with 256 bins.
 ///
 /// `None` when `values` is empty, constant, holds a non-finite value, or spans a range that
-/// overflows f32. The threshold is a bin centre; foreground is `value > threshold`. Like
+/// overflows f32 or is too narrow for 256 distinct float32 bin edges (about 256 float32 steps
+/// of the values; scikit-image raises an error there). The threshold is a bin centre; foreground is `value > threshold`. Like
 /// scikit-image's, the float32 moments overflow for values beyond about 1e34 in magnitude
 /// (the threshold is then a valid bin centre but not the optimum).
 pub fn otsu_threshold(values: &[f32]) -> Option<f64> {
@@ -206,7 +205,9 @@ pub fn otsu_threshold(values: &[f32]) -> Option<f64> {
 ///   its unweighted centroid;
 /// - order: by the row-major position of each component's first pixel (the order of
 ///   `scipy.ndimage.label`'s labels), deterministic;
-/// - an empty or constant map gives no SEPs; a non-finite value is an error naming it.
+/// - an empty or constant map gives no SEPs, and so does a map whose range is too narrow for
+///   256 distinct float32 bin edges (see [`otsu_threshold`]); a non-finite value is an error
+///   naming it.
 pub fn extract_seps(map: ArrayView2<f32>) -> Result<Vec<Detection>, DetectionError> {
     with_contiguous(map, |values, width| {
         let Some((min, max)) = finite_min_max(values).map_err(|k| non_finite(values, width, k))?
@@ -276,15 +277,32 @@ fn finite_min_max(values: &[f32]) -> Result<Option<(f32, f32)>, usize> {
         return Ok(None);
     };
     // Branch-free over the bulk so that it vectorises; the culprit is searched only on failure.
-    // Comparisons rather than f32::min/max, whose NaN rules keep the loop scalar; NaN is caught
-    // by the finiteness flag instead.
-    let (mut min, mut max, mut finite) = (first, first, true);
-    for &v in values {
-        min = if v < min { v } else { min };
-        max = if v > max { v } else { max };
-        finite &= v.is_finite();
+    // Eight independent lanes of plain comparisons (the semantics of SIMD min/max), which the
+    // compiler vectorises; f32::min/max, with their NaN rules, and a running bool flag keep the
+    // loop scalar. v · 0 is 0 for a finite v and NaN otherwise, so the sums flag any
+    // non-finite value.
+    const LANES: usize = 8;
+    let (mut min, mut max, mut flags) = ([first; LANES], [first; LANES], [0.0f32; LANES]);
+    let mut lanes = |chunk: &[f32]| {
+        for (l, &v) in chunk.iter().enumerate() {
+            min[l] = if v < min[l] { v } else { min[l] };
+            max[l] = if v > max[l] { v } else { max[l] };
+            flags[l] += v * 0.0;
+        }
+    };
+    let chunks = values.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for chunk in chunks {
+        lanes(chunk);
     }
-    if finite {
+    lanes(rest);
+    let min = min
+        .into_iter()
+        .fold(first, |a, v| if v < a { v } else { a });
+    let max = max
+        .into_iter()
+        .fold(first, |a, v| if v > a { v } else { a });
+    if flags.iter().all(|&f| f == 0.0) {
         Ok(Some((min, max)))
     } else {
         Err(values.iter().position(|v| !v.is_finite()).unwrap_or(0))
@@ -510,6 +528,10 @@ mod tests {
         assert_eq!(otsu_threshold(&[0.3, f32::NAN]), None);
         assert_eq!(otsu_threshold(&[0.3, f32::INFINITY]), None);
         assert_eq!(otsu_threshold(&[-3e38, 3e38]), None);
+        // numpy.histogram: "Too many bins for data range".
+        assert_eq!(otsu_threshold(&[1000.0, 1000.001]), None);
+        assert_eq!(otsu_threshold(&[0.0, 1e-44]), None);
+        assert!(otsu_threshold(&[1000.0, 1000.1]).is_some());
     }
 
     #[test]
@@ -741,8 +763,10 @@ mod tests {
                 values in prop::collection::vec(value(), 1..200),
             ) {
                 let Some(h) = OtsuHistogram::new(&values) else {
-                    let first = values[0];
-                    prop_assert!(values.iter().all(|&v| v == first));
+                    // Constant, or too narrow for 256 distinct float32 edges.
+                    let min = values.iter().copied().fold(f32::INFINITY, f32::min);
+                    let max = values.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                    prop_assert!(max - min <= 1e-4 * min.abs().max(max.abs()), "{} {}", min, max);
                     return Ok(());
                 };
                 // Bins by linear search over the edges.
