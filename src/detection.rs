@@ -187,9 +187,10 @@ fn bin_counts(values: &[f32], min: f32, span: f32) -> [u64; OTSU_BINS] {
 ///
 /// `None` when `values` is empty, constant, holds a non-finite value, or spans a range that
 /// overflows f32 or is too narrow for 256 distinct float32 bin edges (about 256 float32 steps
-/// of the values; scikit-image raises an error there). The threshold is a bin centre; foreground is `value > threshold`. Like
-/// scikit-image's, the float32 moments overflow for values beyond about 1e34 in magnitude
-/// (the threshold is then a valid bin centre but not the optimum).
+/// of the values; scikit-image raises an error there). The threshold is a bin centre;
+/// foreground is `value > threshold`. Like scikit-image's, the float32 moments overflow for
+/// values beyond about 1e34 in magnitude (the threshold is then a valid bin centre but not the
+/// optimum).
 pub fn otsu_threshold(values: &[f32]) -> Option<f64> {
     OtsuHistogram::new(values).map(|h| h.otsu_threshold())
 }
@@ -276,11 +277,10 @@ fn finite_min_max(values: &[f32]) -> Result<Option<(f32, f32)>, usize> {
     let Some(&first) = values.first() else {
         return Ok(None);
     };
-    // Branch-free over the bulk so that it vectorises; the culprit is searched only on failure.
-    // Eight independent lanes of plain comparisons (the semantics of SIMD min/max), which the
-    // compiler vectorises; f32::min/max, with their NaN rules, and a running bool flag keep the
-    // loop scalar. v · 0 is 0 for a finite v and NaN otherwise, so the sums flag any
-    // non-finite value.
+    // Branch-free over eight independent lanes of plain comparisons (the semantics of SIMD
+    // min/max), which the compiler vectorises; f32::min/max, with their NaN rules, or a running
+    // bool flag keep the loop scalar. v · 0 is 0 for a finite v and NaN otherwise, so the lane
+    // sums flag any non-finite value; the culprit is searched for only then.
     const LANES: usize = 8;
     let (mut min, mut max, mut flags) = ([first; LANES], [first; LANES], [0.0f32; LANES]);
     let mut lanes = |chunk: &[f32]| {
