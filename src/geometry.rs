@@ -279,7 +279,13 @@ mod tests {
         );
         // A spike: an edge folds back over its neighbour.
         assert!(matches!(
-            polygon_sep(&pts(&[[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [4.0, 2.0], [0.0, 4.0]])),
+            polygon_sep(&pts(&[
+                [0.0, 0.0],
+                [4.0, 0.0],
+                [4.0, 4.0],
+                [4.0, 2.0],
+                [0.0, 4.0]
+            ])),
             Err(PolygonError::SelfIntersecting { .. })
         ));
     }

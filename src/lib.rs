@@ -22,7 +22,7 @@ pub mod dataset;
 pub mod detection;
 pub mod evaluation;
 pub mod geometry;
-pub mod map_io;
 pub mod ground_truth;
+pub mod map_io;
 pub mod report;
 pub mod synthetic;

@@ -19,7 +19,11 @@ pub enum MapIoError {
     #[error("not a 2-D float32 or float64 .npy map ({reason}): {path}")]
     Format { path: PathBuf, reason: String },
     #[error("the map holds a value that is not a finite number at row {row}, column {col}: {path}")]
-    NonFinite { path: PathBuf, row: usize, col: usize },
+    NonFinite {
+        path: PathBuf,
+        row: usize,
+        col: usize,
+    },
     #[error("cannot write: {source}: {path}")]
     Write {
         path: PathBuf,
@@ -125,7 +129,10 @@ mod tests {
         map[[1, 0]] = f32::NAN;
         write_map(&path, &map).unwrap();
         let err = read_map(&path).unwrap_err().to_string();
-        assert!(err.contains("row 1, column 0") && err.contains("nan.npy"), "{err}");
+        assert!(
+            err.contains("row 1, column 0") && err.contains("nan.npy"),
+            "{err}"
+        );
 
         let bad = dir.path().join("bad.npy");
         std::fs::write(&bad, b"not numpy").unwrap();

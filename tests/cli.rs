@@ -45,7 +45,16 @@ fn round_trip_gt_detect_eval_on_a_synthetic_dataset() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
     stemmark()
-        .args(["synth", "--frames", "2", "--sequences", "A-W4,B-W7", "--seed", "7", "--out"])
+        .args([
+            "synth",
+            "--frames",
+            "2",
+            "--sequences",
+            "A-W4,B-W7",
+            "--seed",
+            "7",
+            "--out",
+        ])
         .arg(&data)
         .assert()
         .success();
@@ -80,7 +89,12 @@ fn round_trip_gt_detect_eval_on_a_synthetic_dataset() {
         .arg(&report_dir)
         .assert()
         .success();
-    for name in ["report.json", "report.csv", "pr_curves.png", "pr_curves.svg"] {
+    for name in [
+        "report.json",
+        "report.csv",
+        "pr_curves.png",
+        "pr_curves.svg",
+    ] {
         assert!(report_dir.join(name).is_file(), "{name}");
     }
     let report: serde_json::Value =
@@ -163,7 +177,12 @@ fn validate_reports_every_case_of_the_bad_input_corpus() {
         let output = stemmark().arg("validate").arg(&case).output().unwrap();
         let stdout = String::from_utf8_lossy(&output.stdout);
         let stderr = String::from_utf8_lossy(&output.stderr);
-        assert_eq!(output.status.code(), Some(1), "{}: {stdout}{stderr}", case.display());
+        assert_eq!(
+            output.status.code(),
+            Some(1),
+            "{}: {stdout}{stderr}",
+            case.display()
+        );
         assert!(!stderr.contains("panicked"), "{}: {stderr}", case.display());
         for needle in std::fs::read_to_string(&expect).unwrap().lines() {
             let needle = needle.trim();

@@ -19,8 +19,16 @@ fn polygon_oracle_cases() {
         if let Ok(sep) = result {
             let centroid: [f64; 2] = serde_json::from_value(case["centroid"].clone()).unwrap();
             let area = case["area"].as_f64().unwrap();
-            assert!((sep.centroid.x - centroid[0]).abs() < 1e-6, "{}", path.display());
-            assert!((sep.centroid.y - centroid[1]).abs() < 1e-6, "{}", path.display());
+            assert!(
+                (sep.centroid.x - centroid[0]).abs() < 1e-6,
+                "{}",
+                path.display()
+            );
+            assert!(
+                (sep.centroid.y - centroid[1]).abs() < 1e-6,
+                "{}",
+                path.display()
+            );
             assert!((sep.area_px2 - area).abs() < 1e-6, "{}", path.display());
         }
         count += 1;
@@ -53,7 +61,8 @@ mod properties {
         for i in 0..ring.len() {
             let a = ring[i];
             let b = ring[(i + 1) % ring.len()];
-            let t = ((a.x - centre.x) * (b.y - centre.y) - (b.x - centre.x) * (a.y - centre.y)) / 2.0;
+            let t =
+                ((a.x - centre.x) * (b.y - centre.y) - (b.x - centre.x) * (a.y - centre.y)) / 2.0;
             area += t;
             cx += t * (centre.x + a.x + b.x) / 3.0;
             cy += t * (centre.y + a.y + b.y) / 3.0;

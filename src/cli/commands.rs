@@ -492,8 +492,7 @@ pub fn eval(args: &EvalArgs, ui: &Ui) -> Result<crate::report::Report> {
                 continue;
             }
             let frame = &seq.frames[*i];
-            let detections = match predictions.remove(&(seq.meta.id.clone(), frame.name.clone()))
-            {
+            let detections = match predictions.remove(&(seq.meta.id.clone(), frame.name.clone())) {
                 Some(p) => p.seps,
                 None => {
                     missing += 1;

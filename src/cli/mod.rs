@@ -138,9 +138,9 @@ impl Ui {
             return ProgressBar::hidden();
         }
         let bar = ProgressBar::new(len as u64);
-        if let Ok(style) = ProgressStyle::with_template(
-            "{msg:>12} [{bar:40}] {pos}/{len} {per_sec} eta {eta}",
-        ) {
+        if let Ok(style) =
+            ProgressStyle::with_template("{msg:>12} [{bar:40}] {pos}/{len} {per_sec} eta {eta}")
+        {
             bar.set_style(style.progress_chars("=> "));
         }
         bar.set_message(message.to_owned());

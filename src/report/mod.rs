@@ -315,7 +315,11 @@ mod tests;
 pub fn summary_table(report: &Report) -> String {
     let threshold = &report.table_threshold;
     let at = match threshold.mm {
-        Some(mm) => format!("{} px = {} mm", write::number(threshold.px), write::number(mm)),
+        Some(mm) => format!(
+            "{} px = {} mm",
+            write::number(threshold.px),
+            write::number(mm)
+        ),
         None => format!("{} px", write::number(threshold.px)),
     };
     let mut out = format!("{} at {at}\n", report.dataset_name);
