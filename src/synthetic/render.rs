@@ -155,16 +155,10 @@ pub(crate) fn render_planned(plan: &SequencePlan, k: usize) -> RenderedFrame {
     let world = &*plan.world;
     let week = f64::from(plan.week);
 
-    // Soil.
-    let mut soil = Planes::new(n);
-    let mut relief = vec![0f32; n];
-    soil_pass(plan, &cam, w, h, &mut soil, &mut relief);
     // Light in image axes (x right, y down, z up), from the run's sun.
     let light_az = plan.sun_azimuth - pose.yaw_rad;
     let (lz, lh) = (50f64.to_radians().sin(), 50f64.to_radians().cos());
     let light = [lh * light_az.cos(), lh * light_az.sin(), lz];
-    shade_relief(&mut soil, &relief, w, h, light);
-    drop(relief);
 
     // Plants near the frame, drawn in their order.
     let centre = cam.world(w as f64 / 2.0, h as f64 / 2.0);
@@ -202,6 +196,26 @@ pub(crate) fn render_planned(plan: &SequencePlan, k: usize) -> RenderedFrame {
         [light[0] / lh, light[1] / lh],
         2.0 + 0.8 * week,
     );
+
+    // Soil, only where it shows: not under opaque leaves (nor next to them, for the relief's
+    // gradient).
+    let mut visible_soil = vec![false; n];
+    for row in 0..h {
+        for col in 0..w {
+            let open = |i: usize| veg.alpha.get(i).is_some_and(|&a| a < 0.999);
+            let i = row * w + col;
+            visible_soil[i] = open(i)
+                || (col > 0 && open(i - 1))
+                || (col + 1 < w && open(i + 1))
+                || (row > 0 && open(i - w))
+                || (row + 1 < h && open(i + w));
+        }
+    }
+    let mut soil = Planes::new(n);
+    let mut relief = vec![0f32; n];
+    soil_pass(plan, &cam, (w, h), &visible_soil, &mut soil, &mut relief);
+    shade_relief(&mut soil, &relief, w, h, light);
+    drop(relief);
 
     // Shadows of the plants on the soil, away from the sun.
     let shadow_len_px = 4.0 + 1.6 * week;
@@ -364,11 +378,12 @@ fn annotate(
     Some(out)
 }
 
+/// Soil reflectance and relief at every pixel where `visible` (zero elsewhere).
 fn soil_pass(
     plan: &SequencePlan,
     cam: &ImageCamera,
-    w: usize,
-    h: usize,
+    (w, h): (usize, usize),
+    visible: &[bool],
     out: &mut Planes,
     relief: &mut [f32],
 ) {
@@ -394,6 +409,12 @@ fn soil_pass(
         let fy = (row % COARSE_PX) as f32 / COARSE_PX as f32;
         let mut p = cam.world(0.5, row as f64 + 0.5);
         for col in 0..w {
+            let i = row * w + col;
+            if !visible.get(i).copied().unwrap_or(true) {
+                p[0] += step_u[0];
+                p[1] += step_u[1];
+                continue;
+            }
             let gi = col / COARSE_PX;
             let fx = (col % COARSE_PX) as f32 / COARSE_PX as f32;
             let (a, b, c, d) = (g(gi, gj), g(gi + 1, gj), g(gi, gj + 1), g(gi + 1, gj + 1));
@@ -403,7 +424,6 @@ fn soil_pass(
                     + (c[k] * (1.0 - fx) + d[k] * fx) * fy;
             }
             let (refl, height) = world.soil.detail(p[0], p[1], [low[1], low[2]], low[3]);
-            let i = row * w + col;
             for (band, r) in out.bands.iter_mut().zip(refl) {
                 band[i] = r * low[0];
             }
@@ -570,22 +590,30 @@ fn gaussian_blur(band: &mut [f32], w: usize, h: usize, sigma: f32) {
 }
 
 /// A leaf's half-width profile t^p (1 − t)^q / max, tabulated at 64 steps over [0, 1].
-fn profile_table(p: f64, q: f64) -> [f32; 65] {
+/// Entries of a leaf's half-width table over t ∈ [0, 1] (one more than the steps).
+const PROFILE_STEPS: usize = 128;
+
+/// A leaf's half-width profile t^p (1 − t)^q / max times its margin's waves
+/// 1 + amp · sin(2π · count · t + phase), tabulated (the per-pixel powers and sines were a
+/// third of a late-season frame's time).
+fn profile_table(p: f64, q: f64, wave: (f64, f64, f64)) -> [f32; PROFILE_STEPS + 1] {
+    let (amp, count, phase) = wave;
     let tm = p / (p + q);
     let peak = tm.powf(p) * (1.0 - tm).powf(q);
-    let mut lut = [0f32; 65];
+    let mut lut = [0f32; PROFILE_STEPS + 1];
     for (k, v) in lut.iter_mut().enumerate() {
-        let t = k as f64 / 64.0;
-        *v = (t.powf(p) * (1.0 - t).powf(q) / peak) as f32;
+        let t = k as f64 / PROFILE_STEPS as f64;
+        let waves = 1.0 + amp * (std::f64::consts::TAU * count * t + phase).sin();
+        *v = (t.powf(p) * (1.0 - t).powf(q) / peak * waves) as f32;
     }
     lut
 }
 
-fn profile_at(lut: &[f32; 65], t: f64) -> f64 {
+fn profile_at(lut: &[f32; PROFILE_STEPS + 1], t: f64) -> f64 {
     if !(0.0..1.0).contains(&t) {
         return 0.0;
     }
-    let x = t * 64.0;
+    let x = t * PROFILE_STEPS as f64;
     let i = x as usize;
     let f = x - i as f64;
     let a = f64::from(lut.get(i).copied().unwrap_or(0.0));
@@ -647,7 +675,11 @@ fn raster_leaf(
         (ct * dx + st * dy, -st * dx + ct * dy)
     };
 
-    let lut = profile_table(leaf.p, leaf.q);
+    let lut = profile_table(
+        leaf.p,
+        leaf.q,
+        (leaf.wave_amp, leaf.wave_count, leaf.wave_phase),
+    );
     let inv_g = 1.0 / g;
     let pl = leaf.petiole_len;
     let bl = leaf.blade_len.max(1e-6);
@@ -676,10 +708,7 @@ fn raster_leaf(
                 )
             } else {
                 let t = (ar - pl) / bl;
-                let wave = 1.0
-                    + leaf.wave_amp
-                        * (std::f64::consts::TAU * leaf.wave_count * t + leaf.wave_phase).sin();
-                let mut hw = bw_half * profile_at(&lut, t) * wave;
+                let mut hw = bw_half * profile_at(&lut, t);
                 if pl > 0.0 && t < 0.2 {
                     hw = hw.max(0.5 * leaf.petiole_w1 * (1.0 - t / 0.2));
                 }
@@ -737,6 +766,14 @@ fn raster_leaf(
     newly
 }
 
+/// A bell of height 1 and width about that of exp(−x²), zero beyond |x| = √3, without a library
+/// call: (1 − x²/3)³.
+#[inline]
+fn bump(x: f64) -> f64 {
+    let u = (1.0 - x * x / 3.0).max(0.0);
+    u * u * u
+}
+
 /// Where on a leaf a pixel lies.
 struct LeafPoint {
     /// Across the leaf, −1 to 1.
@@ -771,16 +808,15 @@ fn leaf_color(
     } = p;
     let shade = f64::from(leaf.shade);
     if in_petiole {
-        let f =
-            shade * (1.0 - 0.3 * s * s) * (1.0 + 0.05 * nz) + 0.06 * (-(s / 0.35).powi(2)).exp();
+        let f = shade * (1.0 - 0.3 * s * s) * (1.0 + 0.05 * nz) + 0.06 * bump(s / 0.35);
         return (leaf.petiole_color.map(|c| c * f as f32), 0.0);
     }
     match leaf.texture {
         LeafTexture::Broad => {
-            let mid = (-(bb / mid_w).powi(2)).exp() * (1.0 - t);
+            let mid = bump(bb / mid_w) * (1.0 - t);
             let q = (along - bb.abs() * 0.9) / leaf.vein_spacing;
             let fr = q - q.floor() - 0.5;
-            let vein = (-(fr * leaf.vein_spacing / vein_w).powi(2)).exp() * (1.0 - s * s);
+            let vein = bump(fr * leaf.vein_spacing / vein_w) * (1.0 - s * s);
             let f = shade * (1.0 - 0.35 * s * s) * (1.0 + 0.2 * nz) * (0.92 + 0.16 * t);
             let vis = f * (1.0 + 0.3 * mid + 0.1 * vein);
             let nir = f * (1.0 + 0.04 * mid);
@@ -797,7 +833,7 @@ fn leaf_color(
             )
         }
         LeafTexture::Grass => {
-            let keel = (-(s / 0.2).powi(2)).exp();
+            let keel = bump(s / 0.2);
             let stripes = (s * 9.4).cos();
             let f = shade * (1.0 - 0.2 * s * s) * (1.0 + 0.04 * nz);
             let vis = f * (1.0 + 0.18 * keel + 0.03 * stripes);
@@ -842,7 +878,7 @@ mod tests {
 
     #[test]
     fn profile_peaks_at_one() {
-        let lut = profile_table(0.42, 0.75);
+        let lut = profile_table(0.42, 0.75, (0.0, 0.0, 0.0));
         let max = lut.iter().copied().fold(0.0, f32::max);
         assert!((max - 1.0).abs() < 0.01);
         assert_eq!(profile_at(&lut, 1.0), 0.0);
