@@ -72,14 +72,11 @@ fn main() -> anyhow::Result<()> {
         ..SynthConfig::default()
     };
     for sequence in ["A-W4", "B-W5"] {
-        let start = std::time::Instant::now();
         let stats: Vec<_> = (0..stats_frames)
             .map(|k| render_frame(&demo, sequence, k).map(|f| frame_statistics(&f)))
             .collect::<Result<_, _>>()?;
-        let seconds = start.elapsed().as_secs_f64() / stats_frames as f64;
         let caption = format!(
-            "Median over {stats_frames} frames of `{sequence}` (seed {}), {seconds:.2} s per frame \
-             rendered and measured on one thread:",
+            "Median over the first {stats_frames} frames of the demo's `{sequence}` (seed {}):",
             demo.seed
         );
         println!(

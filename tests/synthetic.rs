@@ -106,6 +106,21 @@ fn same_seed_same_bytes_whatever_the_threads() {
 }
 
 #[test]
+fn a_frame_does_not_depend_on_how_many_follow() {
+    let short = small_config(5);
+    let long = SynthConfig {
+        frames: 9,
+        ..short.clone()
+    };
+    let a = render_frame(&short, "E-W5", 2).unwrap();
+    let b = render_frame(&long, "E-W5", 2).unwrap();
+    assert_eq!(a.rgb, b.rgb);
+    assert_eq!(a.nir, b.nir);
+    assert_eq!(a.annotation, b.annotation);
+    assert_eq!(a.pose_recorded, b.pose_recorded);
+}
+
+#[test]
 fn different_seed_different_images() {
     let a = render_frame(&small_config(1), "A-W4", 0).unwrap();
     let b = render_frame(&small_config(2), "A-W4", 0).unwrap();

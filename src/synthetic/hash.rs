@@ -101,6 +101,23 @@ pub(crate) fn nearest_two_lumps(x: f64, y: f64, seed: u64) -> (f64, f64, u64) {
     (best.sqrt(), second.sqrt(), best_hash)
 }
 
+/// Value noise in [−1, 1] at `(x, y)` in lattice units: random values at the integer points,
+/// blended with smoothstep weights. Used for the pixel-scale soil grain, where it costs a quarter
+/// of the `noise` crate's Perlin noise and looks the same once blurred.
+#[inline]
+pub(crate) fn value_noise(x: f64, y: f64, seed: u64) -> f64 {
+    let i = floor_i64(x);
+    let j = floor_i64(y);
+    let fx = x - i as f64;
+    let fy = y - j as f64;
+    let sx = fx * fx * (3.0 - 2.0 * fx);
+    let sy = fy * fy * (3.0 - 2.0 * fy);
+    let v = |di: i64, dj: i64| unit(hash2(i + di, j + dj, seed));
+    let top = v(0, 0) + (v(1, 0) - v(0, 0)) * sx;
+    let bottom = v(0, 1) + (v(1, 1) - v(0, 1)) * sx;
+    2.0 * (top + (bottom - top) * sy) - 1.0
+}
+
 /// Hermite smoothstep of `x` between `e0` and `e1`, clamped to [0, 1].
 #[inline]
 pub(crate) fn smoothstep(e0: f64, e1: f64, x: f64) -> f64 {
@@ -146,6 +163,17 @@ mod tests {
                 assert_eq!(h, best.1);
                 assert!((d - best.0).abs() < 1e-12);
             }
+        }
+    }
+
+    #[test]
+    fn value_noise_is_continuous_and_bounded() {
+        let mut last = value_noise(-3.0, 0.25, 5);
+        for k in 1..4000 {
+            let v = value_noise(-3.0 + k as f64 * 0.002, 0.25, 5);
+            assert!((-1.0..=1.0).contains(&v));
+            assert!((v - last).abs() < 0.02, "jump at {k}");
+            last = v;
         }
     }
 

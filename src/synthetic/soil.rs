@@ -7,6 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::hash::{
     derive, floor_i64, hash2, mix64, nearest_lump, nearest_two_lumps, smoothstep, unit, unit_lo,
+    value_noise,
 };
 
 /// Soil of one field: what stays between runs (clods, stones, colour).
@@ -27,7 +28,7 @@ pub(crate) struct Soil {
     stone_probability: f64,
     stone_seed: u64,
     speckle_seed: u64,
-    grain: Perlin,
+    grain_seed: u64,
     tone: [Perlin; 3],
 }
 
@@ -74,7 +75,7 @@ impl Soil {
             stone_probability: rng.random_range(0.15..0.4),
             stone_seed: derive(field_seed, "stones", 0),
             speckle_seed: derive(field_seed, "speckle", 0),
-            grain: Perlin::new(seed32(derive(field_seed, "grain", 0))),
+            grain_seed: derive(field_seed, "grain", 0),
             tone: [0, 1, 2].map(|k| Perlin::new(seed32(derive(field_seed, "tone", k)))),
         }
     }
@@ -152,7 +153,7 @@ impl Soil {
 
         // Grain and speckle at the pixel scale.
         let (gx, gy) = rotated(x, y, 0.96, 0.28);
-        let grain = self.grain.get([gx / 0.9, gy / 0.9]);
+        let grain = value_noise(gx / 0.9, gy / 0.9, self.grain_seed);
         let speck = unit(hash2(
             floor_i64(x / 0.35),
             floor_i64(y / 0.35),
