@@ -119,6 +119,15 @@ pub fn synth(args: &SynthArgs, ui: &Ui) -> Result<()> {
     };
     if let Some(sequences) = &args.sequences {
         config.sequences = sequences.clone();
+        config
+            .fields
+            .retain(|seq, _| sequences.iter().any(|s| s == seq));
+    }
+    for pair in &args.fields {
+        let Some((seq, field)) = pair.split_once('=') else {
+            bail!("--field takes SEQ=FIELD (e.g. E-W5=A), not {pair:?}");
+        };
+        config.fields.insert(seq.trim().to_owned(), field.trim().to_owned());
     }
     if let Some(frames) = args.frames {
         config.frames = frames;
@@ -134,7 +143,15 @@ pub fn synth(args: &SynthArgs, ui: &Ui) -> Result<()> {
     })
     .with_context(|| format!("cannot generate a dataset in {}", args.out.display()))?;
     bar.finish_and_clear();
-    ui.say(format!("{summary}"));
+    ui.say(format!(
+        "wrote {} sequences, {} frames, {} annotated plants ({} distinct, {} uncertain) to {}",
+        summary.sequences,
+        summary.frames,
+        summary.plants,
+        summary.distinct_plants,
+        summary.uncertain,
+        args.out.display()
+    ));
     Ok(())
 }
 
@@ -562,6 +579,7 @@ pub fn demo(args: &DemoArgs, ui: &Ui) -> Result<()> {
             seed: crate::synthetic::SynthConfig::default().seed,
             sequences: None,
             frames: args.frames,
+            fields: Vec::new(),
             bit_depth: None,
         };
         synth(&synth_args, ui)?;

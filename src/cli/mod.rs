@@ -67,6 +67,10 @@ pub struct SynthArgs {
     /// Frames per sequence
     #[arg(long)]
     pub frames: Option<usize>,
+    /// Put a sequence on a named field, e.g. E-W5=A: sequences on one field are runs of it
+    /// (same plants, grown). Repeat or comma-separate. Others are on a field of their own.
+    #[arg(long = "field", value_delimiter = ',', value_name = "SEQ=FIELD")]
+    pub fields: Vec<String>,
     /// Bit depth of the PNG images
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(["8", "16"]))]
     pub bit_depth: Option<String>,
