@@ -1,6 +1,8 @@
 //! The real binary, end to end: synth → validate → gt → detect → eval, refusals, and the
 //! bad-input corpus through `stemmark validate`.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 

@@ -1,5 +1,7 @@
 //! Holds the polygon SEP (DESIGN §4.1) to the oracle cases computed with shapely.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use std::path::Path;
 
 use stemmark::geometry::polygon_sep_of;
