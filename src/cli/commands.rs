@@ -127,7 +127,9 @@ pub fn synth(args: &SynthArgs, ui: &Ui) -> Result<()> {
         let Some((seq, field)) = pair.split_once('=') else {
             bail!("--field takes SEQ=FIELD (e.g. E-W5=A), not {pair:?}");
         };
-        config.fields.insert(seq.trim().to_owned(), field.trim().to_owned());
+        config
+            .fields
+            .insert(seq.trim().to_owned(), field.trim().to_owned());
     }
     if let Some(frames) = args.frames {
         config.frames = frames;
