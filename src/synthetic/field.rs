@@ -225,8 +225,18 @@ impl Field {
     /// The plants of a field over (at least) `x_range_mm` along the row (the row runs along +x
     /// at y = 0), weeds within `y_half_mm` of it. Deterministic in `seed`; a plant is the same
     /// whatever range it was generated with.
-    pub(crate) fn generate(seed: u64, x_range_mm: (f64, f64), y_half_mm: f64) -> Field {
-        let layout = FieldLayout::new(seed, y_half_mm);
+    /// `weeds_per_m2` overrides the weed density drawn from the seed.
+    pub(crate) fn generate(
+        seed: u64,
+        x_range_mm: (f64, f64),
+        y_half_mm: f64,
+        weeds_per_m2: Option<f64>,
+    ) -> Field {
+        let mut layout = FieldLayout::new(seed, y_half_mm);
+        if let Some(density) = weeds_per_m2 {
+            layout.dicot_per_m2 = 0.75 * density;
+            layout.grass_per_m2 = 0.25 * density;
+        }
         let c0 = (x_range_mm.0 / CHUNK_MM).floor() as i64;
         let c1 = (x_range_mm.1 / CHUNK_MM).floor() as i64;
         let mut plants = Vec::new();
@@ -567,7 +577,7 @@ mod tests {
 
     #[test]
     fn beets_grow_more_and_longer_leaves() {
-        let field = Field::generate(5, (0.0, 3000.0), 250.0);
+        let field = Field::generate(5, (0.0, 3000.0), 250.0, None);
         let beets: Vec<_> = field
             .plants
             .iter()
@@ -587,8 +597,8 @@ mod tests {
 
     #[test]
     fn grass_polygons_are_valid_and_chunks_independent() {
-        let field = Field::generate(9, (0.0, 4000.0), 250.0);
-        let part = Field::generate(9, (1500.0, 2500.0), 250.0);
+        let field = Field::generate(9, (0.0, 4000.0), 250.0, None);
+        let part = Field::generate(9, (1500.0, 2500.0), 250.0, None);
         for plant in &part.plants {
             let same = field
                 .plants

@@ -67,6 +67,10 @@ pub struct SynthConfig {
     /// The field of a sequence, by sequence id. A sequence not listed is on a field of its own,
     /// named by its letters; sequences on one field are runs of it (same plants, grown).
     pub fields: BTreeMap<String, String>,
+    /// Weed density of a field, weeds per m² of the strip around the row (about three dicot
+    /// weeds to one grass weed), by field name. A field not listed draws its own from the seed,
+    /// 26 to 54 per m²: a weed-affected field.
+    pub weeds_per_m2: BTreeMap<String, f64>,
     /// `name` in `dataset.json`.
     pub name: String,
 }
@@ -86,6 +90,15 @@ impl Default for SynthConfig {
             height: FRAME_HEIGHT,
             overlap: 0.5,
             fields: BTreeMap::from([("E-W5".to_owned(), "A".to_owned())]),
+            // Like the paper's test sequences: an early field with few weeds (A), a
+            // weed-affected one (B), a moderate one (C) and a late one after successful weed
+            // control (D).
+            weeds_per_m2: BTreeMap::from([
+                ("A".to_owned(), 6.0),
+                ("B".to_owned(), 40.0),
+                ("C".to_owned(), 15.0),
+                ("D".to_owned(), 3.0),
+            ]),
             name: "stemmark synthetic demo".to_owned(),
         }
     }

@@ -108,6 +108,7 @@ fn dataset_meta(config: &SynthConfig) -> DatasetMeta {
             "seed": config.seed,
             "sequences": config.sequences,
             "fields": config.fields,
+            "weeds_per_m2": config.weeds_per_m2,
             "frames": config.frames,
             "bit_depth": config.bit_depth,
             "width": config.width,

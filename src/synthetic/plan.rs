@@ -126,6 +126,13 @@ pub(crate) fn validate(config: &SynthConfig) -> Result<Vec<SequenceId>, SynthErr
         }
         ids.push(parse_sequence_id(id)?);
     }
+    for (field, density) in &config.weeds_per_m2 {
+        if !(density.is_finite() && (0.0..=500.0).contains(density)) {
+            return Err(SynthError::Config(format!(
+                "the weed density of field {field} must be 0 to 500 per m², not {density}"
+            )));
+        }
+    }
     for (seq, field) in &config.fields {
         if !config.sequences.contains(seq) {
             return Err(SynthError::Config(format!(
@@ -161,7 +168,8 @@ fn footprint_mm(config: &SynthConfig, poses: &[Pose]) -> (f64, f64) {
 
 fn build_world(config: &SynthConfig, field_name: &str, x_range_mm: (f64, f64)) -> World {
     let seed = derive(config.seed, "field", fnv1a(field_name.as_bytes()));
-    let field = Field::generate(seed, x_range_mm, WEED_STRIP_HALF_MM);
+    let weeds_per_m2 = config.weeds_per_m2.get(field_name).copied();
+    let field = Field::generate(seed, x_range_mm, WEED_STRIP_HALF_MM, weeds_per_m2);
     World {
         field,
         soil: Soil::new(seed),
