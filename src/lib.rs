@@ -1,6 +1,7 @@
 //! stemmark: locating plants by their stem emerging points (SEPs) in RGB + NIR field images.
 //!
 //! The library core, in layers (none of them imports a GUI toolkit):
+//! - [`annotate`]: the editing core of the annotation workbench (edits, undo, autosave, lock).
 //! - [`geometry`]: points and polygons in image space; the polygon SEP.
 //! - [`dataset`]: the dataset model and format, atomic saves, validation, the plantcentroids layout.
 //! - [`ground_truth`]: Gaussian likelihood maps from SEPs.
@@ -17,6 +18,7 @@
 //! point p to p / k. Sigma and distances are in pixels of the image they apply to. Maps on disk are
 //! float32 `.npy` of shape (H, W) in C order.
 
+pub mod annotate;
 pub mod cli;
 pub mod dataset;
 pub mod detection;
