@@ -8,6 +8,7 @@
 //! - [`detection`]: SEP extraction from a likelihood map (Otsu, 8-connected components).
 //! - [`evaluation`]: matching detections to annotations, PR curves, AP, MAD.
 //! - [`map_io`]: maps on disk (`.npy`) and their previews.
+//! - [`registration`]: the shift between two frames (phase correlation of NIR).
 //! - [`report`]: evaluation reports as JSON, CSV and plots.
 //! - [`synthetic`]: the seeded field generator behind the demo dataset, the fixtures and benches.
 //! - [`cli`]: the command-line interface, a thin adapter over the above.
@@ -25,6 +26,7 @@ pub mod detection;
 pub mod evaluation;
 pub mod geometry;
 pub mod map_io;
+pub mod registration;
 pub mod ground_truth;
 pub mod report;
 pub mod synthetic;

@@ -4,11 +4,19 @@
 //! The GUI turns input into [`Edit`]s, applies them through a frame's [`History`] (kept per frame
 //! by a [`Session`]) and hands every changed annotation to the [`Autosave`] worker.
 
+pub mod autosave;
+pub mod changes;
+pub mod copy;
 pub mod edit;
 pub mod history;
+pub mod lock;
 
+pub use autosave::{Autosave, AutosaveOptions, FlushReport, SaveEvent};
+pub use changes::{ChangeState, Fingerprint, changed_files};
+pub use copy::{proposals_from_previous, without_duplicates};
 pub use edit::{Applied, Edit, EditError, PROPOSAL_KEY, apply, is_proposal, plant_geometry};
 pub use history::{DEFAULT_UNDO_LIMIT, History, Session};
+pub use lock::{DatasetLock, LOCK_FILE_NAME, LockError, LockHolder};
 
 /// Identifies one frame of a dataset: a sequence id (`A-W4`) and a frame name (the image stem).
 #[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]

@@ -1,0 +1,499 @@
+//! The autosave worker: a named background thread that writes edited annotations atomically,
+//! within a second of the edit, and never over a file that another program changed.
+//!
+//! The UI hands every changed annotation to [`Autosave::save`] (cheap: a channel send) and polls
+//! [`Autosave::poll`] for [`SaveEvent`]s. Contract:
+//! - **Debounce**: saves of one frame are coalesced; a frame is written [`AutosaveOptions::quiet`]
+//!   (250 ms) after the first unsaved edit, and at most once per `quiet`, so an edit reaches
+//!   disk within about `quiet` plus the write (well under 1 s), and a drag writes four times a
+//!   second, not sixty.
+//! - **Atomic**: each write goes to a temporary file in the same folder, is flushed and renamed
+//!   over the old file (`crate::dataset::io::write_atomic`); a kill leaves the old or the new file,
+//!   never a truncated one (temporary files are dot-files, which loaders skip).
+//! - **Failures** are reported (the message names the file), the annotation is kept and the write
+//!   retried every [`AutosaveOptions::retry_after`]; nothing handed over is dropped.
+//! - **Conflicts**: before overwriting, the file's content is compared with what this session
+//!   loaded or last wrote ([`Autosave::loaded`]; otherwise the state recorded at the start of the
+//!   session, otherwise what is on disk at the first write). If another program changed it, the
+//!   worker reports [`SaveEvent::Conflict`] and keeps the user's version until the UI calls
+//!   [`Autosave::overwrite`] or [`Autosave::discard`] (then reloads).
+//! - [`Autosave::flush`] blocks until everything handed over is written (or failed, or is in
+//!   conflict); dropping the worker flushes too.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use crate::dataset::FrameAnnotation;
+use crate::dataset::io::write_atomic;
+
+use super::FrameKey;
+use super::changes::{ChangeState, Fingerprint};
+
+/// Name of the worker thread.
+pub const THREAD_NAME: &str = "stemmark-autosave";
+
+/// Timing of the worker.
+#[derive(Clone, Debug)]
+pub struct AutosaveOptions {
+    /// Delay after the first unsaved edit of a frame, and least time between two writes of it.
+    pub quiet: Duration,
+    /// Delay before a failed write is tried again.
+    pub retry_after: Duration,
+}
+
+impl Default for AutosaveOptions {
+    fn default() -> Self {
+        Self {
+            quiet: Duration::from_millis(250),
+            retry_after: Duration::from_secs(1),
+        }
+    }
+}
+
+/// What the worker reports to the UI.
+#[derive(Clone, Debug, PartialEq)]
+pub enum SaveEvent {
+    /// The frame's annotation is on disk.
+    Saved { key: FrameKey, path: PathBuf },
+    /// A write failed; the annotation is kept and the write retried.
+    Failed {
+        key: FrameKey,
+        path: PathBuf,
+        message: String,
+    },
+    /// The file was changed on disk by another program since this session loaded or wrote it;
+    /// the user's version is kept in memory, unsaved, until [`Autosave::overwrite`] or
+    /// [`Autosave::discard`].
+    Conflict { key: FrameKey, path: PathBuf },
+}
+
+impl SaveEvent {
+    pub fn key(&self) -> &FrameKey {
+        match self {
+            Self::Saved { key, .. } | Self::Failed { key, .. } | Self::Conflict { key, .. } => key,
+        }
+    }
+}
+
+impl std::fmt::Display for SaveEvent {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Saved { key, path } => write!(f, "saved frame {key}: {}", path.display()),
+            Self::Failed { key, path, message } => write!(
+                f,
+                "cannot save frame {key} (kept in memory, retrying): {message}: {}",
+                path.display()
+            ),
+            Self::Conflict { key, path } => write!(
+                f,
+                "frame {key} was changed on disk by another program; your version is kept in \
+                 memory: overwrite the file or reload it: {}",
+                path.display()
+            ),
+        }
+    }
+}
+
+/// What a flush left unsaved.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FlushReport {
+    /// Frames whose write failed (still retried).
+    pub failed: Vec<FrameKey>,
+    /// Frames in conflict with a file changed on disk.
+    pub conflicts: Vec<FrameKey>,
+}
+
+impl FlushReport {
+    pub fn all_saved(&self) -> bool {
+        self.failed.is_empty() && self.conflicts.is_empty()
+    }
+}
+
+enum Command {
+    Save(FrameKey, Box<FrameAnnotation>),
+    Loaded(FrameKey, Option<Fingerprint>),
+    Overwrite(FrameKey),
+    Discard(FrameKey),
+    Flush(Sender<FlushReport>),
+}
+
+/// Maps a frame to its annotation file.
+pub type PathOf = Box<dyn Fn(&FrameKey) -> PathBuf + Send>;
+
+/// Handle of the autosave worker. Dropping it writes what is pending and stops the thread.
+pub struct Autosave {
+    commands: Option<Sender<Command>>,
+    events: Receiver<SaveEvent>,
+    worker: Option<JoinHandle<()>>,
+}
+
+impl Autosave {
+    /// Starts the worker for the dataset in `root`; `path_of` gives a frame's annotation file.
+    /// With a `change_state` (the baseline of this session, see [`super::changes`]) the worker
+    /// writes it at once and keeps it up to date with every file it writes.
+    pub fn spawn(
+        root: &Path,
+        path_of: PathOf,
+        change_state: Option<ChangeState>,
+        options: AutosaveOptions,
+    ) -> std::io::Result<Self> {
+        let (commands, command_rx) = mpsc::channel();
+        let (event_tx, events) = mpsc::channel();
+        let mut worker = Worker {
+            root: root.to_owned(),
+            path_of,
+            options,
+            frames: HashMap::new(),
+            change_state,
+            change_state_dirty: true,
+            events: event_tx,
+        };
+        let worker = std::thread::Builder::new()
+            .name(THREAD_NAME.to_owned())
+            .spawn(move || worker.run(&command_rx))?;
+        Ok(Self {
+            commands: Some(commands),
+            events,
+            worker: Some(worker),
+        })
+    }
+
+    /// Hands over the current annotation of a frame to be written.
+    pub fn save(&self, key: &FrameKey, ann: &FrameAnnotation) {
+        self.send(Command::Save(key.clone(), Box::new(ann.clone())));
+    }
+
+    /// Tells the worker what the frame's file held when the UI loaded it (`None`: no file), the
+    /// baseline of the conflict check. Drops any unsaved version of the frame: call it after
+    /// loading or reloading a frame, before its first edit.
+    pub fn loaded(&self, key: &FrameKey, fingerprint: Option<Fingerprint>) {
+        self.send(Command::Loaded(key.clone(), fingerprint));
+    }
+
+    /// Resolves a conflict by writing the user's version over the changed file.
+    pub fn overwrite(&self, key: &FrameKey) {
+        self.send(Command::Overwrite(key.clone()));
+    }
+
+    /// Resolves a conflict by dropping the user's unsaved version (the UI then reloads the
+    /// frame and calls [`Autosave::loaded`]).
+    pub fn discard(&self, key: &FrameKey) {
+        self.send(Command::Discard(key.clone()));
+    }
+
+    /// Events since the last poll, oldest first. Never blocks.
+    pub fn poll(&self) -> Vec<SaveEvent> {
+        self.events.try_iter().collect()
+    }
+
+    /// Writes everything pending now, ignoring the debounce, and waits until done. Frames in
+    /// conflict are not written; failed writes are retried later as usual.
+    pub fn flush(&self) -> FlushReport {
+        let (reply, answer) = mpsc::channel();
+        self.send(Command::Flush(reply));
+        answer.recv().unwrap_or_default()
+    }
+
+    fn send(&self, command: Command) {
+        if let Some(commands) = &self.commands
+            && commands.send(command).is_err()
+        {
+            tracing::error!("the autosave worker has stopped; edits are not being saved");
+        }
+    }
+}
+
+impl Drop for Autosave {
+    fn drop(&mut self) {
+        // Closing the channel makes the worker write what is pending and stop.
+        self.commands = None;
+        if let Some(worker) = self.worker.take()
+            && worker.join().is_err()
+        {
+            tracing::error!("the autosave worker panicked");
+        }
+    }
+}
+
+#[derive(Default)]
+struct FrameState {
+    /// What the file held when last loaded or written by us; `None` inside: no file.
+    /// `None` outside: not known yet.
+    baseline: Option<Option<Fingerprint>>,
+    pending: Option<Pending>,
+    last_write: Option<Instant>,
+    retry_at: Option<Instant>,
+    in_conflict: bool,
+    /// Write once over a conflicting file.
+    force: bool,
+}
+
+struct Pending {
+    ann: Box<FrameAnnotation>,
+    since: Instant,
+}
+
+struct Worker {
+    root: PathBuf,
+    path_of: PathOf,
+    options: AutosaveOptions,
+    frames: HashMap<FrameKey, FrameState>,
+    change_state: Option<ChangeState>,
+    change_state_dirty: bool,
+    events: Sender<SaveEvent>,
+}
+
+enum WriteOutcome {
+    Written,
+    Failed,
+    Conflict,
+}
+
+impl Worker {
+    fn run(&mut self, commands: &Receiver<Command>) {
+        self.write_change_state();
+        loop {
+            let due = self.next_due();
+            if due.is_none() && self.change_state_dirty {
+                // Idle: settle the state file (written files back to one fingerprint).
+                self.write_change_state();
+            }
+            let command = match due {
+                Some(due) => {
+                    let wait = due.saturating_duration_since(Instant::now());
+                    match commands.recv_timeout(wait) {
+                        Ok(command) => Some(command),
+                        Err(RecvTimeoutError::Timeout) => None,
+                        Err(RecvTimeoutError::Disconnected) => break,
+                    }
+                }
+                None => match commands.recv() {
+                    Ok(command) => Some(command),
+                    Err(_) => break,
+                },
+            };
+            if let Some(command) = command {
+                self.handle(command);
+            }
+            self.write_due(Instant::now(), false);
+        }
+        // The UI has gone: write what is pending (once; a failure now cannot be retried).
+        self.write_due(Instant::now(), true);
+    }
+
+    fn handle(&mut self, command: Command) {
+        match command {
+            Command::Save(key, ann) => {
+                let frame = self.frames.entry(key).or_default();
+                let since = frame
+                    .pending
+                    .as_ref()
+                    .map_or_else(Instant::now, |p| p.since);
+                frame.pending = Some(Pending { ann, since });
+            }
+            Command::Loaded(key, fingerprint) => {
+                let frame = self.frames.entry(key).or_default();
+                *frame = FrameState {
+                    baseline: Some(fingerprint),
+                    last_write: frame.last_write,
+                    ..FrameState::default()
+                };
+            }
+            Command::Overwrite(key) => {
+                let frame = self.frames.entry(key).or_default();
+                if frame.in_conflict {
+                    frame.in_conflict = false;
+                    frame.force = true;
+                    frame.retry_at = None;
+                }
+            }
+            Command::Discard(key) => {
+                let frame = self.frames.entry(key).or_default();
+                frame.pending = None;
+                frame.in_conflict = false;
+                frame.force = false;
+                frame.retry_at = None;
+                // The UI reloads and reports the new baseline; until then, nothing to compare.
+                frame.baseline = None;
+            }
+            Command::Flush(reply) => {
+                self.write_due(Instant::now(), true);
+                let mut report = FlushReport::default();
+                for (key, frame) in &self.frames {
+                    if frame.pending.is_none() {
+                        continue;
+                    }
+                    if frame.in_conflict {
+                        report.conflicts.push(key.clone());
+                    } else {
+                        report.failed.push(key.clone());
+                    }
+                }
+                report.conflicts.sort();
+                report.failed.sort();
+                let _ = reply.send(report);
+            }
+        }
+    }
+
+    /// When the next pending frame falls due, if any.
+    fn next_due(&self) -> Option<Instant> {
+        self.frames.values().filter_map(|f| self.due(f)).min()
+    }
+
+    fn due(&self, frame: &FrameState) -> Option<Instant> {
+        let pending = frame.pending.as_ref()?;
+        if frame.in_conflict {
+            return None;
+        }
+        let mut due = pending.since + self.options.quiet;
+        if let Some(last) = frame.last_write {
+            due = due.max(last + self.options.quiet);
+        }
+        if let Some(retry) = frame.retry_at {
+            due = due.max(retry);
+        }
+        Some(due)
+    }
+
+    /// Writes the frames due by `now` (all pending ones with `all`).
+    fn write_due(&mut self, now: Instant, all: bool) {
+        let mut keys: Vec<FrameKey> = self
+            .frames
+            .iter()
+            .filter(|(_, f)| {
+                f.pending.is_some()
+                    && !f.in_conflict
+                    && (all || self.due(f).is_some_and(|d| d <= now))
+            })
+            .map(|(k, _)| k.clone())
+            .collect();
+        if keys.is_empty() {
+            return;
+        }
+        keys.sort();
+        // Record the new contents as accepted before writing them (see `changes`), in one
+        // write of the state file for the whole batch.
+        let batch: Vec<(FrameKey, PathBuf, Vec<u8>)> = keys
+            .into_iter()
+            .filter_map(|key| {
+                let ann = &self.frames.get(&key)?.pending.as_ref()?.ann;
+                let path = (self.path_of)(&key);
+                match serialized(ann) {
+                    Ok(bytes) => Some((key, path, bytes)),
+                    Err(e) => {
+                        tracing::error!("cannot serialise frame {key}: {e}");
+                        None
+                    }
+                }
+            })
+            .collect();
+        if let Some(state) = &mut self.change_state {
+            for (_, path, bytes) in &batch {
+                state.record_pending(&self.root, path, Fingerprint::of_bytes(bytes));
+            }
+            self.change_state_dirty = true;
+            self.write_change_state();
+        }
+        for (key, path, bytes) in batch {
+            match self.write_frame(&key, &path, &bytes) {
+                WriteOutcome::Written => {
+                    if let Some(state) = &mut self.change_state {
+                        state.record(&self.root, &path, Fingerprint::of_bytes(&bytes));
+                        self.change_state_dirty = true;
+                    }
+                }
+                WriteOutcome::Failed | WriteOutcome::Conflict => {}
+            }
+        }
+        // The entries of written files now hold one fingerprint; the state file is brought up to
+        // date with the next batch or when the worker goes idle (the two-fingerprint state on
+        // disk is safe meanwhile).
+    }
+
+    fn write_frame(&mut self, key: &FrameKey, path: &Path, bytes: &[u8]) -> WriteOutcome {
+        let now = Instant::now();
+        let Some(frame) = self.frames.get_mut(key) else {
+            return WriteOutcome::Failed;
+        };
+        let on_disk = match Fingerprint::of_file(path) {
+            Ok(on_disk) => on_disk,
+            Err(e) => {
+                frame.retry_at = Some(now + self.options.retry_after);
+                let _ = self.events.send(SaveEvent::Failed {
+                    key: key.clone(),
+                    path: path.to_owned(),
+                    message: format!("cannot read the file to check it: {e}"),
+                });
+                return WriteOutcome::Failed;
+            }
+        };
+        let baseline = match frame.baseline {
+            Some(baseline) => baseline,
+            None => {
+                // Not told what was loaded: the state at the start of the session, or what is
+                // there now.
+                let recorded = self
+                    .change_state
+                    .as_ref()
+                    .and_then(|s| s.fingerprint(&self.root, path));
+                recorded.or(on_disk)
+            }
+        };
+        if on_disk != baseline && !frame.force {
+            frame.in_conflict = true;
+            let _ = self.events.send(SaveEvent::Conflict {
+                key: key.clone(),
+                path: path.to_owned(),
+            });
+            return WriteOutcome::Conflict;
+        }
+        let written = path
+            .parent()
+            .map_or(Ok(()), std::fs::create_dir_all)
+            .and_then(|()| write_atomic(path, bytes));
+        match written {
+            Ok(()) => {
+                frame.baseline = Some(Some(Fingerprint::of_bytes(bytes)));
+                frame.pending = None;
+                frame.last_write = Some(now);
+                frame.retry_at = None;
+                frame.force = false;
+                let _ = self.events.send(SaveEvent::Saved {
+                    key: key.clone(),
+                    path: path.to_owned(),
+                });
+                WriteOutcome::Written
+            }
+            Err(e) => {
+                frame.retry_at = Some(now + self.options.retry_after);
+                let _ = self.events.send(SaveEvent::Failed {
+                    key: key.clone(),
+                    path: path.to_owned(),
+                    message: e.to_string(),
+                });
+                WriteOutcome::Failed
+            }
+        }
+    }
+
+    fn write_change_state(&mut self) {
+        let Some(state) = &self.change_state else {
+            return;
+        };
+        match state.save(&self.root) {
+            Ok(()) => self.change_state_dirty = false,
+            Err(e) => tracing::warn!("{e}"),
+        }
+    }
+}
+
+/// The bytes of an annotation file, as `crate::dataset::io::write_json_atomic` writes them.
+fn serialized(ann: &FrameAnnotation) -> serde_json::Result<Vec<u8>> {
+    let mut bytes = serde_json::to_vec_pretty(ann)?;
+    bytes.push(b'\n');
+    Ok(bytes)
+}
