@@ -26,11 +26,13 @@ use std::sync::mpsc::{self, Receiver, RecvTimeoutError, Sender};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use crate::dataset::FrameAnnotation;
+use crate::dataset::error::Violations;
 use crate::dataset::io::write_atomic;
+use crate::dataset::schema::{FileKind, to_checked_value};
+use crate::dataset::{Dataset, DatasetMeta, FrameAnnotation, check_annotation};
 
 use super::FrameKey;
-use super::changes::{ChangeState, Fingerprint};
+use super::changes::{ChangeState, Fingerprint, annotation_files};
 
 /// Name of the worker thread.
 pub const THREAD_NAME: &str = "stemmark-autosave";
@@ -123,6 +125,60 @@ enum Command {
 /// Maps a frame to its annotation file.
 pub type PathOf = Box<dyn Fn(&FrameKey) -> PathBuf + Send>;
 
+/// Where and how the worker writes.
+pub struct Target {
+    /// The dataset's root folder (for the change state).
+    pub root: PathBuf,
+    /// With it, every annotation is checked as the dataset's loader checks a file (classes,
+    /// geometry, polygons, SEPs inside the image, schema) before it is written; an invalid one is
+    /// reported as a failed save and never written.
+    pub meta: Option<DatasetMeta>,
+    pub path_of: PathOf,
+}
+
+impl Target {
+    /// The annotation files of a native dataset: `Frame::annotation` of each listed frame, and
+    /// `<sequence>/annotations/<frame>.json` for a frame not listed.
+    pub fn for_dataset(dataset: &Dataset) -> Self {
+        let mut paths: HashMap<FrameKey, PathBuf> = HashMap::new();
+        let mut sequence_dirs: HashMap<String, PathBuf> = HashMap::new();
+        for sequence in &dataset.sequences {
+            sequence_dirs.insert(sequence.id().to_owned(), sequence.dir.clone());
+            for frame in &sequence.frames {
+                paths.insert(
+                    FrameKey::new(sequence.id(), &frame.name),
+                    frame.annotation.clone(),
+                );
+            }
+        }
+        let sequences_dir = dataset.root.join("sequences");
+        let path_of = move |key: &FrameKey| -> PathBuf {
+            if let Some(path) = paths.get(key) {
+                return path.clone();
+            }
+            let dir = sequence_dirs
+                .get(&key.sequence)
+                .cloned()
+                .unwrap_or_else(|| sequences_dir.join(&key.sequence));
+            dir.join("annotations").join(format!("{}.json", key.frame))
+        };
+        Self {
+            root: dataset.root.clone(),
+            meta: Some(dataset.meta.clone()),
+            path_of: Box::new(path_of),
+        }
+    }
+}
+
+/// Why autosave could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum AutosaveError {
+    #[error("this dataset layout is read-only (save it as a stemmark dataset to edit it): {}", root.display())]
+    ReadOnly { root: PathBuf },
+    #[error("cannot start the autosave thread: {0}")]
+    Spawn(#[from] std::io::Error),
+}
+
 /// Handle of the autosave worker. Dropping it writes what is pending and stops the thread.
 pub struct Autosave {
     commands: Option<Sender<Command>>,
@@ -131,20 +187,37 @@ pub struct Autosave {
 }
 
 impl Autosave {
-    /// Starts the worker for the dataset in `root`; `path_of` gives a frame's annotation file.
-    /// With a `change_state` (the baseline of this session, see [`super::changes`]) the worker
-    /// writes it at once and keeps it up to date with every file it writes.
+    /// Starts the worker for an opened native dataset (hold its [`super::DatasetLock`] first),
+    /// recording this session's baseline of its annotation files (see [`super::changes`]: call
+    /// [`super::changed_since_last_session`] before, to tell the user what changed).
+    pub fn for_dataset(dataset: &Dataset, options: AutosaveOptions) -> Result<Self, AutosaveError> {
+        if dataset.is_read_only() {
+            return Err(AutosaveError::ReadOnly {
+                root: dataset.root.clone(),
+            });
+        }
+        let baseline = ChangeState::baseline(&dataset.root, &annotation_files(dataset));
+        Ok(Self::spawn(
+            Target::for_dataset(dataset),
+            Some(baseline),
+            options,
+        )?)
+    }
+
+    /// Starts the worker. With a `change_state` (the baseline of this session, see
+    /// [`super::changes`]) the worker writes it at once and keeps it up to date with every file
+    /// it writes.
     pub fn spawn(
-        root: &Path,
-        path_of: PathOf,
+        target: Target,
         change_state: Option<ChangeState>,
         options: AutosaveOptions,
     ) -> std::io::Result<Self> {
         let (commands, command_rx) = mpsc::channel();
         let (event_tx, events) = mpsc::channel();
         let mut worker = Worker {
-            root: root.to_owned(),
-            path_of,
+            root: target.root,
+            meta: target.meta,
+            path_of: target.path_of,
             options,
             frames: HashMap::new(),
             change_state,
@@ -220,8 +293,8 @@ impl Drop for Autosave {
 
 #[derive(Default)]
 struct FrameState {
-    /// What the file held when last loaded or written by us; `None` inside: no file.
-    /// `None` outside: not known yet.
+    /// What the file held when last loaded or written by us, or at the start of the session;
+    /// `None` inside: no file. `None` outside: not known (the first write takes what is there).
     baseline: Option<Option<Fingerprint>>,
     pending: Option<Pending>,
     last_write: Option<Instant>,
@@ -238,6 +311,7 @@ struct Pending {
 
 struct Worker {
     root: PathBuf,
+    meta: Option<DatasetMeta>,
     path_of: PathOf,
     options: AutosaveOptions,
     frames: HashMap<FrameKey, FrameState>,
@@ -287,7 +361,7 @@ impl Worker {
     fn handle(&mut self, command: Command) {
         match command {
             Command::Save(key, ann) => {
-                let frame = self.frames.entry(key).or_default();
+                let frame = self.frame(key);
                 let since = frame
                     .pending
                     .as_ref()
@@ -295,7 +369,7 @@ impl Worker {
                 frame.pending = Some(Pending { ann, since });
             }
             Command::Loaded(key, fingerprint) => {
-                let frame = self.frames.entry(key).or_default();
+                let frame = self.frame(key);
                 *frame = FrameState {
                     baseline: Some(fingerprint),
                     last_write: frame.last_write,
@@ -303,7 +377,7 @@ impl Worker {
                 };
             }
             Command::Overwrite(key) => {
-                let frame = self.frames.entry(key).or_default();
+                let frame = self.frame(key);
                 if frame.in_conflict {
                     frame.in_conflict = false;
                     frame.force = true;
@@ -311,7 +385,7 @@ impl Worker {
                 }
             }
             Command::Discard(key) => {
-                let frame = self.frames.entry(key).or_default();
+                let frame = self.frame(key);
                 frame.pending = None;
                 frame.in_conflict = false;
                 frame.force = false;
@@ -337,6 +411,21 @@ impl Worker {
                 let _ = reply.send(report);
             }
         }
+    }
+
+    /// The state of a frame, created on first use with the baseline this session recorded for
+    /// its file, if any (taken now, before any write of this frame changes the change state).
+    fn frame(&mut self, key: FrameKey) -> &mut FrameState {
+        let (root, path_of, change_state) = (&self.root, &self.path_of, &self.change_state);
+        self.frames.entry(key).or_insert_with_key(|key| {
+            let recorded = change_state
+                .as_ref()
+                .and_then(|s| s.fingerprint(root, &path_of(key)));
+            FrameState {
+                baseline: recorded.map(Some),
+                ..FrameState::default()
+            }
+        })
     }
 
     /// When the next pending frame falls due, if any.
@@ -377,20 +466,24 @@ impl Worker {
         keys.sort();
         // Record the new contents as accepted before writing them (see `changes`), in one
         // write of the state file for the whole batch.
-        let batch: Vec<(FrameKey, PathBuf, Vec<u8>)> = keys
-            .into_iter()
-            .filter_map(|key| {
-                let ann = &self.frames.get(&key)?.pending.as_ref()?.ann;
-                let path = (self.path_of)(&key);
-                match serialized(ann) {
-                    Ok(bytes) => Some((key, path, bytes)),
-                    Err(e) => {
-                        tracing::error!("cannot serialise frame {key}: {e}");
-                        None
-                    }
+        let mut batch: Vec<(FrameKey, PathBuf, Vec<u8>)> = Vec::with_capacity(keys.len());
+        for key in keys {
+            let Some(frame) = self.frames.get_mut(&key) else {
+                continue;
+            };
+            let Some(pending) = frame.pending.as_ref() else {
+                continue;
+            };
+            let path = (self.path_of)(&key);
+            match checked_bytes(&path, &pending.ann, self.meta.as_ref()) {
+                Ok(bytes) => batch.push((key, path, bytes)),
+                Err(message) => {
+                    // A bug upstream (edits are validated); never write it, keep it, retry.
+                    frame.retry_at = Some(now + self.options.retry_after);
+                    let _ = self.events.send(SaveEvent::Failed { key, path, message });
                 }
-            })
-            .collect();
+            }
+        }
         if let Some(state) = &mut self.change_state {
             for (_, path, bytes) in &batch {
                 state.record_pending(&self.root, path, Fingerprint::of_bytes(bytes));
@@ -431,18 +524,8 @@ impl Worker {
                 return WriteOutcome::Failed;
             }
         };
-        let baseline = match frame.baseline {
-            Some(baseline) => baseline,
-            None => {
-                // Not told what was loaded: the state at the start of the session, or what is
-                // there now.
-                let recorded = self
-                    .change_state
-                    .as_ref()
-                    .and_then(|s| s.fingerprint(&self.root, path));
-                recorded.or(on_disk)
-            }
-        };
+        // Not told what was loaded, nor recorded at the start of the session: what is there now.
+        let baseline = frame.baseline.unwrap_or(on_disk);
         if on_disk != baseline && !frame.force {
             frame.in_conflict = true;
             let _ = self.events.send(SaveEvent::Conflict {
@@ -491,9 +574,24 @@ impl Worker {
     }
 }
 
-/// The bytes of an annotation file, as `crate::dataset::io::write_json_atomic` writes them.
-fn serialized(ann: &FrameAnnotation) -> serde_json::Result<Vec<u8>> {
-    let mut bytes = serde_json::to_vec_pretty(ann)?;
+/// The bytes of an annotation file after the checks of the dataset's own save
+/// (`crate::dataset::save_annotation_file`: frame checks with `meta`, polygon SEPs re-derived,
+/// schema), serialised as `crate::dataset::io::write_json_atomic` writes them.
+fn checked_bytes(
+    path: &Path,
+    ann: &FrameAnnotation,
+    meta: Option<&DatasetMeta>,
+) -> Result<Vec<u8>, String> {
+    let mut ann = ann.clone();
+    let violations = check_annotation(&mut ann, meta, None);
+    if !violations.is_empty() {
+        return Err(format!(
+            "the annotation is not valid, not written: {}",
+            Violations(violations)
+        ));
+    }
+    let value = to_checked_value(FileKind::Frame, path, &ann).map_err(|e| e.to_string())?;
+    let mut bytes = serde_json::to_vec_pretty(&value).map_err(|e| e.to_string())?;
     bytes.push(b'\n');
     Ok(bytes)
 }

@@ -19,6 +19,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::dataset::io::write_atomic;
+use crate::dataset::{Dataset, Layout};
 
 /// Folder of stemmark's own state inside a dataset.
 pub const STATE_DIR: &str = ".stemmark";
@@ -115,9 +116,10 @@ impl ChangeState {
         write().map_err(|source| ChangesError::Write { path, source })
     }
 
-    /// The current content of `files` (annotation files of the dataset in `root`; missing ones
-    /// are left out).
-    pub fn baseline(root: &Path, files: &[PathBuf]) -> Result<Self, ChangesError> {
+    /// The current content of `files` (annotation files of the dataset in `root`). Missing files
+    /// are left out, and so are unreadable ones (with a warning: the autosave worker reports
+    /// them when it tries to write them).
+    pub fn baseline(root: &Path, files: &[PathBuf]) -> Self {
         let mut state = Self {
             schema_version: STATE_VERSION,
             files: BTreeMap::new(),
@@ -126,15 +128,10 @@ impl ChangeState {
             match Fingerprint::of_file(path) {
                 Ok(Some(fingerprint)) => state.record(root, path, fingerprint),
                 Ok(None) => {}
-                Err(source) => {
-                    return Err(ChangesError::Read {
-                        path: path.clone(),
-                        source,
-                    });
-                }
+                Err(e) => tracing::warn!("cannot read {}: {e}", path.display()),
             }
         }
-        Ok(state)
+        state
     }
 
     /// Records that `path` holds `fingerprint` (after stemmark wrote it).
@@ -215,6 +212,26 @@ pub fn changed_files(root: &Path, files: &[PathBuf]) -> Vec<PathBuf> {
     }
 }
 
+/// The annotation files of a native dataset's frames (whether they exist or not); none for a
+/// read-only layout, which stemmark never writes.
+pub fn annotation_files(dataset: &Dataset) -> Vec<PathBuf> {
+    if dataset.layout != Layout::Native {
+        return Vec::new();
+    }
+    dataset
+        .sequences
+        .iter()
+        .flat_map(|s| s.frames.iter().map(|f| f.annotation.clone()))
+        .collect()
+}
+
+/// The annotation files of `dataset` that another program changed, added or removed since
+/// stemmark last saved or opened it for writing (see the module docs), sorted. Call it when
+/// opening a dataset, before [`super::Autosave::for_dataset`] records the new baseline.
+pub fn changed_since_last_session(dataset: &Dataset) -> Vec<PathBuf> {
+    changed_files(&dataset.root, &annotation_files(dataset))
+}
+
 fn relative_key(root: &Path, path: &Path) -> String {
     let relative = path.strip_prefix(root).unwrap_or(path);
     relative
@@ -253,7 +270,6 @@ mod tests {
             "no state: nothing to report"
         );
         ChangeState::baseline(root, &files)
-            .expect("baseline")
             .save(root)
             .expect("save");
         assert!(changed_files(root, &files).is_empty());
@@ -272,7 +288,7 @@ mod tests {
         let root = dir.path();
         let a = root.join("a.json");
         write(&a, "old");
-        let mut state = ChangeState::baseline(root, std::slice::from_ref(&a)).expect("baseline");
+        let mut state = ChangeState::baseline(root, std::slice::from_ref(&a));
         state.record_pending(root, &a, Fingerprint::of_bytes(b"new"));
         assert!(state.changed(root, std::slice::from_ref(&a)).is_empty());
         write(&a, "new");
@@ -294,7 +310,7 @@ mod tests {
         let root = dir.path();
         let a = root.join("x/a.json");
         write(&a, "a");
-        let state = ChangeState::baseline(root, std::slice::from_ref(&a)).expect("baseline");
+        let state = ChangeState::baseline(root, std::slice::from_ref(&a));
         state.save(root).expect("save");
         assert_eq!(ChangeState::load(root).expect("load"), Some(state.clone()));
         assert_eq!(

@@ -11,8 +11,10 @@ pub mod edit;
 pub mod history;
 pub mod lock;
 
-pub use autosave::{Autosave, AutosaveOptions, FlushReport, SaveEvent};
-pub use changes::{ChangeState, Fingerprint, changed_files};
+pub use autosave::{Autosave, AutosaveError, AutosaveOptions, FlushReport, SaveEvent, Target};
+pub use changes::{
+    ChangeState, Fingerprint, annotation_files, changed_files, changed_since_last_session,
+};
 pub use copy::{proposals_from_previous, without_duplicates};
 pub use edit::{Applied, Edit, EditError, PROPOSAL_KEY, apply, is_proposal, plant_geometry};
 pub use history::{DEFAULT_UNDO_LIMIT, History, Session};
@@ -38,4 +40,22 @@ impl std::fmt::Display for FrameKey {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "{}/{}", self.sequence, self.frame)
     }
+}
+
+/// Loads a frame's annotation for editing, with the fingerprint of its file for the autosave
+/// worker's conflict check ([`Autosave::loaded`]). The fingerprint is taken first, so a file
+/// changed between the two reads shows up as a conflict rather than being overwritten.
+pub fn load_for_editing(
+    dataset: &crate::dataset::Dataset,
+    sequence: &crate::dataset::Sequence,
+    frame: &crate::dataset::Frame,
+) -> Result<(crate::dataset::FrameAnnotation, Option<Fingerprint>), crate::dataset::DatasetError> {
+    let fingerprint = Fingerprint::of_file(&frame.annotation).map_err(|source| {
+        crate::dataset::DatasetError::Read {
+            path: frame.annotation.clone(),
+            source,
+        }
+    })?;
+    let ann = dataset.load_annotation(sequence, frame)?;
+    Ok((ann, fingerprint))
 }

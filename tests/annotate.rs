@@ -1,0 +1,551 @@
+//! The editing core against real files: autosave timing, conflicts, failures, the change state,
+//! the dataset lock across processes, and undo/redo over random edit sequences.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use proptest::prelude::*;
+use stemmark::annotate::{
+    Autosave, AutosaveOptions, ChangeState, DatasetLock, Edit, FrameKey, History, LOCK_FILE_NAME,
+    LockError, LockHolder, SaveEvent, changed_since_last_session, load_for_editing,
+};
+use stemmark::dataset::{
+    Dataset, DatasetMeta, FrameAnnotation, FrameStatus, ImageSize, SequenceMeta, save_dataset_meta,
+    save_sequence_meta,
+};
+use stemmark::geometry::Point;
+
+const WIDTH: u32 = 64;
+const HEIGHT: u32 = 48;
+
+/// A native dataset with one sequence `A-W4` of `frames` (RGB and NIR images, no annotations).
+fn dataset(root: &Path, frames: &[&str]) -> Dataset {
+    save_dataset_meta(root, &DatasetMeta::new("test")).unwrap();
+    let seq = root.join("sequences").join("A-W4");
+    let meta = SequenceMeta {
+        schema_version: 1,
+        id: "A-W4".into(),
+        weeks_after_germination: Some(4),
+        date: None,
+        field: None,
+        notes: None,
+        extra: Default::default(),
+    };
+    save_sequence_meta(&seq, &meta).unwrap();
+    for dir in ["rgb", "nir"] {
+        std::fs::create_dir_all(seq.join(dir)).unwrap();
+    }
+    for name in frames {
+        image::RgbImage::new(WIDTH, HEIGHT)
+            .save(seq.join("rgb").join(format!("{name}.png")))
+            .unwrap();
+        image::GrayImage::new(WIDTH, HEIGHT)
+            .save(seq.join("nir").join(format!("{name}.png")))
+            .unwrap();
+    }
+    Dataset::open(root).unwrap()
+}
+
+fn annotation_path(root: &Path, frame: &str) -> PathBuf {
+    root.join("sequences/A-W4/annotations")
+        .join(format!("{frame}.json"))
+}
+
+fn add_point(ann: &mut FrameAnnotation, meta: &DatasetMeta, x: f64, y: f64) {
+    let edit = Edit::AddPoint {
+        class: "sugar_beet".into(),
+        sep: Point::new(x, y),
+    };
+    stemmark::annotate::apply(ann, meta, &edit).unwrap();
+}
+
+/// Polls until `check` holds, for at most `limit`; how long it took.
+fn wait_for(limit: Duration, mut check: impl FnMut() -> bool) -> Option<Duration> {
+    let start = Instant::now();
+    while start.elapsed() < limit {
+        if check() {
+            return Some(start.elapsed());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    None
+}
+
+fn plants_on_disk(path: &Path) -> Option<usize> {
+    let bytes = std::fs::read(path).ok()?;
+    let ann: FrameAnnotation = serde_json::from_slice(&bytes).ok()?;
+    Some(ann.plants.len())
+}
+
+/// Waits for the next event of the worker, for at most 2 s.
+fn next_event(autosave: &Autosave) -> SaveEvent {
+    let mut events = Vec::new();
+    wait_for(Duration::from_secs(2), || {
+        events.extend(autosave.poll());
+        !events.is_empty()
+    });
+    events.into_iter().next().expect("an event within 2 s")
+}
+
+#[test]
+fn an_edit_reaches_disk_within_a_second_and_a_burst_is_coalesced() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(dir.path(), &["0001", "0002"]);
+    let autosave = Autosave::for_dataset(&ds, AutosaveOptions::default()).unwrap();
+    let seq = &ds.sequences[0];
+    let (mut ann, fingerprint) = load_for_editing(&ds, seq, &seq.frames[0]).unwrap();
+    assert_eq!(fingerprint, None);
+    let key = FrameKey::new("A-W4", "0001");
+    autosave.loaded(&key, fingerprint);
+    let path = annotation_path(dir.path(), "0001");
+
+    add_point(&mut ann, &ds.meta, 10.0, 10.0);
+    autosave.save(&key, &ann);
+    let took = wait_for(Duration::from_secs(1), || plants_on_disk(&path) == Some(1));
+    assert!(took.is_some(), "the edit was not on disk within 1 s");
+
+    // A burst of 40 edits within ~200 ms: all on disk within 1 s of the last, in few writes.
+    assert!(autosave.flush().all_saved());
+    let _ = autosave.poll();
+    for i in 0..40 {
+        add_point(&mut ann, &ds.meta, 1.0 + f64::from(i), 20.0);
+        autosave.save(&key, &ann);
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let took = wait_for(Duration::from_secs(1), || plants_on_disk(&path) == Some(41));
+    assert!(took.is_some(), "the burst was not on disk within 1 s");
+    assert!(autosave.flush().all_saved());
+    let saves = autosave
+        .poll()
+        .into_iter()
+        .filter(|e| matches!(e, SaveEvent::Saved { .. }))
+        .count();
+    assert!(
+        (1..=5).contains(&saves),
+        "{saves} writes for one burst: not coalesced"
+    );
+    let reloaded = ds.load_annotation(seq, &seq.frames[0]).unwrap();
+    assert_eq!(reloaded, ann);
+    assert_eq!(reloaded.status, FrameStatus::InProgress);
+    // Stemmark's own writes are not changes made by someone else.
+    drop(autosave);
+    assert!(changed_since_last_session(&ds).is_empty());
+}
+
+#[test]
+fn flush_and_drop_write_what_is_pending() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(dir.path(), &["0001", "0002"]);
+    let slow = AutosaveOptions {
+        quiet: Duration::from_secs(30),
+        ..AutosaveOptions::default()
+    };
+    let autosave = Autosave::for_dataset(&ds, slow.clone()).unwrap();
+    let mut ann = FrameAnnotation::new(ImageSize {
+        width: WIDTH,
+        height: HEIGHT,
+    });
+    add_point(&mut ann, &ds.meta, 5.0, 5.0);
+    let key = FrameKey::new("A-W4", "0001");
+    autosave.loaded(&key, None);
+    autosave.save(&key, &ann);
+    assert!(autosave.flush().all_saved());
+    assert_eq!(
+        plants_on_disk(&annotation_path(dir.path(), "0001")),
+        Some(1)
+    );
+
+    let key2 = FrameKey::new("A-W4", "0002");
+    autosave.loaded(&key2, None);
+    autosave.save(&key2, &ann);
+    drop(autosave);
+    assert_eq!(
+        plants_on_disk(&annotation_path(dir.path(), "0002")),
+        Some(1)
+    );
+}
+
+#[test]
+fn a_file_changed_on_disk_is_a_conflict_not_overwritten() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(dir.path(), &["0001"]);
+    let seq = &ds.sequences[0];
+    let path = annotation_path(dir.path(), "0001");
+    let key = FrameKey::new("A-W4", "0001");
+    let autosave = Autosave::for_dataset(&ds, AutosaveOptions::default()).unwrap();
+
+    let (mut ann, fingerprint) = load_for_editing(&ds, seq, &seq.frames[0]).unwrap();
+    autosave.loaded(&key, fingerprint);
+    add_point(&mut ann, &ds.meta, 1.0, 1.0);
+    autosave.save(&key, &ann);
+    assert!(autosave.flush().all_saved());
+    let _ = autosave.poll();
+
+    // Another program writes the file (three plants).
+    let mut theirs = ann.clone();
+    for i in 0..3 {
+        add_point(&mut theirs, &ds.meta, 30.0, 10.0 + f64::from(i));
+    }
+    stemmark::dataset::io::write_json_atomic(&path, &theirs).unwrap();
+
+    add_point(&mut ann, &ds.meta, 2.0, 2.0);
+    autosave.save(&key, &ann);
+    let event = next_event(&autosave);
+    assert!(
+        matches!(&event, SaveEvent::Conflict { key: k, path: p } if *k == key && *p == path),
+        "{event:?}"
+    );
+    assert!(event.to_string().contains("0001.json"));
+    assert_eq!(plants_on_disk(&path), Some(4), "their file was overwritten");
+    let report = autosave.flush();
+    assert_eq!(report.conflicts, vec![key.clone()]);
+    // More edits while in conflict stay in memory.
+    add_point(&mut ann, &ds.meta, 3.0, 3.0);
+    autosave.save(&key, &ann);
+    assert_eq!(autosave.flush().conflicts, vec![key.clone()]);
+    assert_eq!(plants_on_disk(&path), Some(4));
+
+    // "Overwrite": ours wins.
+    autosave.overwrite(&key);
+    assert!(autosave.flush().all_saved());
+    assert_eq!(plants_on_disk(&path), Some(3));
+
+    // "Reload": theirs wins, ours is dropped.
+    stemmark::dataset::io::write_json_atomic(&path, &theirs).unwrap();
+    add_point(&mut ann, &ds.meta, 4.0, 4.0);
+    autosave.save(&key, &ann);
+    assert_eq!(autosave.flush().conflicts, vec![key.clone()]);
+    autosave.discard(&key);
+    assert!(autosave.flush().all_saved());
+    assert_eq!(plants_on_disk(&path), Some(4));
+    let (reloaded, fingerprint) = load_for_editing(&ds, seq, &seq.frames[0]).unwrap();
+    assert_eq!(reloaded, theirs);
+    autosave.loaded(&key, fingerprint);
+    let mut ann = reloaded;
+    add_point(&mut ann, &ds.meta, 5.0, 5.0);
+    autosave.save(&key, &ann);
+    assert!(autosave.flush().all_saved());
+    assert_eq!(plants_on_disk(&path), Some(5));
+}
+
+#[test]
+fn a_failed_save_is_reported_kept_and_retried() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(dir.path(), &["0001"]);
+    let path = annotation_path(dir.path(), "0001");
+    // A folder where the file should be: the rename fails (even for root).
+    std::fs::create_dir_all(path.join("blocker")).unwrap();
+    let options = AutosaveOptions {
+        retry_after: Duration::from_millis(100),
+        ..AutosaveOptions::default()
+    };
+    let autosave = Autosave::for_dataset(&ds, options).unwrap();
+    let key = FrameKey::new("A-W4", "0001");
+    let mut ann = FrameAnnotation::new(ImageSize {
+        width: WIDTH,
+        height: HEIGHT,
+    });
+    add_point(&mut ann, &ds.meta, 5.0, 5.0);
+    autosave.save(&key, &ann);
+    let event = next_event(&autosave);
+    let SaveEvent::Failed { path: p, .. } = &event else {
+        panic!("expected a failure, got {event:?}");
+    };
+    assert_eq!(*p, path);
+    assert!(event.to_string().ends_with("0001.json"), "{event}");
+    assert_eq!(autosave.flush().failed, vec![key.clone()]);
+
+    std::fs::remove_dir_all(&path).unwrap();
+    let saved = wait_for(Duration::from_secs(2), || plants_on_disk(&path) == Some(1));
+    assert!(saved.is_some(), "the write was not retried");
+    assert!(autosave.flush().all_saved());
+}
+
+#[test]
+fn an_invalid_annotation_is_never_written() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(dir.path(), &["0001"]);
+    let autosave = Autosave::for_dataset(&ds, AutosaveOptions::default()).unwrap();
+    let key = FrameKey::new("A-W4", "0001");
+    let mut ann = FrameAnnotation::new(ImageSize {
+        width: WIDTH,
+        height: HEIGHT,
+    });
+    ann.plants.push(stemmark::dataset::Plant::point(
+        1,
+        "no_such_class",
+        Point::new(1.0, 1.0),
+    ));
+    autosave.save(&key, &ann);
+    let event = next_event(&autosave);
+    assert!(matches!(event, SaveEvent::Failed { .. }), "{event:?}");
+    assert!(!annotation_path(dir.path(), "0001").exists());
+}
+
+#[test]
+fn changes_made_by_other_programs_are_reported_next_session() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(dir.path(), &["0001", "0002", "0003"]);
+    assert!(changed_since_last_session(&ds).is_empty(), "never opened");
+    let key = FrameKey::new("A-W4", "0001");
+    let mut ann = FrameAnnotation::new(ImageSize {
+        width: WIDTH,
+        height: HEIGHT,
+    });
+    add_point(&mut ann, &ds.meta, 5.0, 5.0);
+    {
+        let autosave = Autosave::for_dataset(&ds, AutosaveOptions::default()).unwrap();
+        for frame in ["0001", "0002"] {
+            let key = FrameKey::new("A-W4", frame);
+            autosave.loaded(&key, None);
+            autosave.save(&key, &ann);
+        }
+        assert!(autosave.flush().all_saved());
+    }
+    assert!(ChangeState::path(dir.path()).exists());
+    assert!(changed_since_last_session(&ds).is_empty());
+
+    // Between sessions: 0001 edited, 0002 removed, 0003 added by hand.
+    add_point(&mut ann, &ds.meta, 6.0, 6.0);
+    stemmark::dataset::io::write_json_atomic(&annotation_path(dir.path(), "0001"), &ann).unwrap();
+    std::fs::remove_file(annotation_path(dir.path(), "0002")).unwrap();
+    stemmark::dataset::io::write_json_atomic(&annotation_path(dir.path(), "0003"), &ann).unwrap();
+    let ds = Dataset::open(dir.path()).unwrap();
+    let changed = changed_since_last_session(&ds);
+    let expected: Vec<PathBuf> = ["0001", "0002", "0003"]
+        .iter()
+        .map(|f| annotation_path(dir.path(), f))
+        .collect();
+    assert_eq!(changed, expected);
+    // The dataset still validates: the state folder and lock are not taken for data.
+    let _lock = DatasetLock::acquire(dir.path()).unwrap();
+    let report = stemmark::dataset::validate_dataset(dir.path());
+    assert!(report.is_ok(), "{report:?}");
+
+    // Opening it for writing takes a new baseline: nothing to report next time.
+    let autosave = Autosave::for_dataset(&ds, AutosaveOptions::default()).unwrap();
+    autosave.save(&key, &ann);
+    drop(autosave);
+    assert!(changed_since_last_session(&ds).is_empty());
+}
+
+#[test]
+fn a_second_instance_is_refused_and_told_who_holds_the_lock() {
+    let dir = tempfile::tempdir().unwrap();
+    let first = DatasetLock::acquire(dir.path()).unwrap();
+    let err = DatasetLock::acquire(dir.path()).unwrap_err();
+    let LockError::Held { holder, path } = &err else {
+        panic!("{err}");
+    };
+    assert_eq!(holder.pid, std::process::id());
+    assert_eq!(*path, dir.path().join(LOCK_FILE_NAME));
+    let message = err.to_string();
+    assert!(message.contains("read-only") && message.contains(&holder.host));
+    drop(first);
+    assert!(!dir.path().join(LOCK_FILE_NAME).exists());
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn the_lock_of_a_process_that_died_is_taken_over() {
+    let dir = tempfile::tempdir().unwrap();
+    // A real process that has exited: its pid is not alive any more.
+    let mut child = std::process::Command::new("true").spawn().unwrap();
+    let pid = child.id();
+    child.wait().unwrap();
+    let dead = LockHolder {
+        pid,
+        process_start_ticks: None,
+        ..LockHolder::this_process()
+    };
+    let path = dir.path().join(LOCK_FILE_NAME);
+    std::fs::write(&path, serde_json::to_vec(&dead).unwrap()).unwrap();
+    let lock = DatasetLock::acquire(dir.path()).unwrap();
+    assert_eq!(lock.holder().pid, std::process::id());
+    assert_eq!(
+        DatasetLock::holder_of(dir.path()).unwrap().pid,
+        std::process::id()
+    );
+}
+
+// ---------------------------------------------------------------------------------------------
+// Undo and redo over random edit sequences.
+
+/// An edit chosen by index into the current annotation, so that most generated edits apply.
+#[derive(Clone, Debug)]
+enum Op {
+    AddPoint(f64, f64),
+    AddSquare(f64, f64, f64),
+    Move(usize, f64, f64),
+    MoveVertex(usize, usize, f64, f64),
+    InsertVertex(usize, usize, f64, f64),
+    DeleteVertex(usize, usize),
+    Delete(usize),
+    Uncertain(usize, bool),
+    Note(usize, Option<String>),
+    Class(usize, bool),
+    Status(u8),
+    /// A drag: several moves of one plant as one interaction.
+    Drag(usize, Vec<(f64, f64)>),
+    Undo,
+    Redo,
+}
+
+fn coord() -> impl Strategy<Value = f64> {
+    // Some coordinates fall outside the 64×48 image, so refusals are exercised too.
+    -4.0..70.0f64
+}
+
+fn op() -> impl Strategy<Value = Op> {
+    prop_oneof![
+        (coord(), coord()).prop_map(|(x, y)| Op::AddPoint(x, y)),
+        (coord(), coord(), 0.5..20.0f64).prop_map(|(x, y, s)| Op::AddSquare(x, y, s)),
+        (any::<usize>(), coord(), coord()).prop_map(|(i, x, y)| Op::Move(i, x, y)),
+        (any::<usize>(), 0..6usize, coord(), coord())
+            .prop_map(|(i, v, x, y)| Op::MoveVertex(i, v, x, y)),
+        (any::<usize>(), 0..6usize, coord(), coord())
+            .prop_map(|(i, v, x, y)| Op::InsertVertex(i, v, x, y)),
+        (any::<usize>(), 0..6usize).prop_map(|(i, v)| Op::DeleteVertex(i, v)),
+        any::<usize>().prop_map(Op::Delete),
+        (any::<usize>(), any::<bool>()).prop_map(|(i, u)| Op::Uncertain(i, u)),
+        (any::<usize>(), proptest::option::of("[a-z ]{0,8}")).prop_map(|(i, n)| Op::Note(i, n)),
+        (any::<usize>(), any::<bool>()).prop_map(|(i, d)| Op::Class(i, d)),
+        (0..4u8).prop_map(Op::Status),
+        (
+            any::<usize>(),
+            proptest::collection::vec((coord(), coord()), 1..6)
+        )
+            .prop_map(|(i, moves)| Op::Drag(i, moves)),
+        Just(Op::Undo),
+        Just(Op::Redo),
+    ]
+}
+
+fn plant_id(ann: &FrameAnnotation, i: usize) -> u64 {
+    if ann.plants.is_empty() {
+        // No plant: an id that does not exist, so the edit is refused.
+        999
+    } else {
+        ann.plants[i % ann.plants.len()].id
+    }
+}
+
+fn edit_of(ann: &FrameAnnotation, op: &Op) -> Option<Edit> {
+    let p = |x, y| Point::new(x, y);
+    Some(match op {
+        Op::AddPoint(x, y) => Edit::AddPoint {
+            class: "sugar_beet".into(),
+            sep: p(*x, *y),
+        },
+        Op::AddSquare(x, y, s) => Edit::AddPolygon {
+            class: "grass_weed".into(),
+            vertices: vec![p(*x, *y), p(x + s, *y), p(x + s, y + s), p(*x, y + s)],
+        },
+        Op::Move(i, x, y) => Edit::MovePlant {
+            plant_id: plant_id(ann, *i),
+            to: p(*x, *y),
+        },
+        Op::MoveVertex(i, v, x, y) => Edit::MoveVertex {
+            plant_id: plant_id(ann, *i),
+            index: *v,
+            to: p(*x, *y),
+        },
+        Op::InsertVertex(i, v, x, y) => Edit::InsertVertex {
+            plant_id: plant_id(ann, *i),
+            index: *v,
+            at: p(*x, *y),
+        },
+        Op::DeleteVertex(i, v) => Edit::DeleteVertex {
+            plant_id: plant_id(ann, *i),
+            index: *v,
+        },
+        Op::Delete(i) => Edit::DeletePlants {
+            plant_ids: vec![plant_id(ann, *i)],
+        },
+        Op::Uncertain(i, u) => Edit::SetUncertain {
+            plant_ids: vec![plant_id(ann, *i)],
+            uncertain: *u,
+        },
+        Op::Note(i, n) => Edit::SetNote {
+            plant_id: plant_id(ann, *i),
+            note: n.clone(),
+        },
+        Op::Class(i, dicot) => Edit::SetClass {
+            plant_ids: vec![plant_id(ann, *i)],
+            class: if *dicot { "dicot_weed" } else { "sugar_beet" }.into(),
+        },
+        Op::Status(s) => Edit::SetStatus(match s {
+            0 => FrameStatus::Unlabelled,
+            1 => FrameStatus::InProgress,
+            2 => FrameStatus::Done,
+            _ => FrameStatus::Reviewed,
+        }),
+        Op::Drag(..) | Op::Undo | Op::Redo => return None,
+    })
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Every state the user saw is reached again by undoing, in reverse order, and redoing all
+    /// gives the final state; refused edits change nothing.
+    #[test]
+    fn undo_all_gives_the_original_and_redo_all_the_final(ops in proptest::collection::vec(op(), 1..40)) {
+        let meta = DatasetMeta::new("test");
+        let mut ann = FrameAnnotation::new(ImageSize { width: WIDTH, height: HEIGHT });
+        let mut history = History::new(1000);
+        // The distinct states on the undo path: what undo must walk back through.
+        let mut timeline = vec![ann.clone()];
+        let mut cursor = 0usize;
+        for op in &ops {
+            match op {
+                Op::Undo => {
+                    if history.undo_in_place(&mut ann) {
+                        cursor -= 1;
+                    }
+                    prop_assert_eq!(&ann, &timeline[cursor]);
+                }
+                Op::Redo => {
+                    if history.redo_in_place(&mut ann) {
+                        cursor += 1;
+                    }
+                    prop_assert_eq!(&ann, &timeline[cursor]);
+                }
+                Op::Drag(i, moves) => {
+                    let before = ann.clone();
+                    history.begin_interaction(&ann);
+                    for &(x, y) in moves {
+                        let edit = Edit::MovePlant { plant_id: plant_id(&ann, *i), to: Point::new(x, y) };
+                        let _ = history.apply(&mut ann, &meta, &edit);
+                    }
+                    history.end_interaction(&ann);
+                    if ann != before {
+                        timeline.truncate(cursor + 1);
+                        timeline.push(ann.clone());
+                        cursor += 1;
+                    }
+                }
+                op => {
+                    let Some(edit) = edit_of(&ann, op) else { continue };
+                    let before = ann.clone();
+                    match history.apply(&mut ann, &meta, &edit) {
+                        Ok(applied) => {
+                            prop_assert_eq!(applied.changed, ann != before);
+                            if applied.changed {
+                                timeline.truncate(cursor + 1);
+                                timeline.push(ann.clone());
+                                cursor += 1;
+                            }
+                        }
+                        Err(_) => prop_assert_eq!(&ann, &before),
+                    }
+                }
+            }
+        }
+        let last = timeline.len() - 1;
+        while history.undo_in_place(&mut ann) {}
+        prop_assert_eq!(&ann, &timeline[0]);
+        while history.redo_in_place(&mut ann) {}
+        prop_assert_eq!(&ann, &timeline[last]);
+    }
+}
