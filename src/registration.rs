@@ -14,12 +14,13 @@ use rustfft::num_complex::Complex;
 /// Downsampling factor that [`estimate_shift`] uses.
 pub const DEFAULT_DOWNSAMPLE: usize = 4;
 
-/// Below this peak-to-mean ratio the estimate is not to be trusted: a pure noise correlation
-/// surface gives about 5–9, a good match 25 and more.
-pub const MIN_CONFIDENCE: f64 = 12.0;
+/// Below this peak-to-mean ratio the estimate is not to be trusted. Measured on synthetic field
+/// frames at 1/4: unrelated frames or noise give 12–14, consecutive frames of a sequence (about
+/// 50 % overlap) 90–220.
+pub const MIN_CONFIDENCE: f64 = 40.0;
 
 /// Fraction of each side over which the window tapers from 1 to 0.
-const TAPER_FRACTION: f64 = 0.25;
+const TAPER_FRACTION: f64 = 0.1;
 
 /// ε of the regularised normalisation of the cross-power spectrum, relative to its largest
 /// magnitude.
@@ -55,8 +56,8 @@ impl Shift {
 /// The shift from `prev` to `next`, two single-channel images of `width × height` pixels in
 /// row-major order, on a copy downsampled by [`DEFAULT_DOWNSAMPLE`].
 ///
-/// Contract: shifts are found modulo the image size, so they must be below half the width and
-/// half the height; non-finite pixel values count as 0; images whose lengths do not match
+/// Contract: shifts up to (nearly) the full width and height are found, as long as the frames
+/// share enough content; non-finite pixel values count as 0; images whose lengths do not match
 /// `width × height`, or that are too small, give a zero shift with confidence 0.
 pub fn estimate_shift(prev: &[f32], next: &[f32], width: usize, height: usize) -> Shift {
     estimate_shift_downsampled(prev, next, width, height, DEFAULT_DOWNSAMPLE)
@@ -147,17 +148,21 @@ fn tukey(n: usize) -> Vec<f64> {
         .collect()
 }
 
-/// Phase correlation of two prepared `w × h` images: the sub-pixel shift from `a` to `b` in
-/// their pixels and the peak-to-mean ratio. `None` when either image has no structure.
+/// Phase correlation of two prepared `w × h` images, zero-padded: the sub-pixel shift from `a`
+/// to `b` in their pixels and the peak-to-mean ratio. `None` when either image has no structure.
 fn phase_correlation(
-    mut a: Vec<Complex<f32>>,
-    mut b: Vec<Complex<f32>>,
+    a: Vec<Complex<f32>>,
+    b: Vec<Complex<f32>>,
     w: usize,
     h: usize,
 ) -> Option<(f64, f64, f64)> {
+    let (pw, ph) = (fast_len(2 * w), fast_len(2 * h));
+    let mut a = padded(&a, w, pw, ph);
+    let b_padded = padded(&b, w, pw, ph);
     let mut planner = FftPlanner::<f32>::new();
-    fft_2d(&mut planner, &mut a, w, h, false);
-    fft_2d(&mut planner, &mut b, w, h, false);
+    fft_2d(&mut planner, &mut a, pw, ph, false);
+    let mut b = b_padded;
+    fft_2d(&mut planner, &mut b, pw, ph, false);
     // Cross-power spectrum of b against a, normalised to unit magnitude: its inverse peaks at
     // the shift. The normalisation is regularised (|c| + ε·max|c|), so that frequencies that
     // carry next to no energy in these images (numerical noise, the window's own spectrum)
@@ -173,7 +178,7 @@ fn phase_correlation(
     for c in a.iter_mut() {
         *c /= c.norm() + epsilon;
     }
-    fft_2d(&mut planner, &mut a, w, h, true);
+    fft_2d(&mut planner, &mut a, pw, ph, true);
     let surface: Vec<f64> = a.iter().map(|c| f64::from(c.re)).collect();
     let (peak_index, peak) = surface
         .iter()
@@ -184,18 +189,43 @@ fn phase_correlation(
     if !(peak > 0.0 && mean_abs > 0.0) {
         return None;
     }
-    let (px, py) = (peak_index % w, peak_index / w);
-    let at = |x: usize, y: usize| surface[y * w + x];
-    let left = at((px + w - 1) % w, py);
-    let right = at((px + 1) % w, py);
-    let up = at(px, (py + h - 1) % h);
-    let down = at(px, (py + 1) % h);
-    let sx = signed(px, w) + parabola_offset(left, peak, right);
-    let sy = signed(py, h) + parabola_offset(up, peak, down);
+    let (px, py) = (peak_index % pw, peak_index / pw);
+    let at = |x: usize, y: usize| surface[y * pw + x];
+    let left = at((px + pw - 1) % pw, py);
+    let right = at((px + 1) % pw, py);
+    let up = at(px, (py + ph - 1) % ph);
+    let down = at(px, (py + 1) % ph);
+    let sx = signed(px, pw) + parabola_offset(left, peak, right);
+    let sy = signed(py, ph) + parabola_offset(up, peak, down);
     Some((sx, sy, peak / mean_abs))
 }
 
-/// A circular index as a signed shift: indices past the middle are negative shifts.
+/// A `w`-wide image in the top-left corner of a `pw × ph` buffer of zeros.
+fn padded(image: &[Complex<f32>], w: usize, pw: usize, ph: usize) -> Vec<Complex<f32>> {
+    let mut out = vec![Complex::new(0.0, 0.0); pw * ph];
+    for (row, line) in out.chunks_exact_mut(pw).zip(image.chunks_exact(w)) {
+        row[..w].copy_from_slice(line);
+    }
+    out
+}
+
+/// The smallest length ≥ `n` whose only prime factors are 2, 3 and 5 (fast FFT sizes).
+fn fast_len(n: usize) -> usize {
+    (n.max(1)..)
+        .find(|&m| {
+            let mut m = m;
+            for p in [2, 3, 5] {
+                while m % p == 0 {
+                    m /= p;
+                }
+            }
+            m == 1
+        })
+        .unwrap_or(n)
+}
+
+/// An index of the (padded, so linear) correlation as a signed shift: indices past the middle
+/// are negative shifts.
 fn signed(index: usize, n: usize) -> f64 {
     if index > n / 2 {
         index as f64 - n as f64
@@ -295,7 +325,9 @@ mod tests {
                     (s.dx_px - dx).abs() <= tolerance && (s.dy_px - dy).abs() <= tolerance,
                     "factor {factor}: expected ({dx}, {dy}), got {s:?}"
                 );
-                assert!(s.is_confident(), "factor {factor}: {s:?}");
+                // Ratios grow with the image size: these small images peak lower than full frames
+                // (see MIN_CONFIDENCE), and far above unrelated ones (next test).
+                assert!(s.confidence > 25.0, "factor {factor}: {s:?}");
             }
         }
     }
@@ -307,7 +339,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let noise: Vec<f32> = (0..w * h).map(|_| rng.random_range(0.0..1.0)).collect();
         let s = estimate_shift(&a, &noise, w, h);
-        assert!(!s.is_confident(), "{s:?}");
+        assert!(!s.is_confident() && s.confidence < 20.0, "{s:?}");
     }
 
     #[test]

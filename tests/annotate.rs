@@ -369,6 +369,79 @@ fn the_lock_of_a_process_that_died_is_taken_over() {
 }
 
 // ---------------------------------------------------------------------------------------------
+// Copying from the previous frame, on the synthetic generator's frames.
+
+/// The true image shift from frame `k` to `k + 1`: the world point at the centre of frame k,
+/// seen from frame k + 1's true pose (`synthetic`'s nadir camera, 0.3 mm per pixel).
+fn true_shift(prev: &stemmark::synthetic::Pose, next: &stemmark::synthetic::Pose) -> (f64, f64) {
+    let mm_per_px = stemmark::synthetic::GSD_MM_PER_PX;
+    let dx = (prev.x_m - next.x_m) * 1e3 / mm_per_px;
+    let dy = (prev.y_m - next.y_m) * 1e3 / mm_per_px;
+    let (sin, cos) = next.yaw_rad.sin_cos();
+    (cos * dx + sin * dy, -sin * dx + cos * dy)
+}
+
+#[test]
+fn the_shift_between_synthetic_frames_is_found_and_copied_seps_land_on_their_plants() {
+    use stemmark::annotate::{is_proposal, proposals_from_previous};
+    use stemmark::registration::estimate_shift;
+    use stemmark::synthetic::{SynthConfig, render_frame};
+
+    let config = SynthConfig {
+        sequences: vec!["A-W4".into(), "D-W8".into()],
+        frames: 3,
+        fields: Default::default(),
+        ..SynthConfig::default()
+    };
+    let mut checked = 0;
+    for (sequence, k) in [("A-W4", 0), ("A-W4", 1), ("D-W8", 1)] {
+        let prev = render_frame(&config, sequence, k).unwrap();
+        let next = render_frame(&config, sequence, k + 1).unwrap();
+        let nir = |f: &stemmark::synthetic::RenderedFrame| -> Vec<f32> {
+            f.nir.iter().map(|&v| f32::from(v)).collect()
+        };
+        let (w, h) = (prev.width as usize, prev.height as usize);
+        let shift = estimate_shift(&nir(&prev), &nir(&next), w, h);
+        let (tx, ty) = true_shift(&prev.pose_true, &next.pose_true);
+        assert!(
+            (shift.dx_px - tx).abs() < 3.0 && (shift.dy_px - ty).abs() < 3.0,
+            "{sequence} {k}: estimated {shift:?}, true ({tx:.1}, {ty:.1})"
+        );
+        assert!(shift.is_confident(), "{sequence} {k}: {shift:?}");
+
+        let size = next.annotation.image;
+        let proposals = proposals_from_previous(&prev.annotation, shift, size);
+        assert!(proposals.iter().all(is_proposal));
+        let inner = |p: Point| {
+            p.x > 40.0
+                && p.y > 40.0
+                && p.x < f64::from(size.width) - 40.0
+                && p.y < f64::from(size.height) - 40.0
+        };
+        for proposal in proposals.iter().filter(|p| p.polygon.is_none()) {
+            let sep = proposal.sep_point();
+            if !inner(sep) {
+                continue;
+            }
+            let nearest = next
+                .annotation
+                .plants
+                .iter()
+                .map(|q| q.sep_point().distance(sep))
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                nearest < 4.0,
+                "{sequence} {k}: a copied SEP is {nearest:.1} px from the nearest plant"
+            );
+            checked += 1;
+        }
+        // Those that left the view are dropped.
+        assert!(proposals.len() < prev.annotation.plants.len());
+    }
+    assert!(checked >= 5, "only {checked} copied SEPs in view to check");
+}
+
+// ---------------------------------------------------------------------------------------------
 // Undo and redo over random edit sequences.
 
 /// An edit chosen by index into the current annotation, so that most generated edits apply.

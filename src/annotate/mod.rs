@@ -10,6 +10,7 @@ pub mod copy;
 pub mod edit;
 pub mod history;
 pub mod lock;
+pub mod overlay;
 
 pub use autosave::{Autosave, AutosaveError, AutosaveOptions, FlushReport, SaveEvent, Target};
 pub use changes::{
@@ -19,6 +20,7 @@ pub use copy::{proposals_from_previous, without_duplicates};
 pub use edit::{Applied, Edit, EditError, PROPOSAL_KEY, apply, is_proposal, plant_geometry};
 pub use history::{DEFAULT_UNDO_LIMIT, History, Session};
 pub use lock::{DatasetLock, LOCK_FILE_NAME, LockError, LockHolder};
+pub use overlay::{default_overlay_sigma_px, overlay_likelihood};
 
 /// Identifies one frame of a dataset: a sequence id (`A-W4`) and a frame name (the image stem).
 #[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
