@@ -1,6 +1,8 @@
 //! The editing core against real files: autosave timing, conflicts, failures, the change state,
 //! the dataset lock across processes, and undo/redo over random edit sequences.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may unwrap.
+
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 

@@ -8,6 +8,8 @@
 //! annotation file, the dataset's validation, and that the edits handed over more than a second
 //! before the kill are on disk.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may unwrap.
+
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -109,14 +111,14 @@ fn burst_child() {
         let edit = if ann.plants.len() > 300 {
             let plant_ids = ann.plants.iter().take(60).map(|p| p.id).collect();
             Edit::DeletePlants { plant_ids }
-        } else if i % 7 == 0 {
+        } else if i.is_multiple_of(7) {
             let s = rng.random_range(3.0..20.0);
             let p = Point::new;
             Edit::AddPolygon {
                 class: "grass_weed".into(),
                 vertices: vec![p(x, y), p(x + s, y), p(x + s, y + s), p(x, y + s)],
             }
-        } else if i % 5 == 0 && !ann.plants.is_empty() {
+        } else if i.is_multiple_of(5) && !ann.plants.is_empty() {
             let plant = &ann.plants[rng.random_range(0..ann.plants.len())];
             Edit::MovePlant {
                 plant_id: plant.id,

@@ -356,6 +356,15 @@ impl Worker {
         }
         // The UI has gone: write what is pending (once; a failure now cannot be retried).
         self.write_due(Instant::now(), true);
+        for (key, frame) in &self.frames {
+            if frame.pending.is_some() {
+                let path = (self.path_of)(key);
+                tracing::warn!(
+                    "frame {key} was not saved (failed or in conflict) when autosave stopped: {}",
+                    path.display()
+                );
+            }
+        }
     }
 
     fn handle(&mut self, command: Command) {

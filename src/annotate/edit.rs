@@ -315,12 +315,10 @@ pub fn apply(
             return Ok(Applied::changed());
         }
         Edit::AddPlants(plants) => {
-            let mut accepted = Vec::with_capacity(plants.len());
-            let mut plant_id = ann.next_plant_id();
-            for p in plants {
-                accepted.push(accepted_plant(p, plant_id, meta, ann.image)?);
-                plant_id += 1;
-            }
+            let accepted = (ann.next_plant_id()..)
+                .zip(plants)
+                .map(|(plant_id, p)| accepted_plant(p, plant_id, meta, ann.image))
+                .collect::<Result<Vec<_>, _>>()?;
             let new_plant_ids = accepted.iter().map(|p| p.id).collect();
             ann.plants.extend(accepted);
             Applied {
