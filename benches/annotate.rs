@@ -8,7 +8,7 @@ use std::time::Duration;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use stemmark::annotate::{Edit, History, overlay_likelihood};
+use stemmark::annotate::{Edit, History, OverlayDistances, overlay_likelihood};
 use stemmark::dataset::{DatasetMeta, FrameAnnotation, ImageSize, Plant};
 use stemmark::geometry::Point;
 use stemmark::registration::estimate_shift;
@@ -58,6 +58,19 @@ fn overlay(c: &mut Criterion) {
                 });
             }
         }
+        // The cached way: distances once per change of the SEPs, then one exp per pixel per σ.
+        for downsample in [1usize, 2] {
+            group.bench_function(format!("distances, {plants} SEPs, 1/{downsample}"), |b| {
+                b.iter(|| OverlayDistances::new(black_box(&ann), downsample))
+            });
+        }
+    }
+    for downsample in [1usize, 2] {
+        let distances = OverlayDistances::new(&frame_with(60), downsample);
+        group.bench_function(
+            format!("likelihood from distances, 1/{downsample}, any sigma"),
+            |b| b.iter(|| distances.likelihood(black_box(34.0))),
+        );
     }
     group.finish();
 }
@@ -66,6 +79,7 @@ fn registration(c: &mut Criterion) {
     let config = SynthConfig {
         sequences: vec!["A-W4".into()],
         frames: 2,
+        fields: Default::default(),
         ..SynthConfig::default()
     };
     let nir = |k| -> Vec<f32> {

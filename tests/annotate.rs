@@ -560,7 +560,11 @@ fn edit_of(ann: &FrameAnnotation, op: &Op) -> Option<Edit> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(64))]
+    #![proptest_config(ProptestConfig {
+        cases: 64,
+        failure_persistence: None,
+        ..ProptestConfig::default()
+    })]
 
     /// Every state the user saw is reached again by undoing, in reverse order, and redoing all
     /// gives the final state; refused edits change nothing.

@@ -1,8 +1,24 @@
 //! The editing core of the annotation workbench: edits, undo, autosave, the dataset lock, change
 //! detection and proposals copied from the previous frame. No GUI toolkit here.
 //!
-//! The GUI turns input into [`Edit`]s, applies them through a frame's [`History`] (kept per frame
-//! by a [`Session`]) and hands every changed annotation to the [`Autosave`] worker.
+//! How a front end uses it, in order:
+//! 1. [`DatasetLock::acquire`] on the dataset root; on [`LockError::Held`] open read-only and
+//!    show the error's message.
+//! 2. [`changed_since_last_session`]: tell the user which annotation files another program
+//!    changed since stemmark last had the dataset open.
+//! 3. [`Autosave::for_dataset`]: starts the worker (and records the new baseline).
+//! 4. Per frame: [`load_for_editing`], then [`Autosave::loaded`] with the fingerprint.
+//! 5. Per user action: an [`Edit`] through [`Session::history`]`(key).apply(..)` (wrap drags in
+//!    [`History::begin_interaction`] / [`History::end_interaction`]); show an [`EditError`] on the
+//!    canvas; on success (or undo/redo) [`Autosave::save`].
+//! 6. Every UI frame: [`Autosave::poll`] for [`SaveEvent`]s (failures, conflicts: offer
+//!    [`Autosave::overwrite`] or [`Autosave::discard`] and reload).
+//! 7. Copy from the previous frame: [`crate::registration::estimate_shift`] on the two NIR
+//!    images, [`proposals_from_previous`], [`without_duplicates`]; accepted ones via
+//!    [`Edit::AddPlants`].
+//! 8. Ground-truth overlay: [`OverlayDistances`] once per change of the SEPs, then
+//!    [`OverlayDistances::likelihood`] for every σ the slider takes.
+//! 9. On exit: [`Autosave::flush`], and ask the user about what its report lists.
 
 pub mod autosave;
 pub mod changes;
@@ -20,7 +36,7 @@ pub use copy::{proposals_from_previous, without_duplicates};
 pub use edit::{Applied, Edit, EditError, PROPOSAL_KEY, apply, is_proposal, plant_geometry};
 pub use history::{DEFAULT_UNDO_LIMIT, History, Session};
 pub use lock::{DatasetLock, LOCK_FILE_NAME, LockError, LockHolder};
-pub use overlay::{default_overlay_sigma_px, overlay_likelihood};
+pub use overlay::{OverlayDistances, default_overlay_sigma_px, overlay_likelihood};
 
 /// Identifies one frame of a dataset: a sequence id (`A-W4`) and a frame name (the image stem).
 #[derive(Clone, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]

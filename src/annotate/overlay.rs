@@ -1,7 +1,13 @@
 //! The ground-truth overlay of the frame being annotated: the likelihood map of its certain SEPs
 //! (DESIGN §4.2), at full or reduced resolution for live updates while a slider moves.
+//!
+//! Two ways: [`overlay_likelihood`] renders the map (`crate::ground_truth::render`, whose cost
+//! grows with the number of SEPs times σ²); [`OverlayDistances`] keeps the squared distance of
+//! every pixel to the nearest SEP, computed once per change of the SEPs, so that a σ change costs
+//! one exponential per pixel, whatever σ and however many SEPs.
 
 use ndarray::Array2;
+use rayon::prelude::*;
 
 use crate::dataset::{DatasetMeta, FrameAnnotation};
 use crate::ground_truth::{GroundTruthError, render};
@@ -36,6 +42,129 @@ pub fn overlay_likelihood(
     render(width, height, &seps, sigma_px / factor)
 }
 
+/// The squared distance from each pixel centre of a (downsampled) frame to the nearest certain
+/// SEP, from which the likelihood map of any σ follows.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OverlayDistances {
+    downsample: usize,
+    width: usize,
+    height: usize,
+    /// Row-major, in squared pixels of this map; infinite where there is no SEP at all.
+    d2: Vec<f32>,
+}
+
+impl OverlayDistances {
+    /// The distances for `ann`'s certain SEPs on the frame downsampled by `downsample` (the map
+    /// [`overlay_likelihood`] would render: same size, same pixel centres). SEPs with a
+    /// non-finite coordinate are left out.
+    ///
+    /// Exact (up to rounding) and in O(height × (width + SEPs)): per pixel row, the squared
+    /// distance as a function of x is the lower envelope of one parabola per SEP, which the
+    /// Felzenszwalb–Huttenlocher sweep finds for centres at any real position.
+    pub fn new(ann: &FrameAnnotation, downsample: usize) -> Self {
+        let k = downsample.max(1);
+        let width = (ann.image.width as usize).div_ceil(k);
+        let height = (ann.image.height as usize).div_ceil(k);
+        let factor = k as f64;
+        let mut seps: Vec<(f64, f64)> = ann
+            .certain_seps()
+            .into_iter()
+            .filter(|p| p.is_finite())
+            .map(|p| {
+                let p = p.downsampled(factor);
+                (p.x, p.y)
+            })
+            .collect();
+        seps.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        // SEPs sharing an x form one parabola per row (the nearest of them in y).
+        let mut columns: Vec<(f64, Vec<f64>)> = Vec::new();
+        for (x, y) in seps {
+            match columns.last_mut() {
+                Some((cx, ys)) if *cx == x => ys.push(y),
+                _ => columns.push((x, vec![y])),
+            }
+        }
+        let mut d2 = vec![f32::INFINITY; width * height];
+        if !columns.is_empty() && width > 0 {
+            d2.par_chunks_mut(width)
+                .enumerate()
+                .for_each(|(row, out)| lower_envelope_row(&columns, row as f64 + 0.5, out));
+        }
+        Self {
+            downsample: k,
+            width,
+            height,
+            d2,
+        }
+    }
+
+    /// The likelihood map for σ = `sigma_px` full-resolution pixels (σ / k on this map), as
+    /// [`overlay_likelihood`] gives it (to within 1e-6). A σ that is not finite and above 0
+    /// gives `None`.
+    pub fn likelihood(&self, sigma_px: f64) -> Option<Array2<f32>> {
+        if !(sigma_px.is_finite() && sigma_px > 0.0) {
+            return None;
+        }
+        let sigma = sigma_px / self.downsample as f64;
+        let scale = -1.0 / (2.0 * sigma * sigma);
+        let values: Vec<f32> = self
+            .d2
+            .par_iter()
+            .map(|&d2| (f64::from(d2) * scale).exp() as f32)
+            .collect();
+        Array2::from_shape_vec((self.height, self.width), values).ok()
+    }
+
+    /// The map's (height, width).
+    pub fn dim(&self) -> (usize, usize) {
+        (self.height, self.width)
+    }
+}
+
+/// Squared distances from the pixel centres (j + 0.5, y) of one row to the nearest SEP: the
+/// lower envelope of the parabolas (x − cx)² + min over the column's ys of (y − sy)², one per
+/// distinct SEP x (`columns` sorted by x).
+fn lower_envelope_row(columns: &[(f64, Vec<f64>)], y: f64, out: &mut [f32]) {
+    let offset = |ys: &[f64]| {
+        ys.iter()
+            .map(|sy| (y - sy).powi(2))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let parabolas: Vec<(f64, f64)> = columns.iter().map(|(x, ys)| (*x, offset(ys))).collect();
+    // `hull[i]` is the parabola that is lowest on (bounds[i], bounds[i + 1]).
+    let mut hull: Vec<usize> = Vec::with_capacity(parabolas.len());
+    let mut bounds: Vec<f64> = Vec::with_capacity(parabolas.len() + 1);
+    for (q, &(xq, fq)) in parabolas.iter().enumerate() {
+        loop {
+            let Some(&top) = hull.last() else {
+                hull.push(q);
+                bounds.push(f64::NEG_INFINITY);
+                break;
+            };
+            let (xt, ft) = parabolas[top];
+            // Where parabola q starts to be lower than the top one (xq > xt, sorted, distinct).
+            let s = ((fq + xq * xq) - (ft + xt * xt)) / (2.0 * (xq - xt));
+            if bounds.last().is_some_and(|&b| s <= b) {
+                hull.pop();
+                bounds.pop();
+                continue;
+            }
+            hull.push(q);
+            bounds.push(s);
+            break;
+        }
+    }
+    let mut i = 0;
+    for (j, d2) in out.iter_mut().enumerate() {
+        let x = j as f64 + 0.5;
+        while i + 1 < hull.len() && bounds[i + 1] < x {
+            i += 1;
+        }
+        let (cx, f) = parabolas[hull[i]];
+        *d2 = ((x - cx).powi(2) + f) as f32;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -67,6 +196,59 @@ mod tests {
         // The uncertain plant does not shape the map (it would give about 1 at its pixel).
         assert!(full[[4, 30]] < 0.01);
         assert!(overlay_likelihood(&ann, 0.0, 1).is_err());
+    }
+
+    #[test]
+    fn distances_give_the_rendered_map_for_any_sigma() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        for case in 0..6 {
+            let mut ann = FrameAnnotation::new(ImageSize {
+                width: 97,
+                height: 61,
+            });
+            let n = [0, 1, 2, 7, 40, 120][case];
+            for id in 0..n {
+                // Some outside the frame, some sharing an x or a position.
+                let (x, y) = if id % 9 == 8 {
+                    let p = &ann.plants[0];
+                    (p.sep[0], p.sep[1] + (id % 2) as f64 * 7.0)
+                } else {
+                    (
+                        rng.random_range(-10.0..107.0),
+                        rng.random_range(-10.0..71.0),
+                    )
+                };
+                ann.plants
+                    .push(Plant::point(id + 1, "sugar_beet", Point::new(x, y)));
+            }
+            for downsample in [1, 2, 3] {
+                let distances = OverlayDistances::new(&ann, downsample);
+                for sigma in [0.7, 5.0, 34.0, 120.0] {
+                    let fast = distances.likelihood(sigma).expect("map");
+                    let rendered = overlay_likelihood(&ann, sigma, downsample).expect("map");
+                    assert_eq!(fast.dim(), rendered.dim());
+                    let worst = fast
+                        .iter()
+                        .zip(rendered.iter())
+                        .map(|(a, b)| (a - b).abs())
+                        .fold(0.0f32, f32::max);
+                    assert!(
+                        worst <= 1e-6,
+                        "{n} SEPs, 1/{downsample}, σ {sigma}: {worst}"
+                    );
+                }
+            }
+        }
+        let empty = FrameAnnotation::new(ImageSize {
+            width: 4,
+            height: 3,
+        });
+        let map = OverlayDistances::new(&empty, 1)
+            .likelihood(3.0)
+            .expect("map");
+        assert!(map.iter().all(|&v| v == 0.0));
+        assert!(OverlayDistances::new(&empty, 1).likelihood(0.0).is_none());
     }
 
     #[test]
