@@ -106,11 +106,21 @@ impl OverlayDistances {
             return None;
         }
         let sigma = sigma_px / self.downsample as f64;
-        let scale = -1.0 / (2.0 * sigma * sigma);
+        let scale = (-1.0 / (2.0 * sigma * sigma)) as f32;
+        // In f32: the exponent's relative error (~6e-8) moves a value r by at most
+        // r·|exponent|·6e-8 ≤ 3e-8. Exponents below ln(1e-7) give values the design lets be 0.
+        let cutoff = (crate::ground_truth::CUTOFF as f32).ln();
         let values: Vec<f32> = self
             .d2
             .par_iter()
-            .map(|&d2| (f64::from(d2) * scale).exp() as f32)
+            .map(|&d2| {
+                let exponent = d2 * scale;
+                if exponent < cutoff {
+                    0.0
+                } else {
+                    exponent.exp()
+                }
+            })
             .collect();
         Array2::from_shape_vec((self.height, self.width), values).ok()
     }
