@@ -1,12 +1,14 @@
 //! stemmark: locating plants by their stem emerging points (SEPs) in RGB + NIR field images.
 //!
 //! The library core, in layers (none of them imports a GUI toolkit):
+//! - [`annotate`]: the editing core of the annotation workbench (edits, undo, autosave, lock).
 //! - [`geometry`]: points and polygons in image space; the polygon SEP.
 //! - [`dataset`]: the dataset model and format, atomic saves, validation, the plantcentroids layout.
 //! - [`ground_truth`]: Gaussian likelihood maps from SEPs.
 //! - [`detection`]: SEP extraction from a likelihood map (Otsu, 8-connected components).
 //! - [`evaluation`]: matching detections to annotations, PR curves, AP, MAD.
 //! - [`map_io`]: maps on disk (`.npy`) and their previews.
+//! - [`registration`]: the shift between two frames (phase correlation of NIR).
 //! - [`report`]: evaluation reports as JSON, CSV and plots.
 //! - [`synthetic`]: the seeded field generator behind the demo dataset, the fixtures and benches.
 //! - [`cli`]: the command-line interface, a thin adapter over the above.
@@ -17,6 +19,7 @@
 //! point p to p / k. Sigma and distances are in pixels of the image they apply to. Maps on disk are
 //! float32 `.npy` of shape (H, W) in C order.
 
+pub mod annotate;
 pub mod cli;
 pub mod dataset;
 pub mod detection;
@@ -24,5 +27,6 @@ pub mod evaluation;
 pub mod geometry;
 pub mod ground_truth;
 pub mod map_io;
+pub mod registration;
 pub mod report;
 pub mod synthetic;
