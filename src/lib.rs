@@ -7,6 +7,7 @@
 //! - [`detection`]: SEP extraction from a likelihood map (Otsu, 8-connected components).
 //! - [`evaluation`]: matching detections to annotations, PR curves, AP, MAD.
 //! - [`report`]: evaluation reports as JSON, CSV and plots.
+//! - [`export`]: sequence-disjoint training and test splits with the paper's augmentation.
 //! - [`synthetic`]: the seeded field generator behind the demo dataset, the fixtures and benches.
 //! - [`cli`]: the command-line interface, a thin adapter over the above.
 //!
@@ -20,6 +21,7 @@ pub mod cli;
 pub mod dataset;
 pub mod detection;
 pub mod evaluation;
+pub mod export;
 pub mod geometry;
 pub mod ground_truth;
 pub mod report;
