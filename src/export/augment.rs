@@ -363,7 +363,7 @@ pub fn render_sample(
     let plane = size * size;
     let mut input = vec![0.0f32; 4 * plane];
     let mut mask = vec![0u8; plane];
-    // Sample pixels → downsampled frame: d = k · A⁻¹ s, A the full-resolution transform.
+    // Sample pixels → downsampled frame: d = A⁻¹ s / k, A the full-resolution transform.
     let k = f64::from(params.downsample);
     let inv = spec
         .transform
@@ -371,8 +371,8 @@ pub fn render_sample(
         .unwrap_or(Transform::IDENTITY)
         .matrix;
     let inv = [
-        [k * inv[0][0], k * inv[0][1], k * inv[0][2]],
-        [k * inv[1][0], k * inv[1][1], k * inv[1][2]],
+        [inv[0][0] / k, inv[0][1] / k, inv[0][2] / k],
+        [inv[1][0] / k, inv[1][1] / k, inv[1][2] / k],
     ];
     let (w, h) = (image.width, image.height);
     if w == 0 || h == 0 {
