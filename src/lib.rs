@@ -6,6 +6,7 @@
 //! - [`ground_truth`]: Gaussian likelihood maps from SEPs.
 //! - [`detection`]: SEP extraction from a likelihood map (Otsu, 8-connected components).
 //! - [`evaluation`]: matching detections to annotations, PR curves, AP, MAD.
+//! - [`map_io`]: maps on disk (`.npy`) and their previews.
 //! - [`report`]: evaluation reports as JSON, CSV and plots.
 //! - [`export`]: sequence-disjoint training and test splits with the paper's augmentation.
 //! - [`synthetic`]: the seeded field generator behind the demo dataset, the fixtures and benches.
@@ -24,5 +25,6 @@ pub mod evaluation;
 pub mod export;
 pub mod geometry;
 pub mod ground_truth;
+pub mod map_io;
 pub mod report;
 pub mod synthetic;
