@@ -9,6 +9,7 @@
 //! - [`map_io`]: maps on disk (`.npy`) and their previews.
 //! - [`report`]: evaluation reports as JSON, CSV and plots.
 //! - [`export`]: sequence-disjoint training and test splits with the paper's augmentation.
+//! - [`interop`]: annotations to and from LabelMe, COCO and CVAT 1.1.
 //! - [`synthetic`]: the seeded field generator behind the demo dataset, the fixtures and benches.
 //! - [`cli`]: the command-line interface, a thin adapter over the above.
 //!
@@ -25,6 +26,7 @@ pub mod evaluation;
 pub mod export;
 pub mod geometry;
 pub mod ground_truth;
+pub mod interop;
 pub mod map_io;
 pub mod report;
 pub mod synthetic;

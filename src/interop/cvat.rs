@@ -1,0 +1,377 @@
+//! CVAT for images 1.1 XML, one file per sequence (task): `<points>` and `<polygon>` shapes.
+//!
+//! Coordinates are CVAT's pixels, the origin at the top-left corner of the image, as ours, so
+//! they are written and read unchanged (`points="x1,y1;x2,y2"`). We write full precision; note
+//! that CVAT itself writes two decimals when it exports, so a file that went through CVAT keeps
+//! SEPs to 0.005 px. The `uncertain` checkbox attribute, and `note` and `plant_id` text
+//! attributes, are declared on every label in `<meta>`. CVAT has no frame status: imported
+//! frames are done.
+//!
+//! Reading is a small event loop over quick-xml rather than serde, so that an unsupported shape
+//! (`<box>`, `<polyline>`, `<ellipse>`, `<mask>`, `<skeleton>`, `<cuboid>`, `<tag>`) is a clear
+//! error naming the shape.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use quick_xml::Reader;
+use quick_xml::escape::escape;
+use quick_xml::events::{BytesStart, Event};
+
+use crate::dataset::{DatasetMeta, FrameAnnotation, FrameStatus, GeometryKind, ImageSize, Plant};
+use crate::geometry::Point;
+use crate::interop::{FrameEntry, InteropError, SequenceAnnotations, known_classes, parse_error};
+
+const FORMAT: &str = "CVAT 1.1 XML";
+const UNSUPPORTED: [&str; 7] = [
+    "box", "polyline", "ellipse", "mask", "skeleton", "cuboid", "tag",
+];
+
+/// One sequence as a CVAT for images 1.1 document; the task is named after the sequence.
+pub fn to_xml(seq: &SequenceAnnotations, meta: &DatasetMeta) -> String {
+    let mut x = String::from(
+        "<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<annotations>\n  <version>1.1</version>\n  <meta>\n    <task>\n",
+    );
+    let _ = writeln!(x, "      <name>{}</name>", escape(seq.sequence.as_str()));
+    let _ = writeln!(
+        x,
+        "      <size>{}</size>\n      <mode>annotation</mode>\n      <labels>",
+        seq.frames.len()
+    );
+    for class in &meta.classes {
+        let kind = match class.geometry {
+            GeometryKind::Point => "points",
+            GeometryKind::Polygon => "polygon",
+        };
+        let _ = writeln!(
+            x,
+            "        <label>\n          <name>{}</name>",
+            escape(class.name.as_str())
+        );
+        if let Some(color) = &class.color {
+            let _ = writeln!(x, "          <color>{}</color>", escape(color.as_str()));
+        }
+        let _ = writeln!(x, "          <type>{kind}</type>\n          <attributes>");
+        x.push_str("            <attribute>\n              <name>uncertain</name>\n              <mutable>False</mutable>\n              <input_type>checkbox</input_type>\n              <default_value>false</default_value>\n              <values>false\ntrue</values>\n            </attribute>\n");
+        for name in ["note", "plant_id"] {
+            let _ = writeln!(
+                x,
+                "            <attribute>\n              <name>{name}</name>\n              <mutable>False</mutable>\n              <input_type>text</input_type>\n              <default_value></default_value>\n              <values></values>\n            </attribute>"
+            );
+        }
+        x.push_str("          </attributes>\n        </label>\n");
+    }
+    x.push_str("      </labels>\n    </task>\n  </meta>\n");
+    for (frame, id) in seq.frames.iter().zip(0u64..) {
+        let ann = &frame.annotation;
+        let _ = writeln!(
+            x,
+            "  <image id=\"{id}\" name=\"{}\" width=\"{}\" height=\"{}\">",
+            escape(frame.image_file.as_str()),
+            ann.image.width,
+            ann.image.height
+        );
+        for plant in &ann.plants {
+            let (tag, points) = match &plant.polygon {
+                Some(poly) => (
+                    "polygon",
+                    poly.iter()
+                        .map(|v| format!("{},{}", v[0], v[1]))
+                        .collect::<Vec<_>>()
+                        .join(";"),
+                ),
+                None => ("points", format!("{},{}", plant.sep[0], plant.sep[1])),
+            };
+            let _ = writeln!(
+                x,
+                "    <{tag} label=\"{}\" source=\"manual\" occluded=\"0\" points=\"{points}\" z_order=\"0\">",
+                escape(plant.class.as_str())
+            );
+            let _ = writeln!(
+                x,
+                "      <attribute name=\"uncertain\">{}</attribute>",
+                plant.uncertain
+            );
+            let _ = writeln!(
+                x,
+                "      <attribute name=\"plant_id\">{}</attribute>",
+                plant.id
+            );
+            if let Some(note) = &plant.note {
+                let _ = writeln!(
+                    x,
+                    "      <attribute name=\"note\">{}</attribute>",
+                    escape(note.as_str())
+                );
+            }
+            let _ = writeln!(x, "    </{tag}>");
+        }
+        x.push_str("  </image>\n");
+    }
+    x.push_str("</annotations>\n");
+    x
+}
+
+struct Shape {
+    polygon: bool,
+    label: String,
+    points: Vec<[f64; 2]>,
+    attributes: Vec<(String, String)>,
+}
+
+fn attr(e: &BytesStart, key: &str, path: &Path) -> Result<Option<String>, InteropError> {
+    for a in e.attributes() {
+        let a = a.map_err(|err| parse_error(FORMAT, path, err))?;
+        if a.key.as_ref() == key.as_bytes() {
+            let v = a
+                .normalized_value(quick_xml::XmlVersion::Implicit1_0)
+                .map_err(|err| parse_error(FORMAT, path, err))?;
+            return Ok(Some(v.into_owned()));
+        }
+    }
+    Ok(None)
+}
+
+fn parse_points(text: &str, path: &Path) -> Result<Vec<[f64; 2]>, InteropError> {
+    text.split(';')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| {
+            let mut it = p.split(',').map(|v| v.trim().parse::<f64>());
+            match (it.next(), it.next(), it.next()) {
+                (Some(Ok(x)), Some(Ok(y)), None) => Ok([x, y]),
+                _ => Err(parse_error(
+                    FORMAT,
+                    path,
+                    format!("bad points {text:?}: expected \"x1,y1;x2,y2\""),
+                )),
+            }
+        })
+        .collect()
+}
+
+/// Reads one CVAT for images 1.1 file. The sequence is `sequence`, else the task's name, else
+/// `fallback`.
+pub fn from_xml(
+    text: &str,
+    path: &Path,
+    meta: &DatasetMeta,
+    sequence: Option<&str>,
+    fallback: &str,
+) -> Result<SequenceAnnotations, InteropError> {
+    let mut reader = Reader::from_str(text);
+    reader.config_mut().trim_text(true);
+    let mut frames: Vec<FrameEntry> = Vec::new();
+    let mut stack: Vec<String> = Vec::new();
+    let mut shape: Option<Shape> = None;
+    let mut attribute: Option<(String, String)> = None;
+    let mut task_name: Option<String> = None;
+    let mut text_buf = String::new();
+    loop {
+        let event = reader
+            .read_event()
+            .map_err(|e| parse_error(FORMAT, path, e))?;
+        let empty = matches!(event, Event::Empty(_));
+        match event {
+            Event::Start(e) | Event::Empty(e) => {
+                let name = String::from_utf8_lossy(e.name().as_ref()).into_owned();
+                let in_image = stack.last().is_some_and(|s| s == "image");
+                match name.as_str() {
+                    "image" => {
+                        let get = |k: &str| attr(&e, k, path);
+                        let dim = |v: Option<String>| {
+                            v.and_then(|v| v.parse::<u32>().ok()).filter(|&v| v > 0)
+                        };
+                        let (Some(file), Some(width), Some(height)) =
+                            (get("name")?, dim(get("width")?), dim(get("height")?))
+                        else {
+                            return Err(parse_error(
+                                FORMAT,
+                                path,
+                                "an <image> needs name, width and height",
+                            ));
+                        };
+                        let image_file =
+                            file.rsplit(['/', '\\']).next().unwrap_or(&file).to_owned();
+                        let frame = Path::new(&image_file)
+                            .file_stem()
+                            .map(|s| s.to_string_lossy().into_owned())
+                            .unwrap_or_default();
+                        let mut annotation = FrameAnnotation::new(ImageSize { width, height });
+                        annotation.status = FrameStatus::Done;
+                        frames.push(FrameEntry {
+                            frame,
+                            image_file,
+                            annotation,
+                        });
+                    }
+                    "points" | "polygon" if in_image => {
+                        let label = attr(&e, "label", path)?.unwrap_or_default();
+                        let points =
+                            parse_points(&attr(&e, "points", path)?.unwrap_or_default(), path)?;
+                        shape = Some(Shape {
+                            polygon: name == "polygon",
+                            label,
+                            points,
+                            attributes: Vec::new(),
+                        });
+                    }
+                    other if in_image && UNSUPPORTED.contains(&other) => {
+                        return Err(InteropError::UnsupportedShape {
+                            format: FORMAT,
+                            shape: other.to_owned(),
+                            label: attr(&e, "label", path)?.unwrap_or_default(),
+                            supported: "points and polygon",
+                            path: path.to_owned(),
+                        });
+                    }
+                    "attribute" if shape.is_some() => {
+                        attribute =
+                            Some((attr(&e, "name", path)?.unwrap_or_default(), String::new()));
+                    }
+                    _ => {}
+                }
+                text_buf.clear();
+                if empty {
+                    finish(&name, &mut shape, &mut attribute, &mut frames, meta, path)?;
+                } else {
+                    stack.push(name);
+                }
+            }
+            Event::Text(t) => {
+                text_buf.push_str(&t.decode().map_err(|e| parse_error(FORMAT, path, e))?);
+            }
+            Event::GeneralRef(r) => {
+                if let Some(c) = r
+                    .resolve_char_ref()
+                    .map_err(|e| parse_error(FORMAT, path, e))?
+                {
+                    text_buf.push(c);
+                } else {
+                    let name = r.decode().map_err(|e| parse_error(FORMAT, path, e))?;
+                    text_buf.push_str(match name.as_ref() {
+                        "amp" => "&",
+                        "lt" => "<",
+                        "gt" => ">",
+                        "quot" => "\"",
+                        "apos" => "'",
+                        _ => {
+                            return Err(parse_error(
+                                FORMAT,
+                                path,
+                                format!("unknown entity &{name};"),
+                            ));
+                        }
+                    });
+                }
+            }
+            Event::End(_) => {
+                let name = stack.pop().unwrap_or_default();
+                if name == "attribute" {
+                    if let Some(a) = attribute.as_mut() {
+                        a.1 = text_buf.clone();
+                    }
+                }
+                if name == "name" && stack.last().is_some_and(|s| s == "task") {
+                    task_name = Some(text_buf.clone());
+                }
+                finish(&name, &mut shape, &mut attribute, &mut frames, meta, path)?;
+                text_buf.clear();
+            }
+            Event::Eof => break,
+            _ => {}
+        }
+    }
+    let sequence = sequence
+        .map(str::to_owned)
+        .or(task_name)
+        .unwrap_or_else(|| fallback.to_owned());
+    Ok(SequenceAnnotations { sequence, frames })
+}
+
+/// Closes an attribute or a shape when its element ends.
+fn finish(
+    name: &str,
+    shape: &mut Option<Shape>,
+    attribute: &mut Option<(String, String)>,
+    frames: &mut [FrameEntry],
+    meta: &DatasetMeta,
+    path: &Path,
+) -> Result<(), InteropError> {
+    match name {
+        "attribute" => {
+            if let (Some(s), Some(a)) = (shape.as_mut(), attribute.take()) {
+                s.attributes.push(a);
+            }
+        }
+        "points" | "polygon" => {
+            let Some(s) = shape.take() else {
+                return Ok(());
+            };
+            let Some(entry) = frames.last_mut() else {
+                return Ok(());
+            };
+            let Some(class) = meta.class(&s.label) else {
+                return Err(InteropError::UnknownClass {
+                    class: s.label,
+                    known: known_classes(meta),
+                    path: path.to_owned(),
+                });
+            };
+            let wanted = if s.polygon {
+                GeometryKind::Polygon
+            } else {
+                GeometryKind::Point
+            };
+            if class.geometry != wanted {
+                return Err(parse_error(
+                    FORMAT,
+                    path,
+                    format!(
+                        "class {} is annotated with a {name} shape; its geometry is {:?}",
+                        s.label, class.geometry
+                    ),
+                ));
+            }
+            let value = |k: &str| {
+                s.attributes
+                    .iter()
+                    .find(|(n, _)| n == k)
+                    .map(|(_, v)| v.clone())
+            };
+            let ann = &mut entry.annotation;
+            let id = value("plant_id")
+                .and_then(|v| v.trim().parse::<u64>().ok())
+                .filter(|id| ann.plants.iter().all(|p| p.id != *id))
+                .unwrap_or_else(|| ann.next_plant_id());
+            let mut plants = Vec::new();
+            if s.polygon {
+                let sep = crate::geometry::polygon_sep_of(&s.points)
+                    .map(|p| p.centroid)
+                    .unwrap_or_default();
+                let mut plant = Plant::point(id, &s.label, sep);
+                plant.polygon = Some(s.points.clone());
+                plants.push(plant);
+            } else {
+                // A CVAT points shape may hold several points: one plant each.
+                for (k, p) in s.points.iter().enumerate() {
+                    let pid = if k == 0 {
+                        id
+                    } else {
+                        ann.next_plant_id().max(id + 1) + k as u64
+                    };
+                    plants.push(Plant::point(pid, &s.label, Point::new(p[0], p[1])));
+                }
+            }
+            let uncertain =
+                value("uncertain").is_some_and(|v| v.trim().eq_ignore_ascii_case("true"));
+            let note = value("note").filter(|n| !n.is_empty());
+            for mut plant in plants {
+                plant.uncertain = uncertain;
+                plant.note = note.clone();
+                ann.plants.push(plant);
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
