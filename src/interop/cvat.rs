@@ -159,7 +159,7 @@ pub fn from_xml(
     fallback: &str,
 ) -> Result<SequenceAnnotations, InteropError> {
     let mut reader = Reader::from_str(text);
-    reader.config_mut().trim_text(true);
+    reader.config_mut().trim_text(false);
     let mut frames: Vec<FrameEntry> = Vec::new();
     let mut stack: Vec<String> = Vec::new();
     let mut shape: Option<Shape> = None;
@@ -272,7 +272,7 @@ pub fn from_xml(
                     }
                 }
                 if name == "name" && stack.last().is_some_and(|s| s == "task") {
-                    task_name = Some(text_buf.clone());
+                    task_name = Some(text_buf.trim().to_owned());
                 }
                 finish(&name, &mut shape, &mut attribute, &mut frames, meta, path)?;
                 text_buf.clear();
