@@ -11,6 +11,8 @@ use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 
 mod commands;
+pub mod convert;
+pub mod export;
 
 pub use commands::{DetectArgs, EvalArgs, GtArgs};
 
@@ -45,6 +47,10 @@ pub enum Command {
     Eval(EvalArgs),
     /// Generate the demo dataset, then run validate, gt, detect and eval on it
     Demo(DemoArgs),
+    /// Export sequence-disjoint training/validation/test splits with augmentation (.npy)
+    Export(export::ExportArgs),
+    /// Convert annotations to or from LabelMe, COCO and CVAT 1.1
+    Convert(convert::ConvertArgs),
 }
 
 #[derive(Debug, Args)]
@@ -104,6 +110,8 @@ pub fn main() -> ExitCode {
         Some(Command::Detect(args)) => commands::detect(&args, &ui).map(|_| ExitCode::SUCCESS),
         Some(Command::Eval(args)) => commands::eval(&args, &ui).map(|_| ExitCode::SUCCESS),
         Some(Command::Demo(args)) => commands::demo(&args, &ui).map(|()| ExitCode::SUCCESS),
+        Some(Command::Export(args)) => export::run(&args, &ui).map(|()| ExitCode::SUCCESS),
+        Some(Command::Convert(args)) => convert::run(&args, &ui).map(|()| ExitCode::SUCCESS),
     };
     match outcome {
         Ok(code) => code,
