@@ -265,3 +265,21 @@ fn unknown_class_and_cvat_box_are_refused() {
     let err = read_annotations(InteropFormat::Cvat, &xml, None, &target.meta).unwrap_err();
     assert!(err.to_string().contains("maize"), "{err}");
 }
+
+#[test]
+fn bad_inputs_corpus_gives_clear_errors_and_writes_nothing() {
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/export");
+    let dir = tempfile::tempdir().unwrap();
+    let target = dataset(&dir.path().join("dst"), false);
+    for case in ["labelme_rectangle"] {
+        let input = corpus.join(case);
+        let expect = std::fs::read_to_string(input.join("expect.txt")).unwrap();
+        let err = read_annotations(InteropFormat::Labelme, &input, None, &target.meta)
+            .and_then(|read| import_into(&target, &read, false, &input))
+            .unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains(expect.trim()), "{case}: {msg}");
+        assert!(msg.contains("0001.json"), "{case}: {msg}");
+        assert!(!target.sequences[0].frames[0].annotation.exists());
+    }
+}
