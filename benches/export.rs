@@ -32,6 +32,7 @@ fn bench_export(c: &mut Criterion) {
         let config = SynthConfig {
             sequences: vec!["A-W4".to_owned()],
             frames: 2,
+            fields: Default::default(),
             ..SynthConfig::default()
         };
         generate_dataset(&config, &root, &|_, _| {}).unwrap();
