@@ -271,8 +271,13 @@ fn bad_inputs_corpus_gives_clear_errors_and_writes_nothing() {
     let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/export");
     let dir = tempfile::tempdir().unwrap();
     let target = dataset(&dir.path().join("dst"), false);
-    for case in ["labelme_rectangle"] {
-        let input = corpus.join(case);
+    let cases = std::fs::read_dir(&corpus)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_dir())
+        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned());
+    for case in cases {
+        let input = corpus.join(&case);
         let expect = std::fs::read_to_string(input.join("expect.txt")).unwrap();
         let err = read_annotations(InteropFormat::Labelme, &input, None, &target.meta)
             .and_then(|read| import_into(&target, &read, false, &input))

@@ -266,10 +266,10 @@ pub fn from_xml(
             }
             Event::End(_) => {
                 let name = stack.pop().unwrap_or_default();
-                if name == "attribute" {
-                    if let Some(a) = attribute.as_mut() {
-                        a.1 = text_buf.clone();
-                    }
+                if name == "attribute"
+                    && let Some(a) = attribute.as_mut()
+                {
+                    a.1 = text_buf.clone();
                 }
                 if name == "name" && stack.last().is_some_and(|s| s == "task") {
                     task_name = Some(text_buf.trim().to_owned());
