@@ -4,15 +4,17 @@
 //! spanning [min, max] built like `numpy.histogram` on float32 values (float32 bin edges from
 //! `numpy.linspace`, the last bin closed), bin centres halfway between edges, and the
 //! between-class variance evaluated in float32 with sequential cumulative sums, as numpy does
-//! for float32 input. Evaluating it in f64 instead would pick a neighbouring bin on near-ties,
-//! a threshold one bin width (1/256 of the range) away from scikit-image's.
+//! for float32 input. Evaluated in f64 instead, it picks another bin on ties and near-ties
+//! (across a run of empty bins the variance is constant, and float32 rounding decides): 6 of
+//! 20,000 small random arrays gave a different threshold, some of them many bins away (see the
+//! test `otsu_picks_the_float32_argmax_like_scikit_image`).
 //!
 //! The components are labelled by a hand-written one-pass union-find over two rows of labels,
 //! fused with the moment sums, rather than `imageproc::region_labelling::connected_components`
 //! followed by a moments pass. Measured on the bench input (a 648×483 map with 50 peaks, one
-//! core), the fused pass labels and sums in about a quarter of the time: imageproc needs a
-//! mask image, a full label image and a second pass over it (see `benches/maps.rs`, which
-//! times both).
+//! core), the fused pass labels and sums in about a tenth of the time (0.46 ms against 5.0 ms):
+//! imageproc needs a mask image, a union-find forest over every pixel, a full label image and
+//! a second pass over it (`benches/maps.rs` times both).
 
 use ndarray::ArrayView2;
 use serde::{Deserialize, Serialize};
@@ -63,7 +65,8 @@ impl OtsuHistogram {
     /// Builds the histogram of `values`.
     ///
     /// `None` when `values` is empty, constant, holds a non-finite value, or spans a range that
-    /// overflows f32 (max − min = ∞).
+    /// overflows f32 (max − min = ∞) or is too narrow for 256 distinct float32 bin edges (where
+    /// `numpy.histogram`, and so scikit-image, raises "Too many bins for data range").
     pub fn new(values: &[f32]) -> Option<Self> {
         let (min, max) = finite_min_max(values).ok()??;
         Self::with_range(values, min, max)
@@ -75,37 +78,24 @@ impl OtsuHistogram {
         if !(span.is_finite() && span > 0.0) {
             return None;
         }
-        // numpy.linspace(min, max, 257) in float32: i · (span / 256) + min, last edge = max
-        // (and (i / 256) · span + min where the step underflows to 0, as numpy does).
+        // numpy.linspace(min, max, 257) in float32: i · (span / 256) + min, last edge = max.
         let step = span / OTSU_BINS as f32;
         let mut edges = [0.0f32; OTSU_BINS + 1];
         for (i, edge) in edges.iter_mut().enumerate() {
-            *edge = if step == 0.0 {
-                i as f32 / OTSU_BINS as f32 * span + min
-            } else {
-                i as f32 * step + min
-            };
+            *edge = i as f32 * step + min;
         }
         edges[OTSU_BINS] = max;
+        // numpy.histogram refuses edges that do not strictly increase ("Too many bins for data
+        // range"), which happens when the span is below about 256 float32 steps of the values
+        // (a subnormal span, where the step underflows to 0, included).
+        if step == 0.0 || edges.windows(2).any(|pair| pair[0] >= pair[1]) {
+            return None;
+        }
         let mut centres = [0.0f32; OTSU_BINS];
         for (k, centre) in centres.iter_mut().enumerate() {
             *centre = (edges[k] + edges[k + 1]) / 2.0;
         }
-        let mut counts = [0u64; OTSU_BINS];
-        let last = OTSU_BINS - 1;
-        for &v in values {
-            // numpy.histogram's uniform-bin index, then its one-step correction against the
-            // edges, so that bins agree with the edges exactly.
-            let mut k = (((v - min) / span) * OTSU_BINS as f32) as usize;
-            k = k.min(last);
-            if v < edges[k] && k > 0 {
-                k -= 1;
-            }
-            if k != last && v >= edges[k + 1] {
-                k += 1;
-            }
-            counts[k] += 1;
-        }
+        let counts = bin_counts(values, min, span);
         Some(Self {
             counts,
             edges,
@@ -152,12 +142,55 @@ impl OtsuHistogram {
     }
 }
 
+/// Counts per bin of `values` (all in [min, min + span], edges strictly increasing), as
+/// `numpy.histogram` assigns them: the uniform-bin index ((v − min) / span) · 256 in f32,
+/// clamped to the last bin, then one step of correction against the edges: down when
+/// v < edges[k], else up when v ≥ edges[k + 1] and k is not the last bin.
+///
+/// Written for speed, as this is most of [`extract_seps`]' time: the edges are recomputed with
+/// the same float32 operations that made them (k · step + min, see
+/// [`OtsuHistogram::with_range`]) rather than looked up, so that the bins of a whole block are
+/// found in one loop the compiler vectorises; the counting loop that follows spreads the counts
+/// over four interleaved sub-histograms, so that runs of equal bins (most of a likelihood map
+/// is background) do not wait on one counter.
+fn bin_counts(values: &[f32], min: f32, span: f32) -> [u64; OTSU_BINS] {
+    const BLOCK: usize = 256;
+    const LAST: usize = OTSU_BINS - 1;
+    let step = span / OTSU_BINS as f32;
+    let mut counts = [[0u64; OTSU_BINS]; 4];
+    let mut bins = [0u8; BLOCK];
+    for block in values.chunks(BLOCK) {
+        for (bin, &v) in bins.iter_mut().zip(block) {
+            // In [0, 256] since min <= v <= min + span.
+            let k = ((((v - min) / span) * OTSU_BINS as f32) as i32).min(LAST as i32);
+            // edges[k] and edges[k + 1] (the latter unused for the last bin).
+            let lower = k as f32 * step + min;
+            let upper = (k + 1) as f32 * step + min;
+            // At most one of the two holds: lower < upper.
+            let k = k - i32::from(v < lower) + i32::from(v >= upper && k != LAST as i32);
+            *bin = k as u8;
+        }
+        for (n, &bin) in bins.iter().take(block.len()).enumerate() {
+            counts[n % 4][usize::from(bin)] += 1;
+        }
+    }
+    let mut total = [0u64; OTSU_BINS];
+    for sub in &counts {
+        for (t, &c) in total.iter_mut().zip(sub) {
+            *t += c;
+        }
+    }
+    total
+}
+
 /// Otsu's threshold of `values` (DESIGN §4.3), as `skimage.filters.threshold_otsu` with 256 bins.
 ///
 /// `None` when `values` is empty, constant, holds a non-finite value, or spans a range that
-/// overflows f32. The threshold is a bin centre; foreground is `value > threshold`. Like
-/// scikit-image's, the float32 moments overflow for values beyond about 1e34 in magnitude
-/// (the threshold is then a valid bin centre but not the optimum).
+/// overflows f32 or is too narrow for 256 distinct float32 bin edges (about 256 float32 steps
+/// of the values; scikit-image raises an error there). The threshold is a bin centre;
+/// foreground is `value > threshold`. Like scikit-image's, the float32 moments overflow for
+/// values beyond about 1e34 in magnitude (the threshold is then a valid bin centre but not the
+/// optimum).
 pub fn otsu_threshold(values: &[f32]) -> Option<f64> {
     OtsuHistogram::new(values).map(|h| h.otsu_threshold())
 }
@@ -173,7 +206,9 @@ pub fn otsu_threshold(values: &[f32]) -> Option<f64> {
 ///   its unweighted centroid;
 /// - order: by the row-major position of each component's first pixel (the order of
 ///   `scipy.ndimage.label`'s labels), deterministic;
-/// - an empty or constant map gives no SEPs; a non-finite value is an error naming it.
+/// - an empty or constant map gives no SEPs, and so does a map whose range is too narrow for
+///   256 distinct float32 bin edges (see [`otsu_threshold`]); a non-finite value is an error
+///   naming it.
 pub fn extract_seps(map: ArrayView2<f32>) -> Result<Vec<Detection>, DetectionError> {
     with_contiguous(map, |values, width| {
         let Some((min, max)) = finite_min_max(values).map_err(|k| non_finite(values, width, k))?
@@ -242,14 +277,32 @@ fn finite_min_max(values: &[f32]) -> Result<Option<(f32, f32)>, usize> {
     let Some(&first) = values.first() else {
         return Ok(None);
     };
-    // Branch-free over the bulk so that it vectorises; the culprit is searched only on failure.
-    let (mut min, mut max, mut finite) = (first, first, true);
-    for &v in values {
-        min = min.min(v);
-        max = max.max(v);
-        finite &= v.is_finite();
+    // Branch-free over eight independent lanes of plain comparisons (the semantics of SIMD
+    // min/max), which the compiler vectorises; f32::min/max, with their NaN rules, or a running
+    // bool flag keep the loop scalar. v · 0 is 0 for a finite v and NaN otherwise, so the lane
+    // sums flag any non-finite value; the culprit is searched for only then.
+    const LANES: usize = 8;
+    let (mut min, mut max, mut flags) = ([first; LANES], [first; LANES], [0.0f32; LANES]);
+    let mut lanes = |chunk: &[f32]| {
+        for (l, &v) in chunk.iter().enumerate() {
+            min[l] = if v < min[l] { v } else { min[l] };
+            max[l] = if v > max[l] { v } else { max[l] };
+            flags[l] += v * 0.0;
+        }
+    };
+    let chunks = values.chunks_exact(LANES);
+    let rest = chunks.remainder();
+    for chunk in chunks {
+        lanes(chunk);
     }
-    if finite {
+    lanes(rest);
+    let min = min
+        .into_iter()
+        .fold(first, |a, v| if v < a { v } else { a });
+    let max = max
+        .into_iter()
+        .fold(first, |a, v| if v > a { v } else { a });
+    if flags.iter().all(|&f| f == 0.0) {
         Ok(Some((min, max)))
     } else {
         Err(values.iter().position(|v| !v.is_finite()).unwrap_or(0))
@@ -429,12 +482,56 @@ mod tests {
     }
 
     #[test]
+    fn otsu_picks_the_float32_argmax_like_scikit_image() {
+        // Random values where the exact (f64) argmax is another bin: a run of empty bins has
+        // equal between-class variances, and float32 rounding decides which one wins.
+        let values = [
+            0.9950288,
+            0.805325,
+            0.20552029,
+            0.29732502,
+            0.9178651,
+            0.5822424,
+            0.51821375,
+            0.19147174,
+            0.8907703,
+            0.7003386,
+            0.32891157,
+            0.7471975,
+            0.7410829,
+            0.2766789,
+            0.33998457,
+            0.61609155,
+            0.8119804,
+            0.41338512,
+            0.16869172,
+            0.30332267,
+            0.45507416,
+            0.024830516,
+            0.17775431,
+            0.32247156,
+            0.9879235,
+            0.08744483,
+            0.6398183,
+            0.9743208,
+            0.5426007,
+        ];
+        let t = otsu_threshold(&values).unwrap();
+        // skimage.filters.threshold_otsu(np.array(values, dtype=np.float32))
+        assert_eq!(t, 0.454_977_035_522_460_94);
+    }
+
+    #[test]
     fn otsu_refusals() {
         assert_eq!(otsu_threshold(&[]), None);
         assert_eq!(otsu_threshold(&[0.3; 7]), None);
         assert_eq!(otsu_threshold(&[0.3, f32::NAN]), None);
         assert_eq!(otsu_threshold(&[0.3, f32::INFINITY]), None);
         assert_eq!(otsu_threshold(&[-3e38, 3e38]), None);
+        // numpy.histogram: "Too many bins for data range".
+        assert_eq!(otsu_threshold(&[1000.0, 1000.001]), None);
+        assert_eq!(otsu_threshold(&[0.0, 1e-44]), None);
+        assert!(otsu_threshold(&[1000.0, 1000.1]).is_some());
     }
 
     #[test]
@@ -666,8 +763,10 @@ mod tests {
                 values in prop::collection::vec(value(), 1..200),
             ) {
                 let Some(h) = OtsuHistogram::new(&values) else {
-                    let first = values[0];
-                    prop_assert!(values.iter().all(|&v| v == first));
+                    // Constant, or too narrow for 256 distinct float32 edges.
+                    let min = values.iter().copied().fold(f32::INFINITY, f32::min);
+                    let max = values.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+                    prop_assert!(max - min <= 1e-4 * min.abs().max(max.abs()), "{} {}", min, max);
                     return Ok(());
                 };
                 // Bins by linear search over the edges.
