@@ -11,6 +11,7 @@
 //! - [`registration`]: the shift between two frames (phase correlation of NIR).
 //! - [`report`]: evaluation reports as JSON, CSV and plots.
 //! - [`synthetic`]: the seeded field generator behind the demo dataset, the fixtures and benches.
+//! - `gui` (feature `gui`): the egui annotation workbench, the only module that imports egui.
 //! - [`cli`]: the command-line interface, a thin adapter over the above.
 //!
 //! Conventions (DESIGN §2): x is the column and y the row, in pixels of the full-resolution image;
@@ -26,6 +27,8 @@ pub mod detection;
 pub mod evaluation;
 pub mod geometry;
 pub mod ground_truth;
+#[cfg(feature = "gui")]
+pub mod gui;
 pub mod map_io;
 pub mod registration;
 pub mod report;

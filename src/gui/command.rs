@@ -1,0 +1,284 @@
+//! Every user action as one [`Command`]: its label, tooltip and shortcut, read by the menus, the
+//! buttons, the keyboard handler and the help window alike. Commands are collected while the UI
+//! is drawn and applied once, after the frame (`app::Workbench::run_command`).
+
+use egui::{Key, KeyboardShortcut, Modifiers};
+
+/// One user action.
+#[must_use]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Command {
+    OpenDataset,
+    SaveAs,
+    Undo,
+    Redo,
+    RedoAlt,
+    NextFrame,
+    PreviousFrame,
+    FirstFrame,
+    LastFrame,
+    NextUnfinished,
+    PointTool,
+    PolygonTool,
+    SelectTool,
+    /// Picks class n (1-based) of the dataset; with a selection, also sets its class.
+    Class(u8),
+    ToggleUncertain,
+    DeleteSelection,
+    ToggleDragLock,
+    MarkDone,
+    CopyFromPrevious,
+    AcceptProposals,
+    DropProposals,
+    ViewRgb,
+    ViewNir,
+    ViewNdvi,
+    ViewBlend,
+    ToggleOverlay,
+    ZoomFit,
+    ZoomOneToOne,
+    ZoomIn,
+    ZoomOut,
+    ShowHelp,
+}
+
+/// A shortcut with no modifiers.
+const fn key(k: Key) -> KeyboardShortcut {
+    KeyboardShortcut::new(Modifiers::NONE, k)
+}
+
+const fn cmd(k: Key) -> KeyboardShortcut {
+    KeyboardShortcut::new(Modifiers::COMMAND, k)
+}
+
+const fn cmd_shift(k: Key) -> KeyboardShortcut {
+    KeyboardShortcut::new(
+        Modifiers {
+            alt: false,
+            ctrl: false,
+            shift: true,
+            mac_cmd: false,
+            command: true,
+        },
+        k,
+    )
+}
+
+const fn shift(k: Key) -> KeyboardShortcut {
+    KeyboardShortcut::new(Modifiers::SHIFT, k)
+}
+
+const CLASS_KEYS: [Key; 9] = [
+    Key::Num1,
+    Key::Num2,
+    Key::Num3,
+    Key::Num4,
+    Key::Num5,
+    Key::Num6,
+    Key::Num7,
+    Key::Num8,
+    Key::Num9,
+];
+
+impl Command {
+    /// Every command, in the order of the help window.
+    pub fn all() -> Vec<Command> {
+        let mut all = vec![
+            Self::OpenDataset,
+            Self::SaveAs,
+            Self::Undo,
+            Self::Redo,
+            Self::RedoAlt,
+            Self::NextFrame,
+            Self::PreviousFrame,
+            Self::FirstFrame,
+            Self::LastFrame,
+            Self::NextUnfinished,
+            Self::PointTool,
+            Self::PolygonTool,
+            Self::SelectTool,
+        ];
+        all.extend((1..=9).map(Self::Class));
+        all.extend([
+            Self::ToggleUncertain,
+            Self::DeleteSelection,
+            Self::ToggleDragLock,
+            Self::MarkDone,
+            Self::CopyFromPrevious,
+            Self::AcceptProposals,
+            Self::DropProposals,
+            Self::ViewRgb,
+            Self::ViewNir,
+            Self::ViewNdvi,
+            Self::ViewBlend,
+            Self::ToggleOverlay,
+            Self::ZoomFit,
+            Self::ZoomOneToOne,
+            Self::ZoomIn,
+            Self::ZoomOut,
+            Self::ShowHelp,
+        ]);
+        all
+    }
+
+    /// The label of menus and buttons (sentence case, `…` when it opens a dialog).
+    pub fn label(self) -> String {
+        match self {
+            Self::OpenDataset => "Open dataset…".into(),
+            Self::SaveAs => "Save as…".into(),
+            Self::Undo => "Undo".into(),
+            Self::Redo | Self::RedoAlt => "Redo".into(),
+            Self::NextFrame => "Next frame".into(),
+            Self::PreviousFrame => "Previous frame".into(),
+            Self::FirstFrame => "First frame".into(),
+            Self::LastFrame => "Last frame".into(),
+            Self::NextUnfinished => "Next frame not done".into(),
+            Self::PointTool => "Point tool".into(),
+            Self::PolygonTool => "Polygon tool".into(),
+            Self::SelectTool => "Select tool".into(),
+            Self::Class(n) => format!("Class {n}"),
+            Self::ToggleUncertain => "Toggle uncertain".into(),
+            Self::DeleteSelection => "Delete selected".into(),
+            Self::ToggleDragLock => "Lock against drags".into(),
+            Self::MarkDone => "Mark frame done".into(),
+            Self::CopyFromPrevious => "Copy from previous frame".into(),
+            Self::AcceptProposals => "Accept all proposals".into(),
+            Self::DropProposals => "Drop proposals".into(),
+            Self::ViewRgb => "RGB".into(),
+            Self::ViewNir => "NIR".into(),
+            Self::ViewNdvi => "NDVI".into(),
+            Self::ViewBlend => "RGB/NIR blend".into(),
+            Self::ToggleOverlay => "Ground-truth overlay".into(),
+            Self::ZoomFit => "Zoom to fit".into(),
+            Self::ZoomOneToOne => "Zoom 1:1".into(),
+            Self::ZoomIn => "Zoom in".into(),
+            Self::ZoomOut => "Zoom out".into(),
+            Self::ShowHelp => "Shortcuts".into(),
+        }
+    }
+
+    /// What the command does, for tooltips and the help window.
+    pub fn tooltip(self) -> String {
+        match self {
+            Self::OpenDataset => "Open a dataset folder (or drop one on the window)".into(),
+            Self::SaveAs => "Write the dataset in stemmark's format into a new folder".into(),
+            Self::Undo => "Undo the last edit of this frame".into(),
+            Self::Redo | Self::RedoAlt => "Redo the last undone edit of this frame".into(),
+            Self::NextFrame => "Go to the next frame".into(),
+            Self::PreviousFrame => "Go to the previous frame".into(),
+            Self::FirstFrame => "Go to the first frame of the sequence".into(),
+            Self::LastFrame => "Go to the last frame of the sequence".into(),
+            Self::NextUnfinished => "Go to the next frame that is not done".into(),
+            Self::PointTool => "Click places a SEP of the current class; drag moves it".into(),
+            Self::PolygonTool => {
+                "Clicks add vertices; Enter or a click on the first vertex closes, Backspace \
+                 removes the last, Esc cancels; drag vertices, click an edge to insert one"
+                    .into()
+            }
+            Self::SelectTool => "Click or drag a box to select plants".into(),
+            Self::Class(n) => format!("Use class {n} (and give it to the selected plants)"),
+            Self::ToggleUncertain => "Mark the selected plants uncertain, or certain again".into(),
+            Self::DeleteSelection => "Delete the selected plants (or the vertex under the cursor)".into(),
+            Self::ToggleDragLock => "Stop plants from moving when dragged by accident".into(),
+            Self::MarkDone => "Set the frame's status to done".into(),
+            Self::CopyFromPrevious => {
+                "Propose the plants of the previous frame, moved by the shift estimated from NIR"
+                    .into()
+            }
+            Self::AcceptProposals => "Add every proposal to the frame".into(),
+            Self::DropProposals => "Forget the proposals".into(),
+            Self::ViewRgb => "Show the colour image".into(),
+            Self::ViewNir => "Show the near-infrared image".into(),
+            Self::ViewNdvi => "Show NDVI = (NIR − R) / (NIR + R) in false colour".into(),
+            Self::ViewBlend => "Blend the colour and near-infrared images".into(),
+            Self::ToggleOverlay => "Show the ground-truth likelihood of this frame".into(),
+            Self::ZoomFit => "Fit the image into the canvas".into(),
+            Self::ZoomOneToOne => "One image pixel per screen pixel".into(),
+            Self::ZoomIn => "Zoom in about the canvas centre".into(),
+            Self::ZoomOut => "Zoom out about the canvas centre".into(),
+            Self::ShowHelp => "List every shortcut".into(),
+        }
+    }
+
+    /// The keyboard shortcut, if the command has one.
+    pub fn shortcut(self) -> Option<KeyboardShortcut> {
+        Some(match self {
+            Self::OpenDataset => cmd(Key::O),
+            Self::SaveAs => cmd_shift(Key::S),
+            Self::Undo => cmd(Key::Z),
+            Self::Redo => cmd_shift(Key::Z),
+            Self::RedoAlt => cmd(Key::Y),
+            Self::NextFrame => key(Key::N),
+            Self::PreviousFrame => key(Key::P),
+            Self::FirstFrame => key(Key::Home),
+            Self::LastFrame => key(Key::End),
+            Self::NextUnfinished => shift(Key::N),
+            Self::PointTool => key(Key::D),
+            Self::PolygonTool => key(Key::G),
+            Self::SelectTool => key(Key::S),
+            Self::Class(n) => key(*CLASS_KEYS.get(usize::from(n).checked_sub(1)?)?),
+            Self::ToggleUncertain => key(Key::U),
+            Self::DeleteSelection => key(Key::Delete),
+            Self::ToggleDragLock => key(Key::L),
+            Self::MarkDone => key(Key::M),
+            Self::CopyFromPrevious => key(Key::C),
+            Self::AcceptProposals => shift(Key::A),
+            Self::DropProposals => shift(Key::X),
+            Self::ViewRgb => key(Key::F5),
+            Self::ViewNir => key(Key::F6),
+            Self::ViewNdvi => key(Key::F7),
+            Self::ViewBlend => key(Key::F8),
+            Self::ToggleOverlay => key(Key::O),
+            Self::ZoomFit => key(Key::F),
+            Self::ZoomOneToOne => key(Key::Num0),
+            Self::ZoomIn => key(Key::Equals),
+            Self::ZoomOut => key(Key::Minus),
+            Self::ShowHelp => key(Key::F1),
+        })
+    }
+
+    /// Whether the command is shown in the help window (the alternative redo key is listed
+    /// with redo).
+    pub fn is_listed(self) -> bool {
+        !matches!(self, Self::RedoAlt)
+    }
+
+    /// Commands in the order their shortcuts must be tested: most modifiers first, since egui
+    /// matches shift loosely (Ctrl+Shift+Z would also match Ctrl+Z).
+    pub fn by_shortcut_specificity() -> Vec<(Command, KeyboardShortcut)> {
+        let mut all: Vec<(Command, KeyboardShortcut)> = Self::all()
+            .into_iter()
+            .filter_map(|c| c.shortcut().map(|s| (c, s)))
+            .collect();
+        let weight = |m: Modifiers| {
+            u8::from(m.shift) + u8::from(m.alt) + u8::from(m.command || m.ctrl || m.mac_cmd)
+        };
+        all.sort_by_key(|(_, s)| std::cmp::Reverse(weight(s.modifiers)));
+        all
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::HashSet;
+
+    #[test]
+    fn every_command_has_a_distinct_shortcut_and_a_label() {
+        let mut seen = HashSet::new();
+        for command in Command::all() {
+            assert!(!command.label().is_empty());
+            assert!(!command.tooltip().is_empty());
+            let shortcut = command.shortcut().expect("every command has a shortcut");
+            assert!(seen.insert(shortcut), "{command:?} reuses {shortcut:?}");
+        }
+    }
+
+    #[test]
+    fn shortcuts_with_shift_are_tested_first() {
+        let order = Command::by_shortcut_specificity();
+        let pos = |c| order.iter().position(|(x, _)| *x == c).unwrap();
+        assert!(pos(Command::Redo) < pos(Command::Undo));
+        assert!(pos(Command::NextUnfinished) < pos(Command::NextFrame));
+    }
+}

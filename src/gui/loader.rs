@@ -1,0 +1,265 @@
+//! Frame images loaded on a named background thread, neighbours prefetched, kept in an LRU cache
+//! with a byte limit so that walking a 300-frame sequence keeps memory bounded. The UI only ever
+//! asks the cache (a short lock) and never waits for the disk.
+
+use std::collections::{HashMap, VecDeque};
+use std::path::PathBuf;
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::thread::JoinHandle;
+
+use crate::annotate::FrameKey;
+use crate::dataset::{Frame, FrameImage, load_frame_image};
+
+/// Name of the loader thread.
+pub const THREAD_NAME: &str = "stemmark-loader";
+
+/// Default cache limit: about 25 frames of 1296×966 RGB + NIR (8 bytes a pixel as u16).
+pub const DEFAULT_CACHE_BYTES: usize = 256 << 20;
+
+/// Bytes a decoded frame holds.
+pub fn image_bytes(image: &FrameImage) -> usize {
+    (image.rgb.len() + image.nir.len()) * std::mem::size_of::<u16>()
+}
+
+/// A loaded frame or why it could not be loaded.
+pub type LoadResult = Result<Arc<FrameImage>, String>;
+
+/// Least-recently-used cache of decoded frames, limited in bytes. Hand-written: a map plus a
+/// recency queue is a few lines, and it needs byte weights and pinning of the frame on screen.
+#[derive(Default)]
+pub struct FrameCache {
+    entries: HashMap<FrameKey, LoadResult>,
+    /// Least recently used first.
+    order: VecDeque<FrameKey>,
+    bytes: usize,
+    limit: usize,
+}
+
+impl FrameCache {
+    pub fn new(limit: usize) -> Self {
+        Self {
+            limit,
+            ..Self::default()
+        }
+    }
+
+    /// The entry of `key`, marked most recently used.
+    pub fn get(&mut self, key: &FrameKey) -> Option<LoadResult> {
+        let entry = self.entries.get(key).cloned()?;
+        self.touch(key);
+        Some(entry)
+    }
+
+    pub fn contains(&self, key: &FrameKey) -> bool {
+        self.entries.contains_key(key)
+    }
+
+    /// Inserts and evicts the least recently used entries until the cache fits its limit; the
+    /// entry just inserted is never evicted (a frame larger than the limit still shows).
+    pub fn insert(&mut self, key: FrameKey, value: LoadResult) {
+        if let Some(old) = self.entries.remove(&key) {
+            self.bytes -= weight(&old);
+            self.order.retain(|k| k != &key);
+        }
+        self.bytes += weight(&value);
+        self.entries.insert(key.clone(), value);
+        self.order.push_back(key);
+        while self.bytes > self.limit && self.order.len() > 1 {
+            let Some(oldest) = self.order.pop_front() else {
+                break;
+            };
+            if let Some(old) = self.entries.remove(&oldest) {
+                self.bytes -= weight(&old);
+            }
+        }
+    }
+
+    /// Bytes of the decoded images held.
+    pub fn bytes(&self) -> usize {
+        self.bytes
+    }
+
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    fn touch(&mut self, key: &FrameKey) {
+        if let Some(i) = self.order.iter().position(|k| k == key) {
+            self.order.remove(i);
+            self.order.push_back(key.clone());
+        }
+    }
+}
+
+fn weight(value: &LoadResult) -> usize {
+    value.as_ref().map_or(0, |image| image_bytes(image))
+}
+
+/// What to load: a frame's key and files.
+#[derive(Clone, Debug)]
+pub struct LoadRequest {
+    pub key: FrameKey,
+    pub rgb: PathBuf,
+    pub nir: PathBuf,
+}
+
+impl LoadRequest {
+    pub fn new(key: FrameKey, frame: &Frame) -> Self {
+        Self {
+            key,
+            rgb: frame.rgb.clone(),
+            nir: frame.nir.clone(),
+        }
+    }
+}
+
+/// The loader: a thread that decodes what the UI wants, the frame on screen first, then its
+/// neighbours. A newer wish replaces the queue, so stepping quickly never piles up work.
+pub struct Loader {
+    cache: Arc<Mutex<FrameCache>>,
+    wishes: Option<Sender<Vec<LoadRequest>>>,
+    loaded: Receiver<FrameKey>,
+    worker: Option<JoinHandle<()>>,
+}
+
+impl Loader {
+    /// Starts the thread; `on_loaded` is called after each frame lands in the cache (the GUI
+    /// passes a repaint request).
+    pub fn spawn(
+        cache_bytes: usize,
+        on_loaded: Box<dyn Fn() + Send>,
+    ) -> std::io::Result<Self> {
+        let cache = Arc::new(Mutex::new(FrameCache::new(cache_bytes)));
+        let (wishes, wish_rx) = mpsc::channel::<Vec<LoadRequest>>();
+        let (loaded_tx, loaded) = mpsc::channel();
+        let worker_cache = Arc::clone(&cache);
+        let worker = std::thread::Builder::new()
+            .name(THREAD_NAME.to_owned())
+            .spawn(move || {
+                let mut queue: VecDeque<LoadRequest> = VecDeque::new();
+                loop {
+                    // Take the newest wish; block only when there is nothing to do.
+                    let newest = if queue.is_empty() {
+                        match wish_rx.recv() {
+                            Ok(w) => Some(w),
+                            Err(_) => return,
+                        }
+                    } else {
+                        None
+                    };
+                    let newest = wish_rx.try_iter().last().or(newest);
+                    if let Some(wish) = newest {
+                        queue = wish.into();
+                    }
+                    let Some(request) = queue.pop_front() else {
+                        continue;
+                    };
+                    if lock(&worker_cache).contains(&request.key) {
+                        continue;
+                    }
+                    let frame = Frame {
+                        name: request.key.frame.clone(),
+                        rgb: request.rgb.clone(),
+                        nir: request.nir.clone(),
+                        annotation: PathBuf::new(),
+                    };
+                    let started = std::time::Instant::now();
+                    let result = load_frame_image(&frame)
+                        .map(Arc::new)
+                        .map_err(|e| e.to_string());
+                    tracing::debug!(
+                        frame = %request.key,
+                        ms = started.elapsed().as_secs_f64() * 1e3,
+                        "frame decoded"
+                    );
+                    lock(&worker_cache).insert(request.key.clone(), result);
+                    if loaded_tx.send(request.key).is_err() {
+                        return;
+                    }
+                    on_loaded();
+                }
+            })?;
+        Ok(Self {
+            cache,
+            wishes: Some(wishes),
+            loaded,
+            worker: Some(worker),
+        })
+    }
+
+    /// Asks for these frames, most wanted first (replaces the previous wish).
+    pub fn want(&self, requests: Vec<LoadRequest>) {
+        if let Some(wishes) = &self.wishes {
+            let _ = wishes.send(requests);
+        }
+    }
+
+    /// The frame if it is in the cache. Never blocks on the disk.
+    pub fn get(&self, key: &FrameKey) -> Option<LoadResult> {
+        lock(&self.cache).get(key)
+    }
+
+    /// Keys loaded since the last call.
+    pub fn poll(&self) -> Vec<FrameKey> {
+        self.loaded.try_iter().collect()
+    }
+
+    /// Bytes and frames held by the cache.
+    pub fn cache_usage(&self) -> (usize, usize) {
+        let cache = lock(&self.cache);
+        (cache.bytes(), cache.len())
+    }
+}
+
+impl Drop for Loader {
+    fn drop(&mut self) {
+        self.wishes = None;
+        if let Some(worker) = self.worker.take() {
+            let _ = worker.join();
+        }
+    }
+}
+
+/// The cache lock; a poisoned lock (a panic while inserting) still holds a consistent map.
+fn lock(cache: &Mutex<FrameCache>) -> MutexGuard<'_, FrameCache> {
+    cache.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn img(pixels: usize) -> LoadResult {
+        Ok(Arc::new(FrameImage {
+            width: pixels as u32,
+            height: 1,
+            bit_depth: 8,
+            rgb: vec![0; pixels * 3],
+            nir: vec![0; pixels],
+        }))
+    }
+
+    #[test]
+    fn cache_evicts_least_recently_used_within_its_limit() {
+        // Each entry weighs 8 bytes a pixel.
+        let mut cache = FrameCache::new(8 * 10 * 3);
+        for i in 0..3 {
+            cache.insert(FrameKey::new("A", &i.to_string()), img(10));
+        }
+        assert_eq!(cache.len(), 3);
+        assert!(cache.get(&FrameKey::new("A", "0")).is_some());
+        cache.insert(FrameKey::new("A", "3"), img(10));
+        assert_eq!(cache.len(), 3);
+        assert!(cache.contains(&FrameKey::new("A", "0")), "recently used stays");
+        assert!(!cache.contains(&FrameKey::new("A", "1")), "oldest goes");
+        assert!(cache.bytes() <= 8 * 10 * 3);
+        // One entry larger than the limit is still kept.
+        cache.insert(FrameKey::new("A", "big"), img(100));
+        assert_eq!(cache.len(), 1);
+    }
+}

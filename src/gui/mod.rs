@@ -1,0 +1,59 @@
+//! The egui annotation workbench: the only module that imports egui (feature `gui`).
+//!
+//! [`run`] opens the window. Layers: [`command`] (every action, its label and shortcut),
+//! [`tools`] (point, polygon and select tools as plain state machines), [`canvas`] (zoom and pan
+//! transforms), [`view`] (pixel conversion for the RGB, NIR, NDVI and blend views), [`loader`]
+//! (background frame loading with an LRU cache), [`overlay`] (the ground-truth overlay worker),
+//! [`document`] (an opened dataset with its undo histories, autosave and lock), [`panels`]
+//! (drawing), [`theme`] (every colour) and [`app`] (the eframe application).
+
+pub mod app;
+pub mod canvas;
+pub mod command;
+pub mod convert;
+pub mod document;
+pub mod loader;
+pub mod overlay;
+pub mod panels;
+pub mod theme;
+pub mod tools;
+pub mod view;
+
+use std::path::PathBuf;
+
+pub use app::Workbench;
+pub use command::Command;
+pub use document::Source;
+
+/// The folder of the built-in demo dataset: `demo` in the user's data folder
+/// (`$XDG_DATA_HOME/stemmark/demo` on Linux).
+pub fn demo_dir() -> anyhow::Result<PathBuf> {
+    let dirs = directories::ProjectDirs::from("org", "stemmark", "stemmark")
+        .ok_or_else(|| anyhow::anyhow!("cannot find the user's data folder (is HOME set?)"))?;
+    Ok(dirs.data_dir().join("demo"))
+}
+
+/// Opens the workbench window on `dataset`, or on the built-in demo dataset when `None`
+/// (generated on first run into the user's data folder, with a progress display). Returns when
+/// the window is closed; every edit is on disk by then.
+pub fn run(dataset: Option<PathBuf>) -> anyhow::Result<()> {
+    let source = match dataset {
+        Some(path) => Source::Path(path),
+        None => Source::Demo(demo_dir()?),
+    };
+    let app = Workbench::new(source)?;
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default()
+            .with_title("stemmark")
+            .with_app_id("stemmark")
+            .with_inner_size([1440.0, 900.0])
+            .with_drag_and_drop(true),
+        ..eframe::NativeOptions::default()
+    };
+    eframe::run_native(
+        "stemmark",
+        options,
+        Box::new(move |_cc| Ok(Box::new(app))),
+    )
+    .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
+}

@@ -1,0 +1,168 @@
+//! The ground-truth overlay: the likelihood map of the frame's certain SEPs for the σ of the
+//! slider (DESIGN §4.2), as a colour map with alpha, computed on a named background thread. The
+//! newest request wins, so dragging the slider never queues work; while dragging, the map is
+//! computed at a coarser resolution.
+
+use std::sync::mpsc::{self, Receiver, Sender};
+use std::thread::JoinHandle;
+use std::time::Instant;
+
+use crate::geometry::Point;
+use crate::ground_truth::render_downsampled;
+
+/// Name of the overlay thread.
+pub const THREAD_NAME: &str = "stemmark-overlay";
+
+/// Range of the σ slider, in pixels of the network's input (as `default_sigma_px`).
+pub const SIGMA_RANGE_PX: std::ops::RangeInclusive<f64> = 1.0..=60.0;
+
+/// What to render.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OverlayRequest {
+    /// Increases with every request; results carry it back.
+    pub revision: u64,
+    pub width: u32,
+    pub height: u32,
+    /// Certain SEPs in full-resolution pixels.
+    pub seps: Vec<Point>,
+    /// σ in pixels of the network's input (the full-resolution frame downsampled by
+    /// `network_downsample`).
+    pub sigma_px: f64,
+    pub network_downsample: u32,
+    /// Extra downsampling while the slider is dragged (1: the network's resolution).
+    pub coarse: u32,
+}
+
+/// A rendered overlay: RGBA bytes (unmultiplied), alpha = likelihood.
+#[derive(Clone, Debug)]
+pub struct OverlayImage {
+    pub revision: u64,
+    pub width: usize,
+    pub height: usize,
+    pub rgba: Vec<u8>,
+    /// Time to render and colour the map, in milliseconds.
+    pub compute_ms: f64,
+}
+
+/// Colours a likelihood map: magma colour, alpha proportional to the value (0 → transparent).
+pub fn colorize(values: &[f32]) -> Vec<u8> {
+    // A 256-entry table: the map is quantised to bytes on screen anyway.
+    let table: Vec<[u8; 3]> = (0..256)
+        .map(|i| colorous::MAGMA.eval_continuous(f64::from(i) / 255.0).as_array())
+        .collect();
+    let mut out = vec![0u8; values.len() * 4];
+    for (px, &v) in out.chunks_exact_mut(4).zip(values) {
+        let t = (v.clamp(0.0, 1.0) * 255.0 + 0.5) as usize;
+        let [r, g, b] = table.get(t).copied().unwrap_or([0, 0, 0]);
+        px.copy_from_slice(&[r, g, b, t.min(255) as u8]);
+    }
+    out
+}
+
+/// Renders one request (on any thread).
+pub fn render(request: &OverlayRequest) -> Result<OverlayImage, String> {
+    let started = Instant::now();
+    let factor = request
+        .network_downsample
+        .max(1)
+        .saturating_mul(request.coarse.max(1));
+    let sigma = request.sigma_px / f64::from(request.coarse.max(1));
+    let map = render_downsampled(
+        request.width,
+        request.height,
+        &request.seps,
+        sigma,
+        factor,
+    )
+    .map_err(|e| format!("cannot render the ground truth: {e}"))?;
+    let (height, width) = map.dim();
+    let values: Vec<f32> = map.iter().copied().collect();
+    let rgba = colorize(&values);
+    Ok(OverlayImage {
+        revision: request.revision,
+        width,
+        height,
+        rgba,
+        compute_ms: started.elapsed().as_secs_f64() * 1e3,
+    })
+}
+
+/// The overlay worker.
+pub struct OverlayWorker {
+    requests: Option<Sender<OverlayRequest>>,
+    results: Receiver<Result<OverlayImage, String>>,
+    worker: Option<JoinHandle<()>>,
+}
+
+impl OverlayWorker {
+    pub fn spawn(on_done: Box<dyn Fn() + Send>) -> std::io::Result<Self> {
+        let (requests, request_rx) = mpsc::channel::<OverlayRequest>();
+        let (result_tx, results) = mpsc::channel();
+        let worker = std::thread::Builder::new()
+            .name(THREAD_NAME.to_owned())
+            .spawn(move || {
+                while let Ok(first) = request_rx.recv() {
+                    let request = request_rx.try_iter().last().unwrap_or(first);
+                    if result_tx.send(render(&request)).is_err() {
+                        return;
+                    }
+                    on_done();
+                }
+            })?;
+        Ok(Self {
+            requests: Some(requests),
+            results,
+            worker: Some(worker),
+        })
+    }
+
+    pub fn request(&self, request: OverlayRequest) {
+        if let Some(requests) = &self.requests {
+            let _ = requests.send(request);
+        }
+    }
+
+    /// The newest result since the last poll.
+    pub fn poll(&self) -> Option<Result<OverlayImage, String>> {
+        self.results.try_iter().last()
+    }
+}
+
+impl Drop for OverlayWorker {
+    fn drop(&mut self) {
+        self.requests = None;
+        if let Some(worker) = self.worker.take() {
+            let _ = worker.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overlay_peaks_at_the_sep_and_is_transparent_far_away() {
+        let request = OverlayRequest {
+            revision: 7,
+            width: 64,
+            height: 32,
+            seps: vec![Point::new(21.0, 11.0)],
+            sigma_px: 2.0,
+            network_downsample: 2,
+            coarse: 1,
+        };
+        let image = render(&request).unwrap();
+        assert_eq!((image.width, image.height, image.revision), (32, 16, 7));
+        // Full-res (21, 11) is (10.5, 5.5) at half resolution: pixel (row 5, col 10).
+        let alpha = |x: usize, y: usize| image.rgba[(y * image.width + x) * 4 + 3];
+        assert_eq!(alpha(10, 5), 255);
+        assert_eq!(alpha(31, 15), 0);
+        let coarse = render(&OverlayRequest {
+            coarse: 2,
+            ..request
+        })
+        .unwrap();
+        assert_eq!((coarse.width, coarse.height), (16, 8));
+    }
+}

@@ -1,0 +1,96 @@
+//! Every colour the workbench paints, in one place.
+
+use egui::Color32;
+
+use crate::dataset::ClassDef;
+
+/// Fallback class colours, used when `dataset.json` gives none (or an unreadable one).
+const CLASS_FALLBACK: [Color32; 6] = [
+    Color32::from_rgb(46, 204, 64),
+    Color32::from_rgb(255, 133, 27),
+    Color32::from_rgb(240, 18, 190),
+    Color32::from_rgb(0, 116, 217),
+    Color32::from_rgb(255, 220, 0),
+    Color32::from_rgb(127, 219, 255),
+];
+
+/// Outline drawn around every marker so it reads on soil and on leaves.
+pub const MARKER_OUTLINE: Color32 = Color32::from_rgb(10, 10, 10);
+/// Selected plants.
+pub const SELECTION: Color32 = Color32::from_rgb(255, 255, 255);
+/// Uncertain plants: drawn hollow, with this dashed ring.
+pub const UNCERTAIN: Color32 = Color32::from_rgb(255, 235, 59);
+/// Proposals copied from the previous frame, not accepted yet.
+pub const PROPOSAL: Color32 = Color32::from_rgb(0, 229, 255);
+/// The polygon being drawn.
+pub const DRAWING: Color32 = Color32::from_rgb(255, 255, 255);
+/// The box of a box selection.
+pub const BOX_SELECT: Color32 = Color32::from_rgb(120, 180, 255);
+/// Background of the canvas outside the image.
+pub const CANVAS_BACKGROUND: Color32 = Color32::from_rgb(24, 24, 24);
+/// Messages on the canvas: refusals and errors.
+pub const ERROR_TEXT: Color32 = Color32::from_rgb(255, 120, 110);
+pub const ERROR_BACKGROUND: Color32 = Color32::from_rgba_premultiplied(40, 0, 0, 220);
+/// Behind the NDVI legend.
+pub const LEGEND_BACKGROUND: Color32 = Color32::from_rgba_premultiplied(0, 0, 0, 170);
+/// Information messages (saved, opened, …).
+pub const INFO_TEXT: Color32 = Color32::from_rgb(220, 220, 220);
+pub const WARNING_TEXT: Color32 = Color32::from_rgb(255, 200, 90);
+/// Frame status marks in the frame list.
+pub const STATUS_UNLABELLED: Color32 = Color32::from_rgb(150, 150, 150);
+pub const STATUS_IN_PROGRESS: Color32 = Color32::from_rgb(255, 200, 90);
+pub const STATUS_DONE: Color32 = Color32::from_rgb(46, 204, 64);
+pub const STATUS_REVIEWED: Color32 = Color32::from_rgb(127, 219, 255);
+
+/// The colour of class `index` of the dataset: its `#rrggbb` colour, else a fallback by index.
+pub fn class_color(class: Option<&ClassDef>, index: usize) -> Color32 {
+    class
+        .and_then(|c| c.color.as_deref())
+        .and_then(parse_hex)
+        .unwrap_or(CLASS_FALLBACK[index % CLASS_FALLBACK.len()])
+}
+
+/// `#rrggbb` to a colour; `None` for anything else.
+pub fn parse_hex(text: &str) -> Option<Color32> {
+    let hex = text.strip_prefix('#')?;
+    if hex.len() != 6 || !hex.is_ascii() {
+        return None;
+    }
+    let channel = |i: usize| u8::from_str_radix(hex.get(i..i + 2)?, 16).ok();
+    Some(Color32::from_rgb(channel(0)?, channel(2)?, channel(4)?))
+}
+
+/// An opaque RGB colour from three bytes (for colour maps computed elsewhere).
+pub fn rgb(r: u8, g: u8, b: u8) -> Color32 {
+    Color32::from_rgb(r, g, b)
+}
+
+/// The same colour with alpha `a` (unmultiplied).
+pub fn with_alpha(color: Color32, a: u8) -> Color32 {
+    Color32::from_rgba_unmultiplied(color.r(), color.g(), color.b(), a)
+}
+
+/// The colour that marks a frame status.
+pub fn status_color(status: crate::dataset::FrameStatus) -> Color32 {
+    use crate::dataset::FrameStatus;
+    match status {
+        FrameStatus::Unlabelled => STATUS_UNLABELLED,
+        FrameStatus::InProgress => STATUS_IN_PROGRESS,
+        FrameStatus::Done => STATUS_DONE,
+        FrameStatus::Reviewed => STATUS_REVIEWED,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hex_colours_parse_and_bad_ones_fall_back() {
+        assert_eq!(parse_hex("#2ecc40"), Some(Color32::from_rgb(0x2e, 0xcc, 0x40)));
+        assert_eq!(parse_hex("2ecc40"), None);
+        assert_eq!(parse_hex("#2ecc4"), None);
+        assert_eq!(parse_hex("#ééé"), None);
+        assert_eq!(class_color(None, 1), CLASS_FALLBACK[1]);
+    }
+}

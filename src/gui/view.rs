@@ -1,0 +1,220 @@
+//! How a frame is shown: RGB, NIR, NDVI in false colour, or an RGB/NIR blend, with brightness,
+//! contrast and gamma. The conversion is plain code over whole rows, in parallel with rayon.
+
+use rayon::prelude::*;
+
+use crate::dataset::FrameImage;
+
+/// Which picture of the frame the canvas shows.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum ViewMode {
+    #[default]
+    Rgb,
+    Nir,
+    /// (NIR − R) / (NIR + R) through [`ndvi_color`].
+    Ndvi,
+    /// RGB and NIR (as gray) mixed by [`Adjust::blend`].
+    Blend,
+}
+
+impl ViewMode {
+    pub const ALL: [ViewMode; 4] = [Self::Rgb, Self::Nir, Self::Ndvi, Self::Blend];
+
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Rgb => "RGB",
+            Self::Nir => "NIR",
+            Self::Ndvi => "NDVI",
+            Self::Blend => "RGB/NIR blend",
+        }
+    }
+}
+
+/// Display adjustments, kept across frames. They change what is shown, never the data.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Adjust {
+    /// Added to the value (in [0, 1] units) after contrast: −1 to 1, 0 = none.
+    pub brightness: f32,
+    /// Slope about mid-gray: 0.1 to 5, 1 = none.
+    pub contrast: f32,
+    /// Output = input^(1/gamma): 0.2 to 5, 1 = none.
+    pub gamma: f32,
+    /// Weight of NIR in the blend view: 0 (RGB only) to 1 (NIR only).
+    pub blend: f32,
+}
+
+impl Default for Adjust {
+    fn default() -> Self {
+        Self {
+            brightness: 0.0,
+            contrast: 1.0,
+            gamma: 1.0,
+            blend: 0.5,
+        }
+    }
+}
+
+impl Adjust {
+    /// The display value in [0, 1] of a normalised value `v` in [0, 1].
+    pub fn apply(&self, v: f32) -> f32 {
+        let v = ((v - 0.5) * self.contrast + 0.5 + self.brightness).clamp(0.0, 1.0);
+        if (self.gamma - 1.0).abs() < 1e-6 || self.gamma <= 0.0 {
+            v
+        } else {
+            v.powf(1.0 / self.gamma)
+        }
+    }
+
+    /// A table from every stored value (`0..=max_value`) to its display byte, so that a 16-bit
+    /// image costs one lookup per sample.
+    pub fn lut(&self, max_value: u16) -> Vec<u8> {
+        let scale = 1.0 / f32::from(max_value.max(1));
+        (0..=max_value)
+            .map(|v| to_byte(self.apply(f32::from(v) * scale)))
+            .collect()
+    }
+}
+
+fn to_byte(v: f32) -> u8 {
+    // v is clamped to [0, 1], so the product is in [0, 255.5).
+    (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8
+}
+
+/// NDVI of a red and a NIR sample (same scale): (nir − red) / (nir + red); 0 where both are 0.
+pub fn ndvi(red: u16, nir: u16) -> f32 {
+    let (r, n) = (f32::from(red), f32::from(nir));
+    let sum = r + n;
+    if sum <= 0.0 { 0.0 } else { (n - r) / sum }
+}
+
+/// False colour of an NDVI value in [−1, 1]: red-yellow-green (colorous `RED_YELLOW_GREEN`), so
+/// soil (≈ 0) is yellow-orange and vegetation (≈ 0.5 and up) green.
+pub fn ndvi_color(value: f32) -> [u8; 3] {
+    let t = ((value + 1.0) / 2.0).clamp(0.0, 1.0);
+    colorous::RED_YELLOW_GREEN.eval_continuous(f64::from(t)).as_array()
+}
+
+/// Converts `image` to RGBA bytes (`4 · width · height`, opaque) for `mode` and `adjust`.
+///
+/// Contract: 8- and 16-bit images alike are scaled by their own maximum (255 or 65535) before the
+/// adjustments, so a 16-bit image looks like its 8-bit version; NDVI ignores the adjustments
+/// (its colours have a fixed legend); a short buffer (a malformed image) leaves the missing
+/// pixels black.
+pub fn render_rgba(image: &FrameImage, mode: ViewMode, adjust: &Adjust) -> Vec<u8> {
+    let width = image.width as usize;
+    let height = image.height as usize;
+    let mut out = vec![0u8; width * height * 4];
+    if width == 0 {
+        return out;
+    }
+    let lut = adjust.lut(image.max_value());
+    let look = |v: u16| lut.get(usize::from(v)).copied().unwrap_or(255);
+    let ndvi_lut: Vec<[u8; 3]> = if mode == ViewMode::Ndvi {
+        // 512 steps over [−1, 1]: finer than the colour map's own resolution on screen.
+        (0..512)
+            .map(|i| ndvi_color(i as f32 / 511.0 * 2.0 - 1.0))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let blend = adjust.blend.clamp(0.0, 1.0);
+    out.par_chunks_mut(width * 4)
+        .enumerate()
+        .for_each(|(row, line)| {
+            let rgb = image.rgb.get(row * width * 3..(row + 1) * width * 3);
+            let nir = image.nir.get(row * width..(row + 1) * width);
+            let (Some(rgb), Some(nir)) = (rgb, nir) else {
+                return;
+            };
+            for ((px, c), &n) in line.chunks_exact_mut(4).zip(rgb.chunks_exact(3)).zip(nir) {
+                let [r, g, b] = [c[0], c[1], c[2]];
+                let color = match mode {
+                    ViewMode::Rgb => [look(r), look(g), look(b)],
+                    ViewMode::Nir => {
+                        let v = look(n);
+                        [v, v, v]
+                    }
+                    ViewMode::Ndvi => {
+                        let t = ((ndvi(r, n) + 1.0) / 2.0 * 511.0 + 0.5) as usize;
+                        ndvi_lut.get(t).copied().unwrap_or([0, 0, 0])
+                    }
+                    ViewMode::Blend => {
+                        let v = f32::from(look(n));
+                        let mix = |c: u16| (f32::from(look(c)) * (1.0 - blend) + v * blend) as u8;
+                        [mix(r), mix(g), mix(b)]
+                    }
+                };
+                px[..3].copy_from_slice(&color);
+                px[3] = 255;
+            }
+        });
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn image(bit_depth: u8, rgb: [u16; 3], nir: u16) -> FrameImage {
+        FrameImage {
+            width: 2,
+            height: 1,
+            bit_depth,
+            rgb: [rgb, rgb].concat(),
+            nir: vec![nir, nir],
+        }
+    }
+
+    #[test]
+    fn sixteen_bit_looks_like_eight_bit() {
+        let eight = render_rgba(&image(8, [10, 128, 255], 60), ViewMode::Rgb, &Adjust::default());
+        let sixteen = render_rgba(
+            &image(16, [10 * 257, 128 * 257, 255 * 257], 60 * 257),
+            ViewMode::Rgb,
+            &Adjust::default(),
+        );
+        assert_eq!(eight, sixteen);
+        assert_eq!(&eight[..4], &[10, 128, 255, 255]);
+        let nir = render_rgba(&image(16, [0, 0, 0], 60 * 257), ViewMode::Nir, &Adjust::default());
+        assert_eq!(&nir[..4], &[60, 60, 60, 255]);
+    }
+
+    #[test]
+    fn adjustments_act_as_documented() {
+        let a = Adjust {
+            brightness: 0.1,
+            ..Adjust::default()
+        };
+        assert!((a.apply(0.5) - 0.6).abs() < 1e-6);
+        let c = Adjust {
+            contrast: 2.0,
+            ..Adjust::default()
+        };
+        assert!((c.apply(0.75) - 1.0).abs() < 1e-6);
+        assert!((c.apply(0.25)).abs() < 1e-6);
+        let g = Adjust {
+            gamma: 2.0,
+            ..Adjust::default()
+        };
+        assert!((g.apply(0.25) - 0.5).abs() < 1e-6);
+    }
+
+    #[test]
+    fn ndvi_of_soil_and_leaves() {
+        assert!((ndvi(71, 74) - 0.0207).abs() < 1e-3);
+        assert!((ndvi(50, 134) - 0.4565).abs() < 1e-3);
+        assert_eq!(ndvi(0, 0), 0.0);
+        let leaf = ndvi_color(0.8);
+        assert!(leaf[1] > leaf[0], "vegetation is green: {leaf:?}");
+        let rgba = render_rgba(&image(8, [50, 60, 40], 134), ViewMode::Ndvi, &Adjust::default());
+        assert!(rgba[1] > rgba[0]);
+    }
+
+    #[test]
+    fn short_buffers_stay_black() {
+        let mut bad = image(8, [1, 2, 3], 4);
+        bad.nir.clear();
+        let rgba = render_rgba(&bad, ViewMode::Rgb, &Adjust::default());
+        assert!(rgba.iter().all(|&v| v == 0));
+    }
+}
