@@ -228,6 +228,11 @@ fn help_window_lists_the_shortcuts() {
     h.key_press(egui::Key::F1);
     h.step();
     h.step();
-    assert!(h.query_by_label("Copy from previous frame").is_some());
+    // The tool bar has the button; the help window lists it with its key and description.
+    assert!(h.query_all_by_label("Copy from previous frame").count() >= 2);
     assert!(h.query_by_label("Ctrl+Z").is_some());
+    assert!(
+        h.query_by_label("Propose the plants of the previous frame, moved by the shift estimated from NIR")
+            .is_some()
+    );
 }

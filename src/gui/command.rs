@@ -189,7 +189,7 @@ impl Command {
             Self::DropProposals => "Forget the proposals".into(),
             Self::ViewRgb => "Show the colour image".into(),
             Self::ViewNir => "Show the near-infrared image".into(),
-            Self::ViewNdvi => "Show NDVI = (NIR − R) / (NIR + R) in false colour".into(),
+            Self::ViewNdvi => "Show NDVI = (NIR - R) / (NIR + R) in false colour".into(),
             Self::ViewBlend => "Blend the colour and near-infrared images".into(),
             Self::ToggleOverlay => "Show the ground-truth likelihood of this frame".into(),
             Self::ZoomFit => "Fit the image into the canvas".into(),

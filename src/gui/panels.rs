@@ -183,8 +183,10 @@ fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     };
     ui.heading(doc.name());
     ui.horizontal(|ui| {
-        ui.label("Go to frame");
-        let response = ui.add(egui::TextEdit::singleline(&mut app.goto_input).desired_width(50.0));
+        let label = ui.label("Go to frame");
+        let response = ui
+            .add(egui::TextEdit::singleline(&mut app.goto_input).desired_width(50.0))
+            .labelled_by(label.id);
         if response.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter)) {
             if let Ok(n) = app.goto_input.trim().parse::<usize>()
                 && n >= 1
@@ -233,7 +235,7 @@ fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     for (f, (name, status)) in frames.iter().enumerate() {
                         ui.horizontal(|ui| {
                             let color = status.map_or(theme::ERROR_TEXT, theme::status_color);
-                            ui.label(RichText::new("●").color(color));
+                            color_dot(ui, color);
                             let text = format!("{} {name} · {}", f + 1, status_name(*status));
                             if ui.selectable_label(current == (s, f), text).clicked() {
                                 target = Some((s, f));
@@ -246,6 +248,12 @@ fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     if let Some((s, f)) = target {
         app.go_to(s, f);
     }
+}
+
+/// A small filled circle in `color`, as a status or class mark.
+fn color_dot(ui: &mut egui::Ui, color: Color32) {
+    let (rect, _) = ui.allocate_exact_size(Vec2::splat(12.0), Sense::hover());
+    ui.painter().circle_filled(rect.center(), 5.0, color);
 }
 
 fn status_name(status: Option<FrameStatus>) -> &'static str {
@@ -269,7 +277,7 @@ fn side_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             .collect();
         for (i, name, geometry, color) in classes {
             ui.horizontal(|ui| {
-                ui.label(RichText::new("■").color(color));
+                color_dot(ui, color);
                 let kind = match geometry {
                     GeometryKind::Point => "point",
                     GeometryKind::Polygon => "polygon",
@@ -794,7 +802,7 @@ fn ndvi_legend(painter: &egui::Painter, rect: Rect) {
         );
         painter.rect_filled(cell, 0.0, theme::rgb(r, g, b));
     }
-    for (t, label) in [(0.0, "−1"), (0.5, "0"), (1.0, "1")] {
+    for (t, label) in [(0.0, "-1"), (0.5, "0"), (1.0, "1")] {
         painter.text(
             Pos2::new(bar.left() + t * bar.width(), bar.bottom() + 2.0),
             Align2::CENTER_TOP,
