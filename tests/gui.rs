@@ -46,7 +46,10 @@ fn harness(app: Workbench) -> Harness<'static, Workbench> {
 fn wait(h: &mut Harness<'_, Workbench>, what: &str, done: impl Fn(&Workbench) -> bool) {
     let start = Instant::now();
     while !done(h.state()) {
-        assert!(start.elapsed() < Duration::from_secs(60), "timed out waiting for {what}");
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "timed out waiting for {what}"
+        );
         h.step();
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -73,7 +76,12 @@ fn annotation(h: &Harness<'_, Workbench>) -> FrameAnnotation {
 }
 
 /// Waits until the file of `key` on disk holds what the app has in memory for it.
-fn wait_on_disk(h: &mut Harness<'_, Workbench>, root: &Path, key: &FrameKey, expected: &FrameAnnotation) {
+fn wait_on_disk(
+    h: &mut Harness<'_, Workbench>,
+    root: &Path,
+    key: &FrameKey,
+    expected: &FrameAnnotation,
+) {
     let dataset = Dataset::open(root).unwrap();
     let seq = dataset.sequence(&key.sequence).unwrap();
     let frame = seq.frame(&key.frame).unwrap();
@@ -85,7 +93,10 @@ fn wait_on_disk(h: &mut Harness<'_, Workbench>, root: &Path, key: &FrameKey, exp
         {
             return;
         }
-        assert!(start.elapsed() < Duration::from_secs(10), "autosave did not write {key}");
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "autosave did not write {key}"
+        );
         h.step();
         std::thread::sleep(Duration::from_millis(20));
     }
@@ -106,8 +117,16 @@ fn annotate_undo_redo_and_find_everything_on_disk() {
     let key = h.state().current_key().unwrap();
     assert_eq!(key, FrameKey::new("A-W4", "000001"));
     assert_eq!(h.state().tool(), ToolKind::Point);
-    assert!(h.state().title().contains("kittest"), "{}", h.state().title());
-    assert!(h.state().title().contains("A-W4/000001"), "{}", h.state().title());
+    assert!(
+        h.state().title().contains("kittest"),
+        "{}",
+        h.state().title()
+    );
+    assert!(
+        h.state().title().contains("A-W4/000001"),
+        "{}",
+        h.state().title()
+    );
     assert!(annotation(&h).plants.is_empty());
 
     // A click places a SEP where it lands.
@@ -123,7 +142,13 @@ fn annotate_undo_redo_and_find_everything_on_disk() {
     h.get_by_label("Polygon tool").click();
     h.step();
     assert_eq!(h.state().tool(), ToolKind::Polygon);
-    for (x, y) in [(300.0, 100.0), (360.0, 100.0), (360.0, 160.0), (300.0, 160.0), (300.0, 100.0)] {
+    for (x, y) in [
+        (300.0, 100.0),
+        (360.0, 100.0),
+        (360.0, 160.0),
+        (300.0, 160.0),
+        (300.0, 100.0),
+    ] {
         click_image(&mut h, x, y);
     }
     let ann = annotation(&h);
@@ -134,7 +159,10 @@ fn annotate_undo_redo_and_find_everything_on_disk() {
     assert_eq!(ring.len(), 4);
     let centroid = polygon_sep_of(&ring).unwrap().centroid;
     assert_eq!(polygon.sep_point(), centroid);
-    assert!(centroid.distance(Point::new(330.0, 130.0)) < 0.01, "{centroid:?}");
+    assert!(
+        centroid.distance(Point::new(330.0, 130.0)) < 0.01,
+        "{centroid:?}"
+    );
     wait_on_disk(&mut h, &root, &key, &ann);
 
     // An invalid polygon (a bow tie) is refused with a message on the canvas.
@@ -179,10 +207,15 @@ fn annotate_undo_redo_and_find_everything_on_disk() {
     wait(&mut h, "the next frame", |a| {
         a.frame_on_screen() && a.current_key() == Some(FrameKey::new("B-W5", "000000"))
     });
-    assert!(!annotation(&h).plants.is_empty(), "B-W5/000000 has the generator's plants");
+    assert!(
+        !annotation(&h).plants.is_empty(),
+        "B-W5/000000 has the generator's plants"
+    );
     h.get_by_label("Previous frame").click();
     h.step();
-    wait(&mut h, "the frame again", |a| a.frame_on_screen() && a.current_key() == Some(key.clone()));
+    wait(&mut h, "the frame again", |a| {
+        a.frame_on_screen() && a.current_key() == Some(key.clone())
+    });
     h.get_by_label("Undo").click();
     h.step();
     let back = annotation(&h);
@@ -206,16 +239,30 @@ fn second_instance_opens_read_only_and_refuses_edits() {
     dataset(&root);
     let first = Workbench::new(Source::Path(root.clone())).unwrap();
     let mut h1 = harness(first);
-    wait(&mut h1, "the first instance", |a| !a.is_opening() && a.frame_on_screen());
+    wait(&mut h1, "the first instance", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
     let second = Workbench::new(Source::Path(root.clone())).unwrap();
     let mut h2 = harness(second);
-    wait(&mut h2, "the second instance", |a| !a.is_opening() && a.frame_on_screen());
+    wait(&mut h2, "the second instance", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
     let doc = h2.state().document().unwrap();
-    assert!(doc.read_only.as_deref().unwrap_or_default().contains("another stemmark"));
+    assert!(
+        doc.read_only
+            .as_deref()
+            .unwrap_or_default()
+            .contains("another stemmark")
+    );
     assert!(h2.state().title().contains("read-only"));
     click_image(&mut h2, 40.0, 40.0);
     assert!(annotation(&h2).plants.is_empty());
-    assert!(h2.state().canvas_message().unwrap_or_default().contains("read-only"));
+    assert!(
+        h2.state()
+            .canvas_message()
+            .unwrap_or_default()
+            .contains("read-only")
+    );
 }
 
 #[test]
@@ -232,7 +279,9 @@ fn help_window_lists_the_shortcuts() {
     assert!(h.query_all_by_label("Copy from previous frame").count() >= 2);
     assert!(h.query_by_label("Ctrl+Z").is_some());
     assert!(
-        h.query_by_label("Propose the plants of the previous frame, moved by the shift estimated from NIR")
-            .is_some()
+        h.query_by_label(
+            "Propose the plants of the previous frame, moved by the shift estimated from NIR"
+        )
+        .is_some()
     );
 }

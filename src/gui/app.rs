@@ -217,7 +217,10 @@ impl Workbench {
                     result: rx,
                 });
             }
-            Err(e) => self.message(Level::Error, format!("cannot start opening the dataset: {e}")),
+            Err(e) => self.message(
+                Level::Error,
+                format!("cannot start opening the dataset: {e}"),
+            ),
         }
     }
 
@@ -414,7 +417,11 @@ impl Workbench {
                         if n == 1 { "" } else { "s" },
                         shift.dx_px,
                         shift.dy_px,
-                        if shift.is_confident() { "" } else { ", uncertain estimate" }
+                        if shift.is_confident() {
+                            ""
+                        } else {
+                            ", uncertain estimate"
+                        }
                     ),
                 );
             }
@@ -528,7 +535,11 @@ impl Workbench {
                     key,
                     self.current.1 + 1,
                     n,
-                    if doc.read_only.is_some() { " [read-only]" } else { "" }
+                    if doc.read_only.is_some() {
+                        " [read-only]"
+                    } else {
+                        ""
+                    }
                 )
             }
             _ => "stemmark".to_owned(),
@@ -550,7 +561,10 @@ impl Workbench {
         if frame >= sequence.frames.len() {
             return;
         }
-        let key = FrameKey::new(sequence.id(), &sequence.frames.get(frame).map_or("", |f| &f.name));
+        let key = FrameKey::new(
+            sequence.id(),
+            sequence.frames.get(frame).map_or("", |f| &f.name),
+        );
         if let Some(ann) = self.current_annotation().cloned()
             && let Some(old) = self.current_key()
             && let Some(doc) = &mut self.doc
@@ -597,7 +611,11 @@ impl Workbench {
         } else if target >= n as isize && s + 1 < doc.dataset.sequences.len() {
             self.go_to(s + 1, 0);
         } else if target < 0 && s > 0 {
-            let m = doc.dataset.sequences.get(s - 1).map_or(0, |q| q.frames.len());
+            let m = doc
+                .dataset
+                .sequences
+                .get(s - 1)
+                .map_or(0, |q| q.frames.len());
             self.go_to(s - 1, m.saturating_sub(1));
         }
     }
@@ -681,8 +699,11 @@ impl Workbench {
                         match &mut self.overlay.texture {
                             Some(t) => t.set(image, TextureOptions::LINEAR),
                             None => {
-                                self.overlay.texture =
-                                    Some(ctx.load_texture("overlay", image, TextureOptions::LINEAR));
+                                self.overlay.texture = Some(ctx.load_texture(
+                                    "overlay",
+                                    image,
+                                    TextureOptions::LINEAR,
+                                ));
                             }
                         }
                         self.overlay.last_ms = Some(compute_ms);
@@ -761,11 +782,10 @@ impl Workbench {
         }
     }
 
-    fn with_history(
-        &mut self,
-        f: impl FnOnce(&mut crate::annotate::History, &FrameAnnotation),
-    ) {
-        let Some(key) = self.current_key() else { return };
+    fn with_history(&mut self, f: impl FnOnce(&mut crate::annotate::History, &FrameAnnotation)) {
+        let Some(key) = self.current_key() else {
+            return;
+        };
         let Some(doc) = &mut self.doc else { return };
         let Some(Ok(ann)) = doc.annotations.get(&key) else {
             return;
@@ -786,13 +806,18 @@ impl Workbench {
         let ann = match doc.annotations.get_mut(&key) {
             Some(Ok(ann)) => ann,
             Some(Err(e)) => {
-                let text = format!("This frame's annotation file did not load, so it is not edited: {e}");
+                let text =
+                    format!("This frame's annotation file did not load, so it is not edited: {e}");
                 self.canvas_error(text);
                 return None;
             }
             None => return None,
         };
-        match doc.session.history(&key).apply(ann, &doc.dataset.meta, edit) {
+        match doc
+            .session
+            .history(&key)
+            .apply(ann, &doc.dataset.meta, edit)
+        {
             Ok(applied) => {
                 if applied.changed {
                     if let Some(autosave) = &doc.autosave {
@@ -812,7 +837,9 @@ impl Workbench {
     }
 
     fn undo_redo(&mut self, redo: bool) {
-        let Some(key) = self.current_key() else { return };
+        let Some(key) = self.current_key() else {
+            return;
+        };
         let Some(doc) = &mut self.doc else { return };
         if doc.read_only.is_some() {
             return;
@@ -836,7 +863,12 @@ impl Workbench {
             self.canvas_message = None;
         } else {
             self.canvas_message = Some(Message {
-                text: if redo { "Nothing to redo" } else { "Nothing to undo" }.into(),
+                text: if redo {
+                    "Nothing to redo"
+                } else {
+                    "Nothing to undo"
+                }
+                .into(),
                 level: Level::Info,
                 at: Instant::now(),
             });
@@ -847,7 +879,9 @@ impl Workbench {
     pub(super) fn resolve_conflict(&mut self, key: &FrameKey, overwrite: bool) {
         let Some(doc) = &mut self.doc else { return };
         doc.conflicts.retain(|k| k != key);
-        let Some(autosave) = &doc.autosave else { return };
+        let Some(autosave) = &doc.autosave else {
+            return;
+        };
         if overwrite {
             autosave.overwrite(key);
             return;
@@ -962,7 +996,11 @@ impl Workbench {
                     }
                     _ => Shift::NONE,
                 };
-                let shift = if shift.is_confident() { shift } else { Shift::NONE };
+                let shift = if shift.is_confident() {
+                    shift
+                } else {
+                    Shift::NONE
+                };
                 let plants = proposals_from_previous(&prev, shift, current.image);
                 let plants = without_duplicates(plants, &current, 10.0);
                 let _ = tx.send(Proposals {
@@ -1047,7 +1085,10 @@ impl Workbench {
                     pick_radius_px: self.transform.map_or(5.0, |t| t.image_len(8.0)),
                     ..ToolInput::default()
                 };
-                let class = self.current_class().map(|c| c.name.clone()).unwrap_or_default();
+                let class = self
+                    .current_class()
+                    .map(|c| c.name.clone())
+                    .unwrap_or_default();
                 let ann = self.current_annotation().cloned();
                 let effects = self.tools.handle(&input, ann.as_ref(), &class);
                 for effect in effects {
@@ -1070,10 +1111,19 @@ impl Workbench {
             Command::ZoomOneToOne => self.view.one_to_one(ctx.pixels_per_point()),
             Command::ZoomIn | Command::ZoomOut => {
                 if let (Some(t), Some(tex)) = (self.transform, &self.texture) {
-                    let factor = if command == Command::ZoomIn { 1.5 } else { 1.0 / 1.5 };
+                    let factor = if command == Command::ZoomIn {
+                        1.5
+                    } else {
+                        1.0 / 1.5
+                    };
                     let size = (tex.image.width, tex.image.height);
-                    self.view
-                        .zoom_about(factor, t.canvas_in_ui.center(), &t, size, ctx.pixels_per_point());
+                    self.view.zoom_about(
+                        factor,
+                        t.canvas_in_ui.center(),
+                        &t,
+                        size,
+                        ctx.pixels_per_point(),
+                    );
                 }
             }
             Command::ShowHelp => self.help_open = !self.help_open,

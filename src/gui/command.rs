@@ -178,7 +178,9 @@ impl Command {
             Self::SelectTool => "Click or drag a box to select plants".into(),
             Self::Class(n) => format!("Use class {n} (and give it to the selected plants)"),
             Self::ToggleUncertain => "Mark the selected plants uncertain, or certain again".into(),
-            Self::DeleteSelection => "Delete the selected plants (or the vertex under the cursor)".into(),
+            Self::DeleteSelection => {
+                "Delete the selected plants (or the vertex under the cursor)".into()
+            }
             Self::ToggleDragLock => "Stop plants from moving when dragged by accident".into(),
             Self::MarkDone => "Set the frame's status to done".into(),
             Self::CopyFromPrevious => {

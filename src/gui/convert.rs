@@ -31,14 +31,21 @@ pub fn save_as(doc: &Document, target: &Path) -> Result<usize, String> {
         save_sequence_meta(&dir, &sequence.meta).map_err(|e| format!("cannot save as: {e}"))?;
         for sub in ["rgb", "nir", "annotations"] {
             let sub = dir.join(sub);
-            std::fs::create_dir_all(&sub)
-                .map_err(|e| format!("cannot save as: cannot create the folder: {e}: {}", sub.display()))?;
+            std::fs::create_dir_all(&sub).map_err(|e| {
+                format!(
+                    "cannot save as: cannot create the folder: {e}: {}",
+                    sub.display()
+                )
+            })?;
         }
         for frame in &sequence.frames {
             for (from, sub) in [(&frame.rgb, "rgb"), (&frame.nir, "nir")] {
                 let to = dir.join(sub).join(format!("{}.png", frame.name));
                 std::fs::copy(from, &to).map_err(|e| {
-                    format!("cannot save as: cannot copy an image: {e}: {}", from.display())
+                    format!(
+                        "cannot save as: cannot copy an image: {e}: {}",
+                        from.display()
+                    )
                 })?;
             }
             let key = FrameKey::new(sequence.id(), &frame.name);

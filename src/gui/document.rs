@@ -7,8 +7,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::annotate::{
-    Autosave, AutosaveOptions, ChangeState, DatasetLock, Fingerprint, FrameKey, LockError,
-    Session, changed_files,
+    Autosave, AutosaveOptions, ChangeState, DatasetLock, Fingerprint, FrameKey, LockError, Session,
+    changed_files,
 };
 use crate::dataset::{Dataset, FrameAnnotation, FrameStatus};
 

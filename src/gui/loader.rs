@@ -130,10 +130,7 @@ pub struct Loader {
 impl Loader {
     /// Starts the thread; `on_loaded` is called after each frame lands in the cache (the GUI
     /// passes a repaint request).
-    pub fn spawn(
-        cache_bytes: usize,
-        on_loaded: Box<dyn Fn() + Send>,
-    ) -> std::io::Result<Self> {
+    pub fn spawn(cache_bytes: usize, on_loaded: Box<dyn Fn() + Send>) -> std::io::Result<Self> {
         let cache = Arc::new(Mutex::new(FrameCache::new(cache_bytes)));
         let (wishes, wish_rx) = mpsc::channel::<Vec<LoadRequest>>();
         let (loaded_tx, loaded) = mpsc::channel();
@@ -227,7 +224,9 @@ impl Drop for Loader {
 
 /// The cache lock; a poisoned lock (a panic while inserting) still holds a consistent map.
 fn lock(cache: &Mutex<FrameCache>) -> MutexGuard<'_, FrameCache> {
-    cache.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    cache
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 #[cfg(test)]
@@ -255,7 +254,10 @@ mod tests {
         assert!(cache.get(&FrameKey::new("A", "0")).is_some());
         cache.insert(FrameKey::new("A", "3"), img(10));
         assert_eq!(cache.len(), 3);
-        assert!(cache.contains(&FrameKey::new("A", "0")), "recently used stays");
+        assert!(
+            cache.contains(&FrameKey::new("A", "0")),
+            "recently used stays"
+        );
         assert!(!cache.contains(&FrameKey::new("A", "1")), "oldest goes");
         assert!(cache.bytes() <= 8 * 10 * 3);
         // One entry larger than the limit is still kept.

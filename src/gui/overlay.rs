@@ -48,7 +48,11 @@ pub struct OverlayImage {
 pub fn colorize(values: &[f32]) -> Vec<u8> {
     // A 256-entry table: the map is quantised to bytes on screen anyway.
     let table: Vec<[u8; 3]> = (0..256)
-        .map(|i| colorous::MAGMA.eval_continuous(f64::from(i) / 255.0).as_array())
+        .map(|i| {
+            colorous::MAGMA
+                .eval_continuous(f64::from(i) / 255.0)
+                .as_array()
+        })
         .collect();
     let mut out = vec![0u8; values.len() * 4];
     for (px, &v) in out.chunks_exact_mut(4).zip(values) {
@@ -67,14 +71,8 @@ pub fn render(request: &OverlayRequest) -> Result<OverlayImage, String> {
         .max(1)
         .saturating_mul(request.coarse.max(1));
     let sigma = request.sigma_px / f64::from(request.coarse.max(1));
-    let map = render_downsampled(
-        request.width,
-        request.height,
-        &request.seps,
-        sigma,
-        factor,
-    )
-    .map_err(|e| format!("cannot render the ground truth: {e}"))?;
+    let map = render_downsampled(request.width, request.height, &request.seps, sigma, factor)
+        .map_err(|e| format!("cannot render the ground truth: {e}"))?;
     let (height, width) = map.dim();
     let values: Vec<f32> = map.iter().copied().collect();
     let rgba = colorize(&values);

@@ -178,7 +178,9 @@ fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         ui.separator();
     }
     let Some(doc) = app.document() else {
-        ui.label("No dataset open: use Open dataset… (Ctrl+O), type a path above, or drop a folder here");
+        ui.label(
+            "No dataset open: use Open dataset… (Ctrl+O), type a path above, or drop a folder here",
+        );
         return;
     };
     ui.heading(doc.name());
@@ -194,7 +196,10 @@ fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 let seq = app.current.0;
                 app.go_to(seq, n - 1);
             } else {
-                app.canvas_error(format!("\"{}\" is not a frame number", app.goto_input.trim()));
+                app.canvas_error(format!(
+                    "\"{}\" is not a frame number",
+                    app.goto_input.trim()
+                ));
             }
         }
     });
@@ -202,7 +207,7 @@ fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     let Some(doc) = app.document() else { return };
     let mut target = None;
     let current = app.current;
-    let rows: Vec<(usize, String, Vec<(String, Option<FrameStatus>)>)> = doc
+    let rows: Vec<SequenceRow> = doc
         .dataset
         .sequences
         .iter()
@@ -256,6 +261,9 @@ fn color_dot(ui: &mut egui::Ui, color: Color32) {
     ui.painter().circle_filled(rect.center(), 5.0, color);
 }
 
+/// A sequence of the browser: index, header, frames with their status.
+type SequenceRow = (usize, String, Vec<(String, Option<FrameStatus>)>);
+
 fn status_name(status: Option<FrameStatus>) -> &'static str {
     match status {
         None => "not loaded",
@@ -273,7 +281,14 @@ fn side_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             .classes()
             .iter()
             .enumerate()
-            .map(|(i, c)| (i, c.name.clone(), c.geometry, theme::class_color(Some(c), i)))
+            .map(|(i, c)| {
+                (
+                    i,
+                    c.name.clone(),
+                    c.geometry,
+                    theme::class_color(Some(c), i),
+                )
+            })
             .collect();
         for (i, name, geometry, color) in classes {
             ui.horizontal(|ui| {
@@ -314,12 +329,13 @@ fn side_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         ui.heading("Ground truth");
         ui.checkbox(&mut app.overlay.enabled, "Ground-truth overlay")
             .on_hover_text(Command::ToggleOverlay.tooltip());
-        let sigma = ui.add(
-            egui::Slider::new(&mut app.overlay.sigma_px, SIGMA_RANGE_PX)
-                .text("Sigma px")
-                .step_by(0.5),
-        )
-        .on_hover_text("σ of the likelihood, in pixels of the network's input");
+        let sigma = ui
+            .add(
+                egui::Slider::new(&mut app.overlay.sigma_px, SIGMA_RANGE_PX)
+                    .text("Sigma px")
+                    .step_by(0.5),
+            )
+            .on_hover_text("σ of the likelihood, in pixels of the network's input");
         app.overlay.dragging = sigma.dragged();
         ui.add(egui::Slider::new(&mut app.overlay.opacity, 0.0..=1.0).text("Opacity"));
         if let Some(ms) = app.overlay.last_ms {
@@ -421,7 +437,10 @@ fn proposals_ui(app: &mut Workbench, ui: &mut egui::Ui) {
 }
 
 fn conflicts_ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    let conflicts = app.document().map(|d| d.conflicts.clone()).unwrap_or_default();
+    let conflicts = app
+        .document()
+        .map(|d| d.conflicts.clone())
+        .unwrap_or_default();
     if conflicts.is_empty() {
         return;
     }
@@ -465,7 +484,8 @@ fn status_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 }
                 ui.label(text);
                 if let Some(t) = &app.texture
-                    && let (Ok(col), Ok(row)) = (u32::try_from(p.x as i64), u32::try_from(p.y as i64))
+                    && let (Ok(col), Ok(row)) =
+                        (u32::try_from(p.x as i64), u32::try_from(p.y as i64))
                     && col < t.image.width
                     && row < t.image.height
                 {
@@ -557,8 +577,18 @@ fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     let painter = ui.painter_at(rect);
     let Some(size) = app.current_annotation().map(|a| a.image) else {
         app.transform = None;
-        let text = if app.is_opening() { "Opening…" } else { "No dataset open" };
-        painter.text(rect.center(), Align2::CENTER_CENTER, text, FontId::proportional(20.0), theme::INFO_TEXT);
+        let text = if app.is_opening() {
+            "Opening…"
+        } else {
+            "No dataset open"
+        };
+        painter.text(
+            rect.center(),
+            Align2::CENTER_CENTER,
+            text,
+            FontId::proportional(20.0),
+            theme::INFO_TEXT,
+        );
         return;
     };
     let ppp = ui.ctx().pixels_per_point();
@@ -597,7 +627,13 @@ fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             painter.image(t.handle.id(), image_rect, uv, Color32::WHITE);
         }
         _ => {
-            painter.text(rect.center(), Align2::CENTER_CENTER, "Loading…", FontId::proportional(20.0), theme::INFO_TEXT);
+            painter.text(
+                rect.center(),
+                Align2::CENTER_CENTER,
+                "Loading…",
+                FontId::proportional(20.0),
+                theme::INFO_TEXT,
+            );
         }
     }
     if app.overlay.enabled
@@ -647,7 +683,10 @@ fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             && app.tool() == ToolKind::Select
             && proposal_at(app, input.pointer, input.pick_radius_px);
         if !proposal_hit {
-            let class = app.current_class().map(|c| c.name.clone()).unwrap_or_default();
+            let class = app
+                .current_class()
+                .map(|c| c.name.clone())
+                .unwrap_or_default();
             let ann = app.current_annotation().cloned();
             let effects = app.tools.handle(&input, ann.as_ref(), &class);
             for effect in effects {
@@ -699,7 +738,10 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::canvas::Tra
             if !clip.intersects(bounds) {
                 continue;
             }
-            let stroke = Stroke::new(if selected { 2.5 } else { 1.5 }, if selected { theme::SELECTION } else { color });
+            let stroke = Stroke::new(
+                if selected { 2.5 } else { 1.5 },
+                if selected { theme::SELECTION } else { color },
+            );
             if plant.uncertain {
                 let mut closed = pts.clone();
                 closed.extend(pts.first());
@@ -710,7 +752,12 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::canvas::Tra
             if show_vertices || selected {
                 for p in &pts {
                     painter.rect_filled(Rect::from_center_size(*p, Vec2::splat(6.0)), 0.0, color);
-                    painter.rect_stroke(Rect::from_center_size(*p, Vec2::splat(6.0)), 0.0, outline, egui::StrokeKind::Outside);
+                    painter.rect_stroke(
+                        Rect::from_center_size(*p, Vec2::splat(6.0)),
+                        0.0,
+                        outline,
+                        egui::StrokeKind::Outside,
+                    );
                 }
             }
         } else if !clip.contains(sep) {
@@ -720,7 +767,13 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::canvas::Tra
         if plant.uncertain {
             painter.circle_stroke(sep, radius + 2.0, Stroke::new(2.0, theme::UNCERTAIN));
             painter.circle_stroke(sep, radius - 1.0, Stroke::new(2.0, color));
-            painter.text(sep + Vec2::new(8.0, -8.0), Align2::LEFT_BOTTOM, "?", FontId::proportional(14.0), theme::UNCERTAIN);
+            painter.text(
+                sep + Vec2::new(8.0, -8.0),
+                Align2::LEFT_BOTTOM,
+                "?",
+                FontId::proportional(14.0),
+                theme::UNCERTAIN,
+            );
         } else {
             painter.circle_filled(sep, radius, color);
             painter.circle_stroke(sep, radius, outline);
@@ -729,7 +782,10 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::canvas::Tra
             // The SEP of a polygon: a cross, so it reads as derived.
             let d = Vec2::splat(4.0);
             painter.line_segment([sep - d, sep + d], Stroke::new(2.0, theme::MARKER_OUTLINE));
-            painter.line_segment([sep + Vec2::new(-4.0, 4.0), sep + Vec2::new(4.0, -4.0)], Stroke::new(2.0, theme::MARKER_OUTLINE));
+            painter.line_segment(
+                [sep + Vec2::new(-4.0, 4.0), sep + Vec2::new(4.0, -4.0)],
+                Stroke::new(2.0, theme::MARKER_OUTLINE),
+            );
         }
         if selected {
             painter.circle_stroke(sep, radius + 4.0, Stroke::new(2.0, theme::SELECTION));
@@ -741,8 +797,14 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::canvas::Tra
         for plant in &proposals.plants {
             let sep = t.ui_from_image(plant.sep_point());
             painter.circle_stroke(sep, 7.0, stroke);
-            painter.line_segment([sep - Vec2::new(4.0, 0.0), sep + Vec2::new(4.0, 0.0)], stroke);
-            painter.line_segment([sep - Vec2::new(0.0, 4.0), sep + Vec2::new(0.0, 4.0)], stroke);
+            painter.line_segment(
+                [sep - Vec2::new(4.0, 0.0), sep + Vec2::new(4.0, 0.0)],
+                stroke,
+            );
+            painter.line_segment(
+                [sep - Vec2::new(0.0, 4.0), sep + Vec2::new(0.0, 4.0)],
+                stroke,
+            );
             if let Some(ring) = &plant.polygon {
                 let mut pts: Vec<Pos2> = ring.iter().map(|&v| t.ui_from_image(v.into())).collect();
                 pts.extend(pts.first().copied());
@@ -752,7 +814,12 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::canvas::Tra
     }
     // The polygon being drawn, with its live centroid.
     if !app.tools.drawing.is_empty() {
-        let mut pts: Vec<Pos2> = app.tools.drawing.iter().map(|&p| t.ui_from_image(p)).collect();
+        let mut pts: Vec<Pos2> = app
+            .tools
+            .drawing
+            .iter()
+            .map(|&p| t.ui_from_image(p))
+            .collect();
         let pointer = app.pointer_in_image;
         if let Some(p) = pointer {
             pts.push(t.ui_from_image(p));
@@ -768,7 +835,12 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::canvas::Tra
     }
     if let Some((a, b)) = app.tools.selection_box(app.pointer_in_image) {
         let r = Rect::from_two_pos(t.ui_from_image(a), t.ui_from_image(b));
-        painter.rect_stroke(r, 0.0, Stroke::new(1.5, theme::BOX_SELECT), egui::StrokeKind::Middle);
+        painter.rect_stroke(
+            r,
+            0.0,
+            Stroke::new(1.5, theme::BOX_SELECT),
+            egui::StrokeKind::Middle,
+        );
     }
 }
 
@@ -782,15 +854,30 @@ fn paint_canvas_message(app: &Workbench, painter: &egui::Painter, rect: Rect) {
         Level::Info => theme::INFO_TEXT,
     };
     let pos = rect.center_top() + Vec2::new(0.0, 16.0);
-    let galley = painter.layout(message.text.clone(), FontId::proportional(16.0), color, rect.width() - 40.0);
-    let bg = Rect::from_center_size(pos + Vec2::new(0.0, galley.size().y / 2.0), galley.size() + Vec2::splat(12.0));
+    let galley = painter.layout(
+        message.text.clone(),
+        FontId::proportional(16.0),
+        color,
+        rect.width() - 40.0,
+    );
+    let bg = Rect::from_center_size(
+        pos + Vec2::new(0.0, galley.size().y / 2.0),
+        galley.size() + Vec2::splat(12.0),
+    );
     painter.rect_filled(bg, 4.0, theme::ERROR_BACKGROUND);
     painter.galley(bg.min + Vec2::splat(6.0), galley, color);
 }
 
 fn ndvi_legend(painter: &egui::Painter, rect: Rect) {
-    let bar = Rect::from_min_size(rect.right_bottom() - Vec2::new(230.0, 44.0), Vec2::new(200.0, 12.0));
-    painter.rect_filled(bar.expand2(Vec2::new(14.0, 20.0)), 4.0, theme::LEGEND_BACKGROUND);
+    let bar = Rect::from_min_size(
+        rect.right_bottom() - Vec2::new(230.0, 44.0),
+        Vec2::new(200.0, 12.0),
+    );
+    painter.rect_filled(
+        bar.expand2(Vec2::new(14.0, 20.0)),
+        4.0,
+        theme::LEGEND_BACKGROUND,
+    );
     let steps = 64;
     for i in 0..steps {
         let t0 = i as f32 / steps as f32;
@@ -811,5 +898,11 @@ fn ndvi_legend(painter: &egui::Painter, rect: Rect) {
             theme::INFO_TEXT,
         );
     }
-    painter.text(bar.center_top() - Vec2::new(0.0, 2.0), Align2::CENTER_BOTTOM, "NDVI", FontId::proportional(12.0), theme::INFO_TEXT);
+    painter.text(
+        bar.center_top() - Vec2::new(0.0, 2.0),
+        Align2::CENTER_BOTTOM,
+        "NDVI",
+        FontId::proportional(12.0),
+        theme::INFO_TEXT,
+    );
 }

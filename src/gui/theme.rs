@@ -87,7 +87,10 @@ mod tests {
 
     #[test]
     fn hex_colours_parse_and_bad_ones_fall_back() {
-        assert_eq!(parse_hex("#2ecc40"), Some(Color32::from_rgb(0x2e, 0xcc, 0x40)));
+        assert_eq!(
+            parse_hex("#2ecc40"),
+            Some(Color32::from_rgb(0x2e, 0xcc, 0x40))
+        );
         assert_eq!(parse_hex("2ecc40"), None);
         assert_eq!(parse_hex("#2ecc4"), None);
         assert_eq!(parse_hex("#ééé"), None);

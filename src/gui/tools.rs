@@ -283,8 +283,8 @@ impl Tools {
                 }
             }
             ToolKind::Select => {
-                if let Some(plant) = nearest_plant(ann, pos, radius)
-                    .or_else(|| plant_containing(ann, pos))
+                if let Some(plant) =
+                    nearest_plant(ann, pos, radius).or_else(|| plant_containing(ann, pos))
                 {
                     if input.shift {
                         let mut selection = self.selection.clone();
@@ -520,12 +520,11 @@ mod tests {
     ) -> Vec<ToolEffect> {
         let effects = tools.handle(input, Some(ann), class);
         for e in &effects {
-            if let ToolEffect::Edit(edit) = e {
-                if let Ok(applied) = apply(ann, meta, edit)
-                    && let (Edit::AddPolygon { .. }, Some(id)) = (edit, applied.new_plant_id())
-                {
-                    tools.polygon_accepted(id);
-                }
+            if let ToolEffect::Edit(edit) = e
+                && let Ok(applied) = apply(ann, meta, edit)
+                && let (Edit::AddPolygon { .. }, Some(id)) = (edit, applied.new_plant_id())
+            {
+                tools.polygon_accepted(id);
             }
         }
         effects
@@ -535,17 +534,41 @@ mod tests {
     fn point_tool_places_and_drags() {
         let (mut ann, meta) = frame();
         let mut tools = Tools::new();
-        run(&mut tools, &click(10.0, 20.0), &mut ann, &meta, "sugar_beet");
-        run(&mut tools, &release(10.0, 20.0), &mut ann, &meta, "sugar_beet");
+        run(
+            &mut tools,
+            &click(10.0, 20.0),
+            &mut ann,
+            &meta,
+            "sugar_beet",
+        );
+        run(
+            &mut tools,
+            &release(10.0, 20.0),
+            &mut ann,
+            &meta,
+            "sugar_beet",
+        );
         assert_eq!(ann.plants.len(), 1);
         assert_eq!(ann.plants[0].sep, [10.0, 20.0]);
         // Press 1 px away grabs it; dragging keeps the grab offset.
-        let e = run(&mut tools, &click(11.0, 20.0), &mut ann, &meta, "sugar_beet");
+        let e = run(
+            &mut tools,
+            &click(11.0, 20.0),
+            &mut ann,
+            &meta,
+            "sugar_beet",
+        );
         assert!(e.contains(&ToolEffect::BeginInteraction));
         let mut drag = click(31.0, 40.0);
         drag.pressed = false;
         run(&mut tools, &drag, &mut ann, &meta, "sugar_beet");
-        let e = run(&mut tools, &release(31.0, 40.0), &mut ann, &meta, "sugar_beet");
+        let e = run(
+            &mut tools,
+            &release(31.0, 40.0),
+            &mut ann,
+            &meta,
+            "sugar_beet",
+        );
         assert!(e.contains(&ToolEffect::EndInteraction));
         assert_eq!(ann.plants.len(), 1);
         assert_eq!(ann.plants[0].sep, [30.0, 40.0]);
@@ -567,7 +590,13 @@ mod tests {
             run(&mut tools, &click(x, y), &mut ann, &meta, "grass_weed");
         }
         assert_eq!(tools.drawing_centroid(None), Some(Point::new(20.0, 20.0)));
-        run(&mut tools, &click(11.0, 11.0), &mut ann, &meta, "grass_weed");
+        run(
+            &mut tools,
+            &click(11.0, 11.0),
+            &mut ann,
+            &meta,
+            "grass_weed",
+        );
         assert_eq!(ann.plants.len(), 1);
         assert_eq!(ann.plants[0].sep, [20.0, 20.0]);
         assert!(tools.drawing.is_empty());
@@ -581,7 +610,13 @@ mod tests {
         };
         run(&mut tools, &back, &mut ann, &meta, "grass_weed");
         assert_eq!(tools.drawing.len(), 2);
-        run(&mut tools, &click(50.0, 60.0), &mut ann, &meta, "grass_weed");
+        run(
+            &mut tools,
+            &click(50.0, 60.0),
+            &mut ann,
+            &meta,
+            "grass_weed",
+        );
         let enter = ToolInput {
             enter: true,
             ..ToolInput::default()
@@ -623,20 +658,50 @@ mod tests {
         let (mut ann, meta) = frame();
         let mut tools = Tools::new();
         tools.set_kind(ToolKind::Polygon);
-        for (x, y) in [(10.0, 10.0), (30.0, 10.0), (30.0, 30.0), (10.0, 30.0), (10.0, 10.0)] {
+        for (x, y) in [
+            (10.0, 10.0),
+            (30.0, 10.0),
+            (30.0, 30.0),
+            (10.0, 30.0),
+            (10.0, 10.0),
+        ] {
             run(&mut tools, &click(x, y), &mut ann, &meta, "grass_weed");
         }
         assert_eq!(ann.plants.len(), 1);
         // Drag vertex 2 (30, 30) to (40, 40).
-        run(&mut tools, &click(30.0, 30.0), &mut ann, &meta, "grass_weed");
+        run(
+            &mut tools,
+            &click(30.0, 30.0),
+            &mut ann,
+            &meta,
+            "grass_weed",
+        );
         let mut drag = click(40.0, 40.0);
         drag.pressed = false;
         run(&mut tools, &drag, &mut ann, &meta, "grass_weed");
-        run(&mut tools, &release(40.0, 40.0), &mut ann, &meta, "grass_weed");
+        run(
+            &mut tools,
+            &release(40.0, 40.0),
+            &mut ann,
+            &meta,
+            "grass_weed",
+        );
         assert_eq!(ann.plants[0].polygon.as_ref().unwrap()[2], [40.0, 40.0]);
         // Click on the edge (10,10)-(30,10) inserts vertex 1.
-        run(&mut tools, &click(20.0, 10.5), &mut ann, &meta, "grass_weed");
-        run(&mut tools, &release(20.0, 10.5), &mut ann, &meta, "grass_weed");
+        run(
+            &mut tools,
+            &click(20.0, 10.5),
+            &mut ann,
+            &meta,
+            "grass_weed",
+        );
+        run(
+            &mut tools,
+            &release(20.0, 10.5),
+            &mut ann,
+            &meta,
+            "grass_weed",
+        );
         let ring = ann.plants[0].polygon.clone().unwrap();
         assert_eq!(ring.len(), 5);
         assert_eq!(ring[1], [20.0, 10.5]);
@@ -661,14 +726,32 @@ mod tests {
         }
         tools.set_kind(ToolKind::Select);
         run(&mut tools, &click(5.0, 5.0), &mut ann, &meta, "sugar_beet");
-        run(&mut tools, &release(25.0, 25.0), &mut ann, &meta, "sugar_beet");
+        run(
+            &mut tools,
+            &release(25.0, 25.0),
+            &mut ann,
+            &meta,
+            "sugar_beet",
+        );
         assert_eq!(tools.selection.len(), 2);
         tools.drag_lock = true;
-        run(&mut tools, &click(70.0, 70.0), &mut ann, &meta, "sugar_beet");
+        run(
+            &mut tools,
+            &click(70.0, 70.0),
+            &mut ann,
+            &meta,
+            "sugar_beet",
+        );
         let mut drag = click(75.0, 75.0);
         drag.pressed = false;
         run(&mut tools, &drag, &mut ann, &meta, "sugar_beet");
-        run(&mut tools, &release(75.0, 75.0), &mut ann, &meta, "sugar_beet");
+        run(
+            &mut tools,
+            &release(75.0, 75.0),
+            &mut ann,
+            &meta,
+            "sugar_beet",
+        );
         assert_eq!(ann.plants[2].sep, [70.0, 70.0]);
         assert_eq!(tools.selection, BTreeSet::from([ann.plants[2].id]));
     }

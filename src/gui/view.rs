@@ -91,7 +91,9 @@ pub fn ndvi(red: u16, nir: u16) -> f32 {
 /// soil (≈ 0) is yellow-orange and vegetation (≈ 0.5 and up) green.
 pub fn ndvi_color(value: f32) -> [u8; 3] {
     let t = ((value + 1.0) / 2.0).clamp(0.0, 1.0);
-    colorous::RED_YELLOW_GREEN.eval_continuous(f64::from(t)).as_array()
+    colorous::RED_YELLOW_GREEN
+        .eval_continuous(f64::from(t))
+        .as_array()
 }
 
 /// Converts `image` to RGBA bytes (`4 · width · height`, opaque) for `mode` and `adjust`.
@@ -167,7 +169,11 @@ mod tests {
 
     #[test]
     fn sixteen_bit_looks_like_eight_bit() {
-        let eight = render_rgba(&image(8, [10, 128, 255], 60), ViewMode::Rgb, &Adjust::default());
+        let eight = render_rgba(
+            &image(8, [10, 128, 255], 60),
+            ViewMode::Rgb,
+            &Adjust::default(),
+        );
         let sixteen = render_rgba(
             &image(16, [10 * 257, 128 * 257, 255 * 257], 60 * 257),
             ViewMode::Rgb,
@@ -175,7 +181,11 @@ mod tests {
         );
         assert_eq!(eight, sixteen);
         assert_eq!(&eight[..4], &[10, 128, 255, 255]);
-        let nir = render_rgba(&image(16, [0, 0, 0], 60 * 257), ViewMode::Nir, &Adjust::default());
+        let nir = render_rgba(
+            &image(16, [0, 0, 0], 60 * 257),
+            ViewMode::Nir,
+            &Adjust::default(),
+        );
         assert_eq!(&nir[..4], &[60, 60, 60, 255]);
     }
 
@@ -206,7 +216,11 @@ mod tests {
         assert_eq!(ndvi(0, 0), 0.0);
         let leaf = ndvi_color(0.8);
         assert!(leaf[1] > leaf[0], "vegetation is green: {leaf:?}");
-        let rgba = render_rgba(&image(8, [50, 60, 40], 134), ViewMode::Ndvi, &Adjust::default());
+        let rgba = render_rgba(
+            &image(8, [50, 60, 40], 134),
+            ViewMode::Ndvi,
+            &Adjust::default(),
+        );
         assert!(rgba[1] > rgba[0]);
     }
 
