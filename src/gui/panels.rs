@@ -16,6 +16,9 @@ use super::theme;
 use super::tools::{ToolInput, ToolKind};
 use super::view::{ViewMode, ndvi_color};
 
+/// How long an information message stays on the canvas.
+const INFO_MESSAGE_DURATION: std::time::Duration = std::time::Duration::from_secs(3);
+
 /// Draws every panel.
 pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     egui::Panel::top("menu").show(ui, |ui| menu_ui(app, ui));
@@ -749,7 +752,9 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::canvas::Tra
             } else {
                 painter.add(Shape::closed_line(pts.clone(), stroke));
             }
-            if show_vertices || selected {
+            // Vertex handles only where they do not crowd the outline (or on the selection).
+            let roomy = bounds.width().max(bounds.height()) > 12.0 * pts.len() as f32;
+            if (show_vertices && roomy) || selected {
                 for p in &pts {
                     painter.rect_filled(Rect::from_center_size(*p, Vec2::splat(6.0)), 0.0, color);
                     painter.rect_stroke(
@@ -848,6 +853,13 @@ fn paint_canvas_message(app: &Workbench, painter: &egui::Painter, rect: Rect) {
     let Some(message) = &app.canvas_message else {
         return;
     };
+    // Information fades after a few seconds; refusals and errors stay until the next edit.
+    if message.level == Level::Info && message.at.elapsed() > INFO_MESSAGE_DURATION {
+        return;
+    }
+    painter
+        .ctx()
+        .request_repaint_after(INFO_MESSAGE_DURATION.saturating_sub(message.at.elapsed()));
     let color = match message.level {
         Level::Error => theme::ERROR_TEXT,
         Level::Warning => theme::WARNING_TEXT,
