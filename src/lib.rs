@@ -13,6 +13,7 @@
 //! - [`export`]: sequence-disjoint training and test splits with the paper's augmentation.
 //! - [`interop`]: annotations to and from LabelMe, COCO and CVAT 1.1.
 //! - [`synthetic`]: the seeded field generator behind the demo dataset, the fixtures and benches.
+//! - `gui` (feature `gui`): the egui annotation workbench, the only module that imports egui.
 //! - [`cli`]: the command-line interface, a thin adapter over the above.
 //!
 //! Conventions (DESIGN §2): x is the column and y the row, in pixels of the full-resolution image;
@@ -29,6 +30,8 @@ pub mod evaluation;
 pub mod export;
 pub mod geometry;
 pub mod ground_truth;
+#[cfg(feature = "gui")]
+pub mod gui;
 pub mod interop;
 pub mod map_io;
 pub mod registration;
