@@ -47,6 +47,9 @@ pub enum Command {
     Eval(EvalArgs),
     /// Generate the demo dataset, then run validate, gt, detect and eval on it
     Demo(DemoArgs),
+    /// Open the annotation workbench (the default without a subcommand)
+    #[cfg(feature = "gui")]
+    Gui(GuiArgs),
     /// Export sequence-disjoint training/validation/test splits with augmentation (.npy)
     Export(export::ExportArgs),
     /// Convert annotations to or from LabelMe, COCO and CVAT 1.1
@@ -83,6 +86,13 @@ pub struct SynthArgs {
 }
 
 #[derive(Debug, Args)]
+pub struct GuiArgs {
+    /// The dataset folder (our format or the plantcentroids layout); without it, the built-in
+    /// demo dataset, generated into the user's data folder on first run
+    pub dataset: Option<PathBuf>,
+}
+
+#[derive(Debug, Args)]
 pub struct DemoArgs {
     /// Working folder: dataset/, gt/, pred/ and report/ go inside it
     #[arg(long, default_value = "stemmark-demo")]
@@ -99,6 +109,11 @@ pub fn main() -> ExitCode {
     init_tracing(cli.verbose, cli.quiet);
     let ui = Ui { quiet: cli.quiet };
     let outcome = match cli.command {
+        #[cfg(feature = "gui")]
+        None => crate::gui::run(None).map(|()| ExitCode::SUCCESS),
+        #[cfg(feature = "gui")]
+        Some(Command::Gui(args)) => crate::gui::run(args.dataset).map(|()| ExitCode::SUCCESS),
+        #[cfg(not(feature = "gui"))]
         None => {
             use clap::CommandFactory;
             let _ = Cli::command().print_help();

@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use crate::annotate::{
     Autosave, AutosaveOptions, ChangeState, DatasetLock, Fingerprint, FrameKey, LockError, Session,
-    changed_files,
+    Target, changed_files,
 };
 use crate::dataset::{Dataset, FrameAnnotation, FrameStatus};
 
@@ -190,23 +190,14 @@ pub fn open_dataset(source: &Source, progress: &Progress) -> Result<Document, St
                 if changed.len() > 5 { ", …" } else { "" }
             ));
         }
-        let baseline = ChangeState::baseline(&root, &files).map_err(|e| e.to_string())?;
-        let paths: HashMap<FrameKey, PathBuf> = dataset
-            .sequences
-            .iter()
-            .flat_map(|s| {
-                s.frames
-                    .iter()
-                    .map(|f| (FrameKey::new(s.id(), &f.name), f.annotation.clone()))
-            })
-            .collect();
-        let fallback = root.join("annotations-of-unknown-frames");
-        let path_of = Box::new(move |key: &FrameKey| {
-            paths.get(key).cloned().unwrap_or_else(|| fallback.clone())
-        });
+        let baseline = ChangeState::baseline(&root, &files);
         autosave = Some(
-            Autosave::spawn(&root, path_of, Some(baseline), AutosaveOptions::default())
-                .map_err(|e| format!("cannot start the autosave thread: {e}"))?,
+            Autosave::spawn(
+                Target::for_dataset(&dataset),
+                Some(baseline),
+                AutosaveOptions::default(),
+            )
+            .map_err(|e| format!("cannot start the autosave thread: {e}"))?,
         );
     }
     let mut annotations = HashMap::new();
