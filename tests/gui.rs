@@ -285,3 +285,298 @@ fn help_window_lists_the_shortcuts() {
         .is_some()
     );
 }
+
+/// Opens a File menu entry as a user would.
+fn file_menu(h: &mut Harness<'_, Workbench>, entry: &str) {
+    h.get_by_label("File").click();
+    for _ in 0..4 {
+        h.step();
+    }
+    h.get_by_label_contains(entry).click();
+    // The command runs after the frame; a new window is laid out in the frame after that.
+    for _ in 0..4 {
+        h.step();
+    }
+}
+
+fn wait_export(h: &mut Harness<'_, Workbench>) -> String {
+    wait(h, "the export to finish", |a| {
+        !a.split_dialog().is_running()
+    });
+    h.state()
+        .split_dialog()
+        .outcome
+        .clone()
+        .map(|(_, text)| text)
+        .unwrap_or_default()
+}
+
+fn manifest_lines(out: &Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(out.join("manifest.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    dataset(&root);
+    let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
+    wait(&mut h, "the dataset", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
+
+    file_menu(&mut h, "Export split…");
+    assert!(h.state().split_dialog().open);
+    // Every sequence starts unassigned (the dataset has no splits.json): nothing to export.
+    let preview = h.state().split_dialog().preview().cloned().unwrap();
+    let error = preview.unwrap_err();
+    assert!(error.contains("at least one sequence"), "{error}");
+
+    // A-W4 into train, B-W5 into test: one radio button per sequence and split.
+    h.get_all_by_label("Train").next().unwrap().click();
+    h.step();
+    h.get_all_by_label("Test").nth(1).unwrap().click();
+    h.step();
+    h.step();
+    // The test frames are small: small samples.
+    {
+        let d = h.state_mut().split_dialog_mut();
+        d.options.augment.crop_size = 96;
+        d.options.augment.rotations = 2;
+        d.options.augment.mirrors = 2;
+        d.options.augment.crops = 3;
+    }
+    h.step();
+    let preview = h
+        .state()
+        .split_dialog()
+        .preview()
+        .cloned()
+        .unwrap()
+        .unwrap();
+    assert_eq!(preview.splits.len(), 2);
+    assert_eq!((preview.splits[0].frames, preview.splits[1].frames), (1, 1));
+    assert_eq!(preview.samples, 24);
+    assert_eq!(preview.left_out, 2);
+
+    // Marking the frame on screen done (M) counts at once, before autosave has written it.
+    h.key_press(egui::Key::M);
+    h.step();
+    h.step();
+    let preview = h
+        .state()
+        .split_dialog()
+        .preview()
+        .cloned()
+        .unwrap()
+        .unwrap();
+    assert_eq!(preview.splits[0].frames, 2, "{preview:?}");
+    assert_eq!(preview.samples, 36);
+    assert!(h.query_by_label("36 samples").is_some());
+
+    let out = dir.path().join("export");
+    h.state_mut().split_dialog_mut().out = out.display().to_string();
+    h.step();
+    h.get_by_label("Export").click();
+    h.step();
+    assert!(h.state().split_dialog().is_running() || out.join("manifest.jsonl").exists());
+    let outcome = wait_export(&mut h);
+    assert!(outcome.contains("Exported 36 samples"), "{outcome}");
+    let lines = manifest_lines(&out);
+    assert_eq!(lines.len(), 36);
+    let train = lines.iter().filter(|l| l["split"] == "train").count();
+    assert_eq!(train, 24);
+    assert!(
+        lines
+            .iter()
+            .all(|l| l["sequence"] != "B-W5" || l["split"] == "test")
+    );
+    let id = lines[0]["id"].as_str().unwrap();
+    for kind in ["input", "gt", "mask"] {
+        assert!(out.join(format!("train/{id}.{kind}.npy")).is_file());
+    }
+    let description: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("export.json")).unwrap()).unwrap();
+    assert_eq!(description["complete"], true);
+
+    // The splits can be kept with the dataset for `stemmark export --from-splits`.
+    h.get_by_label("Save to splits.json").click();
+    h.step();
+    let splits: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root.join("splits.json")).unwrap()).unwrap();
+    assert_eq!(splits["train"], serde_json::json!(["A-W4"]));
+    assert_eq!(splits["test"], serde_json::json!(["B-W5"]));
+}
+
+#[test]
+fn a_cancelled_export_resumes_when_run_again() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    dataset(&root);
+    let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
+    wait(&mut h, "the dataset", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
+    h.key_press_modifiers(Modifiers::COMMAND, egui::Key::E);
+    h.step();
+    assert!(h.state().split_dialog().open);
+    let out = dir.path().join("export");
+    {
+        let d = h.state_mut().split_dialog_mut();
+        d.assignment[0].1 = Some(stemmark::export::Split::Train);
+        d.assignment[1].1 = Some(stemmark::export::Split::Test);
+        d.options.augment.crop_size = 64;
+        d.options.augment.crops = 40;
+        d.options.include_unfinished = true;
+        d.out = out.display().to_string();
+    }
+    h.step();
+    let total = h
+        .state()
+        .split_dialog()
+        .preview()
+        .cloned()
+        .unwrap()
+        .unwrap()
+        .samples;
+    assert_eq!(total, 4 * 8 * 2 * 40);
+    h.state_mut().start_split_export();
+    h.state_mut().cancel_split_export();
+    h.step();
+    let outcome = wait_export(&mut h);
+    assert!(outcome.contains("cancelled"), "{outcome}");
+    let partial = manifest_lines(&out).len();
+    assert!(partial < total, "{partial} of {total}");
+
+    h.get_by_label("Export").click();
+    h.step();
+    let outcome = wait_export(&mut h);
+    assert!(
+        outcome.contains(&format!("Exported {total} samples")),
+        "{outcome}"
+    );
+    assert_eq!(manifest_lines(&out).len(), total);
+}
+
+#[test]
+fn import_and_export_annotations_through_the_dialog() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    dataset(&root);
+    let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
+    wait(&mut h, "the dataset", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
+    let key = h.state().current_key().unwrap();
+    assert_eq!(key, FrameKey::new("A-W4", "000001"));
+
+    // A LabelMe file for the frame on screen, one for a frame the generator annotated.
+    let input = dir.path().join("labelme/A-W4");
+    std::fs::create_dir_all(&input).unwrap();
+    let labelme = |frame: &str, shape: &str| {
+        serde_json::json!({
+            "version": "5.4.1", "flags": {}, "imagePath": format!("{frame}.png"),
+            "imageWidth": 480, "imageHeight": 320, "imageData": null,
+            "shapes": [
+                {"label": "sugar_beet", "shape_type": shape, "points": [[50.25, 60.75]],
+                 "group_id": null, "flags": {"uncertain": true}},
+                {"label": "grass_weed", "shape_type": "polygon",
+                 "points": [[200, 100], [260, 100], [260, 160], [200, 160]],
+                 "group_id": null, "flags": {}}
+            ]
+        })
+        .to_string()
+    };
+    std::fs::write(input.join("000001.json"), labelme("000001", "point")).unwrap();
+
+    file_menu(&mut h, "Import…");
+    assert!(h.state().interchange().open);
+    h.state_mut().interchange_mut().path = input.display().to_string();
+    h.step();
+    h.get_by_label("Import now").click();
+    h.step();
+    let ann = annotation(&h);
+    let outcome = h.state().interchange().outcome.clone().unwrap().1;
+    assert_eq!(ann.plants.len(), 2, "{outcome}");
+    assert!(ann.plants[0].uncertain);
+    assert_eq!(ann.plants[0].sep_point(), Point::new(50.25, 60.75));
+    assert_eq!(ann.plants[1].sep_point(), Point::new(230.0, 130.0));
+    assert_eq!(ann.status, FrameStatus::Done);
+    wait_on_disk(&mut h, &root, &key, &ann);
+
+    // Importing again is refused until "Replace existing annotations" is ticked.
+    h.get_by_label("Import now").click();
+    h.step();
+    let outcome = h.state().interchange().outcome.clone().unwrap().1;
+    assert!(outcome.contains("already have annotations"), "{outcome}");
+    // A shape we do not support names the file and writes nothing.
+    std::fs::write(input.join("000001.json"), labelme("000001", "rectangle")).unwrap();
+    h.get_by_label("Replace existing annotations").click();
+    h.get_by_label("Import now").click();
+    h.step();
+    let outcome = h.state().interchange().outcome.clone().unwrap().1;
+    assert!(
+        outcome.contains("rectangle") && outcome.contains("000001.json"),
+        "{outcome}"
+    );
+    assert_eq!(annotation(&h), ann);
+
+    // The import is one undo step of the frame.
+    h.get_by_label("Undo").click();
+    h.step();
+    let undone = annotation(&h);
+    assert!(
+        undone.plants.is_empty(),
+        "{:?} {:?}",
+        h.state().canvas_message(),
+        h.state()
+            .messages()
+            .iter()
+            .map(|m| &m.text)
+            .collect::<Vec<_>>()
+    );
+    wait_on_disk(&mut h, &root, &key, &undone);
+    h.get_by_label("Redo").click();
+    h.step();
+
+    // Export as each format into new folders: the files hold what is in memory.
+    // (COCO keypoints are pixel indices: the SEP minus half a pixel.)
+    for (format, label, file, x, y) in [
+        (
+            "labelme",
+            "LabelMe JSON",
+            "A-W4/000001.json",
+            "50.25",
+            "60.75",
+        ),
+        ("coco", "COCO JSON", "A-W4.json", "49.75", "60.25"),
+        (
+            "cvat",
+            "CVAT for images 1.1 XML",
+            "A-W4.xml",
+            "50.25",
+            "60.75",
+        ),
+    ] {
+        file_menu(&mut h, "Export…");
+        h.get_by_label(label).click();
+        let out = dir.path().join(format!("out-{format}"));
+        h.state_mut().interchange_mut().path = out.display().to_string();
+        h.step();
+        h.get_by_label("Export now").click();
+        h.step();
+        let outcome = h.state().interchange().outcome.clone().unwrap().1;
+        assert!(outcome.contains("Exported 4 frames"), "{outcome}");
+        let text = std::fs::read_to_string(out.join(file)).unwrap();
+        assert!(text.contains(x) && text.contains(y), "{format}: {text}");
+        // Into a folder that is not empty: refused.
+        h.get_by_label("Export now").click();
+        h.step();
+        let outcome = h.state().interchange().outcome.clone().unwrap().1;
+        assert!(outcome.contains("not empty"), "{outcome}");
+    }
+}

@@ -276,7 +276,7 @@ pub fn plantcentroids_sequence_meta(dir: &Path) -> SequenceMeta {
     }
 }
 
-pub(crate) fn folder_name(path: &Path) -> String {
+pub fn folder_name(path: &Path) -> String {
     let resolved;
     let path = if path.file_name().is_none() {
         resolved = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_owned());

@@ -20,7 +20,7 @@ pub use augment::{
 };
 pub use plan::{
     ExportOptions, ExportPlan, Format, InputDtype, LeftOut, PlannedFrame, Split, SplitPlan,
-    SplitSpec, plan, read_splits_file,
+    SplitSpec, plan, plan_with, read_splits_file,
 };
 pub use write::{
     EXPORT_FILE, EXPORT_SCHEMA_VERSION, ExportSummary, MANIFEST_FILE, ManifestLine, ManifestSep,

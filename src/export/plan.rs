@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::{Dataset, Frame, FrameAnnotation, FrameStatus};
+use crate::dataset::{Dataset, Frame, FrameAnnotation, FrameStatus, Sequence};
 use crate::export::ExportError;
 use crate::export::augment::AugmentParams;
 
@@ -254,6 +254,19 @@ pub fn plan(
     spec: &SplitSpec,
     options: &ExportOptions,
 ) -> Result<ExportPlan, ExportError> {
+    plan_with(dataset, spec, options, &|seq, frame| {
+        dataset.load_annotation(seq, frame).map_err(Into::into)
+    })
+}
+
+/// [`plan`] with the annotations from `load` instead of the files: the workbench plans from
+/// the annotations it holds in memory, which may be ahead of the disk by the autosave delay.
+pub fn plan_with(
+    dataset: &Dataset,
+    spec: &SplitSpec,
+    options: &ExportOptions,
+    load: &dyn Fn(&Sequence, &Frame) -> Result<FrameAnnotation, ExportError>,
+) -> Result<ExportPlan, ExportError> {
     options
         .augment
         .check()
@@ -312,7 +325,7 @@ pub fn plan(
             }
             taken.push((id.clone(), *split));
             for frame in &seq.frames {
-                let annotation = dataset.load_annotation(seq, frame)?;
+                let annotation = load(seq, frame)?;
                 let finished =
                     matches!(annotation.status, FrameStatus::Done | FrameStatus::Reviewed);
                 if finished || options.include_unfinished {

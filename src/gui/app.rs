@@ -20,6 +20,7 @@ use super::document::{Document, Progress, Source, open_dataset};
 use super::loader::{DEFAULT_CACHE_BYTES, LoadRequest, Loader};
 use super::overlay::{OverlayImage, OverlayRequest, OverlayWorker};
 use super::tools::{ToolEffect, ToolInput, ToolKind, Tools};
+use super::transfer::{InterchangeDialog, InterchangeMode, PickFor, SplitDialog};
 use super::view::{Adjust, ViewMode, render_rgba};
 
 /// How many frames ahead and behind the loader prefetches.
@@ -139,7 +140,10 @@ pub struct Workbench {
     pub(super) switch: Option<SwitchTiming>,
     pub(super) proposals: Option<Proposals>,
     pub(super) proposal_job: Option<(FrameKey, Receiver<Proposals>)>,
-    pub(super) dialog: Option<Receiver<Option<PathBuf>>>,
+    /// A native file dialog open on a background thread, and what its path is for.
+    pub(super) dialog: Option<(PickFor, Receiver<Option<PathBuf>>)>,
+    pub(super) split_dialog: SplitDialog,
+    pub(super) interchange: InterchangeDialog,
     pub(super) title: String,
     pub(super) pan_grab: bool,
 }
@@ -188,6 +192,8 @@ impl Workbench {
             proposals: None,
             proposal_job: None,
             dialog: None,
+            split_dialog: SplitDialog::default(),
+            interchange: InterchangeDialog::default(),
             title: "stemmark".to_owned(),
             pan_grab: false,
         };
@@ -363,6 +369,7 @@ impl Workbench {
         if self.opening.is_some()
             || self.proposal_job.is_some()
             || self.dialog.is_some()
+            || self.split_dialog.is_running()
             || self.doc.as_ref().is_some_and(|d| !d.unsaved.is_empty())
         {
             ctx.request_repaint_after(Duration::from_millis(50));
@@ -426,16 +433,23 @@ impl Workbench {
                 );
             }
         }
-        if let Some(rx) = &self.dialog
+        if let Some((purpose, rx)) = &self.dialog
             && let Ok(picked) = rx.try_recv()
         {
+            let purpose = *purpose;
             self.dialog = None;
-            match picked {
-                Some(path) => self.open(Source::Path(path)),
-                None => self.message(
+            match (purpose, picked) {
+                (PickFor::Dataset, Some(path)) => self.open(Source::Path(path)),
+                (PickFor::SplitOutput, Some(path)) => {
+                    self.split_dialog.out = path.display().to_string();
+                }
+                (PickFor::Interchange, Some(path)) => {
+                    self.interchange.path = path.display().to_string();
+                }
+                (_, None) => self.message(
                     Level::Info,
-                    "No folder picked (where no file dialog is available, type the path into \
-                     the field next to Open or drop the folder on the window)"
+                    "Nothing picked (where no file dialog is available, type the path into the \
+                     field, or drop a dataset folder on the window)"
                         .into(),
                 ),
             }
@@ -1047,10 +1061,13 @@ impl Workbench {
                     let path = PathBuf::from(path);
                     self.open(Source::Path(path));
                 } else {
-                    self.pick_folder();
+                    self.pick_path(PickFor::Dataset, true, "Open a dataset folder");
                 }
             }
             Command::SaveAs => self.save_as(),
+            Command::Import => self.open_interchange(InterchangeMode::Import),
+            Command::Export => self.open_interchange(InterchangeMode::Export),
+            Command::ExportSplit => self.open_split_dialog(),
             Command::Undo => self.undo_redo(false),
             Command::Redo | Command::RedoAlt => self.undo_redo(true),
             Command::NextFrame => self.step_frame(1),
@@ -1130,20 +1147,29 @@ impl Workbench {
         }
     }
 
-    fn pick_folder(&mut self) {
+    /// Opens a native dialog on a background thread; the path it gives goes where `purpose`
+    /// says (polled in `poll_background`).
+    pub(super) fn pick_path(&mut self, purpose: PickFor, folder: bool, title: &str) {
+        if self.dialog.is_some() {
+            return;
+        }
         let (tx, rx) = mpsc::channel();
         let repaint = self.repaint.clone();
+        let title = title.to_owned();
         let spawned = std::thread::Builder::new()
             .name("stemmark-dialog".to_owned())
             .spawn(move || {
-                let picked = rfd::FileDialog::new()
-                    .set_title("Open a dataset folder")
-                    .pick_folder();
+                let dialog = rfd::FileDialog::new().set_title(title);
+                let picked = if folder {
+                    dialog.pick_folder()
+                } else {
+                    dialog.pick_file()
+                };
                 let _ = tx.send(picked);
                 repaint.request();
             });
         if spawned.is_ok() {
-            self.dialog = Some(rx);
+            self.dialog = Some((purpose, rx));
         }
     }
 

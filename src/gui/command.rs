@@ -10,6 +10,9 @@ use egui::{Key, KeyboardShortcut, Modifiers};
 pub enum Command {
     OpenDataset,
     SaveAs,
+    Import,
+    Export,
+    ExportSplit,
     Undo,
     Redo,
     RedoAlt,
@@ -86,6 +89,9 @@ impl Command {
         let mut all = vec![
             Self::OpenDataset,
             Self::SaveAs,
+            Self::Import,
+            Self::Export,
+            Self::ExportSplit,
             Self::Undo,
             Self::Redo,
             Self::RedoAlt,
@@ -126,6 +132,9 @@ impl Command {
         match self {
             Self::OpenDataset => "Open dataset…".into(),
             Self::SaveAs => "Save as…".into(),
+            Self::Import => "Import…".into(),
+            Self::Export => "Export…".into(),
+            Self::ExportSplit => "Export split…".into(),
             Self::Undo => "Undo".into(),
             Self::Redo | Self::RedoAlt => "Redo".into(),
             Self::NextFrame => "Next frame".into(),
@@ -162,6 +171,15 @@ impl Command {
         match self {
             Self::OpenDataset => "Open a dataset folder (or drop one on the window)".into(),
             Self::SaveAs => "Write the dataset in stemmark's format into a new folder".into(),
+            Self::Import => {
+                "Read annotations from LabelMe, COCO or CVAT files into the frames".into()
+            }
+            Self::Export => "Write the annotations as LabelMe, COCO or CVAT files".into(),
+            Self::ExportSplit => {
+                "Export training, validation and test splits of whole sequences, augmented as in \
+                 the paper"
+                    .into()
+            }
             Self::Undo => "Undo the last edit of this frame".into(),
             Self::Redo | Self::RedoAlt => "Redo the last undone edit of this frame".into(),
             Self::NextFrame => "Go to the next frame".into(),
@@ -207,6 +225,9 @@ impl Command {
         Some(match self {
             Self::OpenDataset => cmd(Key::O),
             Self::SaveAs => cmd_shift(Key::S),
+            Self::Import => cmd(Key::I),
+            Self::Export => cmd_shift(Key::E),
+            Self::ExportSplit => cmd(Key::E),
             Self::Undo => cmd(Key::Z),
             Self::Redo => cmd_shift(Key::Z),
             Self::RedoAlt => cmd(Key::Y),

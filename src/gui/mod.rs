@@ -5,7 +5,8 @@
 //! transforms), [`view`] (pixel conversion for the RGB, NIR, NDVI and blend views), [`loader`]
 //! (background frame loading with an LRU cache), [`overlay`] (the ground-truth overlay worker),
 //! [`document`] (an opened dataset with its undo histories, autosave and lock), [`panels`]
-//! (drawing), [`theme`] (every colour) and [`app`] (the eframe application).
+//! (drawing), [`transfer`] (the export split, import and export dialogs), [`theme`] (every
+//! colour) and [`app`] (the eframe application).
 
 pub mod app;
 pub mod canvas;
@@ -17,6 +18,7 @@ pub mod overlay;
 pub mod panels;
 pub mod theme;
 pub mod tools;
+pub mod transfer;
 pub mod view;
 
 use std::path::PathBuf;

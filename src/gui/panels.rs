@@ -34,6 +34,7 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .frame(egui::Frame::NONE.fill(theme::CANVAS_BACKGROUND))
         .show(ui, |ui| canvas_ui(app, ui));
     help_ui(app, ui);
+    super::transfer::ui(app, ui);
 }
 
 /// A button for a command, with its tooltip and shortcut.
@@ -64,6 +65,10 @@ fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         ui.menu_button("File", |ui| {
             menu_item(app, ui, Command::OpenDataset);
             menu_item(app, ui, Command::SaveAs);
+            ui.separator();
+            menu_item(app, ui, Command::Import);
+            menu_item(app, ui, Command::Export);
+            menu_item(app, ui, Command::ExportSplit);
         });
         ui.menu_button("Edit", |ui| {
             for c in [

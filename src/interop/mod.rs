@@ -29,8 +29,8 @@ pub mod labelme;
 use std::path::{Path, PathBuf};
 
 use crate::dataset::{
-    Dataset, DatasetError, DatasetMeta, FrameAnnotation, FrameStatus, Violation, check_annotation,
-    save_annotation_file,
+    Dataset, DatasetError, DatasetMeta, Frame, FrameAnnotation, FrameStatus, ImageSize, Sequence,
+    Violation, check_annotation, save_annotation_file,
 };
 
 /// The formats we speak.
@@ -162,11 +162,21 @@ pub(crate) fn status_name(status: FrameStatus) -> &'static str {
 /// Every sequence of the dataset with all its frames' annotations (frames without an
 /// annotation file are unlabelled and included).
 pub fn collect(dataset: &Dataset) -> Result<Vec<SequenceAnnotations>, InteropError> {
+    collect_with(dataset, &|seq, frame| {
+        dataset.load_annotation(seq, frame).map_err(Into::into)
+    })
+}
+
+/// [`collect`] with the annotations from `load` (the workbench's, in memory).
+pub fn collect_with(
+    dataset: &Dataset,
+    load: &dyn Fn(&Sequence, &Frame) -> Result<FrameAnnotation, InteropError>,
+) -> Result<Vec<SequenceAnnotations>, InteropError> {
     let mut out = Vec::new();
     for seq in &dataset.sequences {
         let mut frames = Vec::new();
         for frame in &seq.frames {
-            let annotation = dataset.load_annotation(seq, frame)?;
+            let annotation = load(seq, frame)?;
             let image_file = frame
                 .rgb
                 .file_name()
@@ -208,8 +218,19 @@ pub fn export_dataset(
         });
     }
     let sequences = collect(dataset)?;
+    write_sequences(&sequences, &dataset.meta, format, out)
+}
+
+/// Writes `sequences` in `format` into `out` (as [`export_dataset`] does; `out` is not checked
+/// for other content here). Returns the files written.
+pub fn write_sequences(
+    sequences: &[SequenceAnnotations],
+    meta: &DatasetMeta,
+    format: InteropFormat,
+    out: &Path,
+) -> Result<Vec<PathBuf>, InteropError> {
     let mut files = Vec::new();
-    for seq in &sequences {
+    for seq in sequences {
         match format {
             InteropFormat::Labelme => {
                 for frame in &seq.frames {
@@ -223,12 +244,12 @@ pub fn export_dataset(
             }
             InteropFormat::Coco => {
                 let path = out.join(format!("{}.json", seq.sequence));
-                write_bytes(&path, &json_bytes(&coco::to_json(seq, &dataset.meta)))?;
+                write_bytes(&path, &json_bytes(&coco::to_json(seq, meta)))?;
                 files.push(path);
             }
             InteropFormat::Cvat => {
                 let path = out.join(format!("{}.xml", seq.sequence));
-                write_bytes(&path, cvat::to_xml(seq, &dataset.meta).as_bytes())?;
+                write_bytes(&path, cvat::to_xml(seq, meta).as_bytes())?;
                 files.push(path);
             }
         }
@@ -340,16 +361,25 @@ pub struct ImportSummary {
     pub plants: usize,
 }
 
-/// Saves imported annotations into `dataset`'s frames (matched by sequence id and image file
-/// stem). Every annotation is checked first (classes, polygons, SEPs inside the image, the
-/// image size equal to the frame's); frames that already have an annotation file are refused
-/// unless `overwrite`. Nothing is written unless everything passes.
-pub fn import_into(
+/// One imported frame, checked and ready to be saved.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PreparedFrame {
+    pub sequence: String,
+    pub frame: String,
+    /// The frame's annotation file (it may not exist yet).
+    pub path: PathBuf,
+    pub annotation: FrameAnnotation,
+    pub image: ImageSize,
+}
+
+/// Matches imported annotations to `dataset`'s frames (by sequence id and image file stem) and
+/// checks each (classes, polygons, SEPs inside the image, the image size equal to the frame's).
+/// Writes nothing; `source` is named in the messages.
+pub fn prepare_import(
     dataset: &Dataset,
     sequences: &[SequenceAnnotations],
-    overwrite: bool,
     source: &Path,
-) -> Result<ImportSummary, InteropError> {
+) -> Result<Vec<PreparedFrame>, InteropError> {
     let known_seqs = dataset
         .sequences
         .iter()
@@ -357,7 +387,6 @@ pub fn import_into(
         .collect::<Vec<_>>()
         .join(", ");
     let mut todo = Vec::new();
-    let mut existing = Vec::new();
     for seq_ann in sequences {
         let Some(seq) = dataset.sequence(&seq_ann.sequence) else {
             return Err(InteropError::UnknownSequence {
@@ -384,23 +413,44 @@ pub fn import_into(
                     violations,
                 });
             }
-            if frame.annotation.exists() {
-                existing.push(frame.annotation.clone());
-            }
-            todo.push((frame.annotation.clone(), ann, image));
+            todo.push(PreparedFrame {
+                sequence: seq.id().to_owned(),
+                frame: frame.name.clone(),
+                path: frame.annotation.clone(),
+                annotation: ann,
+                image,
+            });
         }
     }
+    Ok(todo)
+}
+
+/// Saves imported annotations into `dataset`'s frames ([`prepare_import`] checks them first);
+/// frames that already have an annotation file are refused unless `overwrite`. Nothing is
+/// written unless everything passes.
+pub fn import_into(
+    dataset: &Dataset,
+    sequences: &[SequenceAnnotations],
+    overwrite: bool,
+    source: &Path,
+) -> Result<ImportSummary, InteropError> {
+    let todo = prepare_import(dataset, sequences, source)?;
+    let existing: Vec<&PathBuf> = todo
+        .iter()
+        .map(|f| &f.path)
+        .filter(|p| p.exists())
+        .collect();
     if !overwrite && let Some(first) = existing.first() {
         return Err(InteropError::WouldOverwrite {
             count: existing.len(),
-            first: first.clone(),
+            first: (*first).clone(),
         });
     }
     let mut summary = ImportSummary::default();
-    for (path, ann, image) in &todo {
-        save_annotation_file(path, ann, Some(&dataset.meta), Some(*image))?;
+    for f in &todo {
+        save_annotation_file(&f.path, &f.annotation, Some(&dataset.meta), Some(f.image))?;
         summary.frames += 1;
-        summary.plants += ann.plants.len();
+        summary.plants += f.annotation.plants.len();
     }
     Ok(summary)
 }
