@@ -438,11 +438,19 @@ fn interrupted_export_resumes_to_the_same_bytes() {
     manifest.extend_from_slice(br#"{"id": "A-W4_0003_r7_m1_c1", "spl"#);
     std::fs::write(out.join("manifest.jsonl"), manifest).unwrap();
     std::fs::write(out.join("train").join(".stemmark-abc.tmp"), b"half").unwrap();
+    // And a sample whose line made it to the disk but whose ground truth did not (sample files
+    // are not flushed one by one): the rerun sees its size is wrong and writes it again.
+    let cut = out.join(&partial[0].files["gt"]);
+    assert_eq!(
+        std::fs::metadata(&cut).unwrap().len(),
+        partial[0].file_bytes["gt"]
+    );
+    std::fs::write(&cut, b"").unwrap();
 
     let seen = std::sync::Mutex::new(Vec::new());
     let record = |done: usize, total: usize| seen.lock().unwrap().push((done, total));
     let summary = run_export(&p, &out, &record, &AtomicBool::new(false)).unwrap();
-    assert_eq!(summary.skipped, partial.len());
+    assert_eq!(summary.skipped, partial.len() - 1);
     assert_eq!(summary.written + summary.skipped, 6 * 32);
     let seen = seen.into_inner().unwrap();
     assert_eq!(seen.len(), 6 * 32);

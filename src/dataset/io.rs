@@ -8,6 +8,18 @@ use serde::Serialize;
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, flushed to disk,
 /// then renamed over the old file. On any error the old file is left as it was.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_with(path, bytes, true)
+}
+
+/// [`write_atomic`] without flushing to disk: every reader sees the old file or the whole new
+/// one, also after the writer is killed, but an operating-system crash may leave the new file
+/// short. For outputs that are checked when reused and can be written again (export samples,
+/// whose byte sizes the manifest records); the fsyncs would otherwise bound an export's speed.
+pub fn write_atomic_unsynced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    write_atomic_with(path, bytes, false)
+}
+
+fn write_atomic_with(path: &Path, bytes: &[u8], sync: bool) -> std::io::Result<()> {
     let dir = match path.parent() {
         Some(dir) if !dir.as_os_str().is_empty() => dir,
         _ => Path::new("."),
@@ -27,8 +39,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         };
         tmp.as_file().set_permissions(permissions)?;
     }
-    tmp.as_file().sync_all()?;
+    if sync {
+        tmp.as_file().sync_all()?;
+    }
     tmp.persist(path).map_err(|e| e.error)?;
+    if !sync {
+        return Ok(());
+    }
     // Make the rename itself durable. Directories cannot be opened for syncing everywhere;
     // where they can't, the rename is still atomic.
     #[cfg(unix)]

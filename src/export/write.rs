@@ -15,10 +15,12 @@
 //! SEP moves by up to 0.71 px, two SEPs in one pixel become one, and uncertain plants and classes
 //! are lost (they stay in `manifest.jsonl`, which holds the exact SEPs).
 //!
-//! **Resumable and atomic.** Every file is written atomically
-//! ([`crate::dataset::io::write_atomic`]); a sample's manifest line is appended only after its
-//! three files exist, so a sample is complete exactly when its line is in the manifest. A rerun
-//! with the same plan keeps the complete samples (lines that parse and whose files exist),
+//! **Resumable and atomic.** Every file is written atomically (a temporary file renamed into
+//! place; sample files are not flushed to disk one by one, which would bound the speed by the
+//! disk's sync latency: [`crate::dataset::io::write_atomic_unsynced`]); a sample's manifest line,
+//! with the byte size of each file, is appended only after its files exist, so a sample is
+//! complete exactly when its line is in the manifest. A rerun with the same plan keeps the
+//! complete samples (lines that parse and whose files exist with the recorded sizes),
 //! drops a torn last line and leftover temporary files, and writes the rest. Once every sample
 //! is written the manifest is rewritten in plan order and `export.json` marked complete, so an
 //! interrupted and resumed export ends byte for byte equal to an uninterrupted one. An output
@@ -35,7 +37,7 @@ use ndarray_npy::WriteNpyExt;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::dataset::io::write_atomic;
+use crate::dataset::io::{write_atomic, write_atomic_unsynced};
 use crate::dataset::{FrameAnnotation, load_frame_image};
 use crate::export::ExportError;
 use crate::export::augment::{
@@ -71,6 +73,10 @@ pub struct ManifestLine {
     /// Paths relative to the export folder, `/`-separated: `input`, `gt`, `mask` (npy) or
     /// `rgb`, `nir`, `label` (plantcentroids).
     pub files: BTreeMap<String, String>,
+    /// The byte size of each of `files`: a rerun redoes a sample whose files differ in size
+    /// (sample files are written atomically but not flushed to disk one by one).
+    #[serde(default)]
+    pub file_bytes: BTreeMap<String, u64>,
     /// [width, height] of the sample, in pixels.
     pub size: [u32; 2],
     pub rotation_deg: f64,
@@ -430,7 +436,7 @@ fn remove_temp_files(dir: &Path) {
 }
 
 /// The manifest's lines that describe a complete sample of this plan: they parse, their id is
-/// in the plan, and their files exist. Keyed by id.
+/// in the plan, and their files exist with the sizes the line records. Keyed by id.
 fn read_complete_lines(
     out: &Path,
     manifest: &Path,
@@ -451,7 +457,11 @@ fn read_complete_lines(
         let Ok(line) = serde_json::from_str::<ManifestLine>(raw) else {
             continue;
         };
-        let files_exist = line.files.values().all(|f| out.join(f).is_file());
+        let files_exist = line.files.iter().all(|(key, f)| {
+            std::fs::metadata(out.join(f)).is_ok_and(|m| {
+                m.is_file() && line.file_bytes.get(key).is_none_or(|&n| m.len() == n)
+            })
+        });
         if files_exist && order.contains_key(&line.id) {
             lines.insert(line.id, raw.to_owned());
         }
@@ -540,23 +550,23 @@ fn export_frame_npy(
                 &input_path,
             )?,
         };
-        write_file(&input_path, &input_bytes)?;
+        let input_len = write_file(&input_path, &input_bytes)?;
         let gt_path = split_dir.join(format!("{id}.gt.npy"));
-        write_file(&gt_path, &npy_bytes(Ok(sample.gt.clone()), &gt_path)?)?;
+        let gt_len = write_file(&gt_path, &npy_bytes(Ok(sample.gt.clone()), &gt_path)?)?;
         let mask_path = split_dir.join(format!("{id}.mask.npy"));
         let valid = sample.mask.iter().filter(|&&m| m == 1).count();
         let mask_bytes = npy_bytes(
             Array2::from_shape_vec((side, side), sample.mask),
             &mask_path,
         )?;
-        write_file(&mask_path, &mask_bytes)?;
+        let mask_len = write_file(&mask_path, &mask_bytes)?;
         let rel = |suffix: &str| format!("{}/{id}.{suffix}.npy", split.name());
         let files = BTreeMap::from([
             ("input".to_owned(), rel("input")),
             ("gt".to_owned(), rel("gt")),
             ("mask".to_owned(), rel("mask")),
         ]);
-        let line = manifest_line(
+        let mut line = manifest_line(
             id,
             split,
             pf,
@@ -565,6 +575,11 @@ fn export_frame_npy(
             params,
             valid as f64 / (side * side).max(1) as f64,
         );
+        line.file_bytes = BTreeMap::from([
+            ("input".to_owned(), input_len),
+            ("gt".to_owned(), gt_len),
+            ("mask".to_owned(), mask_len),
+        ]);
         ctx.record(frame_index * per_frame + spec.index, &line)?;
     }
     Ok(())
@@ -588,6 +603,7 @@ fn manifest_line(
         sequence: pf.sequence.clone(),
         frame: pf.frame.name.clone(),
         files,
+        file_bytes: BTreeMap::new(),
         size: [params.crop_size, params.crop_size],
         rotation_deg: spec.angle_deg,
         mirrored: spec.mirrored,
@@ -651,17 +667,20 @@ where
     Ok(bytes)
 }
 
-fn write_file(path: &Path, bytes: &[u8]) -> Result<(), ExportError> {
+/// Writes one file of a sample (atomically, not flushed; see [`write_atomic_unsynced`]) and
+/// returns its size for the manifest.
+fn write_file(path: &Path, bytes: &[u8]) -> Result<u64, ExportError> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(|source| ExportError::Write {
             path: dir.to_owned(),
             source,
         })?;
     }
-    write_atomic(path, bytes).map_err(|source| ExportError::Write {
+    write_atomic_unsynced(path, bytes).map_err(|source| ExportError::Write {
         path: path.to_owned(),
         source,
-    })
+    })?;
+    Ok(bytes.len() as u64)
 }
 
 /// The folder name of a sequence in the plantcentroids layout: `A-W4` → `A_W4`.
@@ -705,13 +724,14 @@ fn export_frame_plantcentroids(
         ("nir".to_owned(), file("nir")),
         ("label".to_owned(), file("label_sparse")),
     ]);
+    let mut file_bytes = BTreeMap::new();
     for (key, source) in [("rgb", &pf.frame.rgb), ("nir", &pf.frame.nir)] {
         let bytes = std::fs::read(source).map_err(|source_err| ExportError::Read {
             path: source.clone(),
             source: source_err,
         })?;
         if let Some(rel) = files.get(key) {
-            write_file(&ctx.out.join(rel), &bytes)?;
+            file_bytes.insert(key.to_owned(), write_file(&ctx.out.join(rel), &bytes)?);
         }
     }
     let label_rel = files.get("label").cloned().unwrap_or_default();
@@ -724,7 +744,7 @@ fn export_frame_plantcentroids(
             message: e.to_string(),
             path: label_path.clone(),
         })?;
-    write_file(&label_path, &png)?;
+    file_bytes.insert("label".to_owned(), write_file(&label_path, &png)?);
     let a = &pf.annotation;
     let mut line = ManifestLine {
         id: id.clone(),
@@ -732,6 +752,7 @@ fn export_frame_plantcentroids(
         sequence: pf.sequence.clone(),
         frame: pf.frame.name.clone(),
         files,
+        file_bytes,
         size: [a.image.width, a.image.height],
         rotation_deg: 0.0,
         mirrored: false,
