@@ -11,41 +11,17 @@ use stemmark::annotate::{
     Autosave, AutosaveOptions, ChangeState, DatasetLock, Edit, FrameKey, History, LOCK_FILE_NAME,
     LockError, LockHolder, SaveEvent, changed_since_last_session, load_for_editing,
 };
-use stemmark::dataset::{
-    Dataset, DatasetMeta, FrameAnnotation, FrameStatus, ImageSize, SequenceMeta, save_dataset_meta,
-    save_sequence_meta,
-};
+use stemmark::dataset::{Dataset, DatasetMeta, FrameAnnotation, FrameStatus, ImageSize};
 use stemmark::geometry::Point;
+
+mod support;
 
 const WIDTH: u32 = 64;
 const HEIGHT: u32 = 48;
 
 /// A native dataset with one sequence `A-W4` of `frames` (RGB and NIR images, no annotations).
 fn dataset(root: &Path, frames: &[&str]) -> Dataset {
-    save_dataset_meta(root, &DatasetMeta::new("test")).unwrap();
-    let seq = root.join("sequences").join("A-W4");
-    let meta = SequenceMeta {
-        schema_version: 1,
-        id: "A-W4".into(),
-        weeks_after_germination: Some(4),
-        date: None,
-        field: None,
-        notes: None,
-        extra: Default::default(),
-    };
-    save_sequence_meta(&seq, &meta).unwrap();
-    for dir in ["rgb", "nir"] {
-        std::fs::create_dir_all(seq.join(dir)).unwrap();
-    }
-    for name in frames {
-        image::RgbImage::new(WIDTH, HEIGHT)
-            .save(seq.join("rgb").join(format!("{name}.png")))
-            .unwrap();
-        image::GrayImage::new(WIDTH, HEIGHT)
-            .save(seq.join("nir").join(format!("{name}.png")))
-            .unwrap();
-    }
-    Dataset::open(root).unwrap()
+    support::blank_dataset(root, "test", frames, WIDTH, HEIGHT)
 }
 
 fn annotation_path(root: &Path, frame: &str) -> PathBuf {

@@ -21,11 +21,10 @@ use stemmark::annotate::{
     Autosave, AutosaveOptions, DatasetLock, Edit, FrameKey, apply, changed_since_last_session,
     load_for_editing,
 };
-use stemmark::dataset::{
-    Dataset, DatasetMeta, FrameAnnotation, SequenceMeta, save_dataset_meta, save_sequence_meta,
-    validate_dataset,
-};
+use stemmark::dataset::{Dataset, FrameAnnotation, validate_dataset};
 use stemmark::geometry::Point;
+
+mod support;
 
 const CHILD_ENV: &str = "STEMMARK_BURST_CHILD";
 const SEED_ENV: &str = "STEMMARK_BURST_SEED";
@@ -40,29 +39,7 @@ const KILLS: usize = 30;
 const DURABLE_AFTER: Duration = Duration::from_millis(1500);
 
 fn dataset(root: &Path) {
-    save_dataset_meta(root, &DatasetMeta::new("kill test")).unwrap();
-    let seq = root.join("sequences").join("A-W4");
-    let meta = SequenceMeta {
-        schema_version: 1,
-        id: "A-W4".into(),
-        weeks_after_germination: Some(4),
-        date: None,
-        field: None,
-        notes: None,
-        extra: Default::default(),
-    };
-    save_sequence_meta(&seq, &meta).unwrap();
-    for dir in ["rgb", "nir"] {
-        std::fs::create_dir_all(seq.join(dir)).unwrap();
-    }
-    for name in FRAMES {
-        image::RgbImage::new(WIDTH, HEIGHT)
-            .save(seq.join("rgb").join(format!("{name}.png")))
-            .unwrap();
-        image::GrayImage::new(WIDTH, HEIGHT)
-            .save(seq.join("nir").join(format!("{name}.png")))
-            .unwrap();
-    }
+    support::blank_dataset(root, "kill test", &FRAMES, WIDTH, HEIGHT);
 }
 
 fn counter(ann: &FrameAnnotation) -> u64 {

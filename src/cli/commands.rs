@@ -281,27 +281,39 @@ pub fn gt(args: &GtArgs, ui: &Ui) -> Result<usize> {
     Ok(selected.len())
 }
 
+/// Appends every file under `dir` (recursively) whose extension is `ext` to `out`, except files
+/// named `skip`.
+fn files_with_extension(
+    dir: &Path,
+    ext: &str,
+    skip: Option<&str>,
+    out: &mut Vec<PathBuf>,
+) -> Result<()> {
+    let entries =
+        std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
+    for entry in entries {
+        let path = entry
+            .with_context(|| format!("cannot list {}", dir.display()))?
+            .path();
+        if path.is_dir() {
+            files_with_extension(&path, ext, skip, out)?;
+        } else if path.extension().is_some_and(|e| e == ext)
+            && path
+                .file_name()
+                .is_none_or(|n| Some(n.to_string_lossy().as_ref()) != skip)
+        {
+            out.push(path);
+        }
+    }
+    Ok(())
+}
+
 /// Every `.npy` under the given paths, sorted, each once.
 fn collect_maps(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
-        let entries =
-            std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
-        for entry in entries {
-            let path = entry
-                .with_context(|| format!("cannot list {}", dir.display()))?
-                .path();
-            if path.is_dir() {
-                walk(&path, out)?;
-            } else if path.extension().is_some_and(|e| e == "npy") {
-                out.push(path);
-            }
-        }
-        Ok(())
-    }
     let mut maps = Vec::new();
     for path in paths {
         if path.is_dir() {
-            walk(path, &mut maps)?;
+            files_with_extension(path, "npy", None, &mut maps)?;
         } else if path.is_file() {
             maps.push(path.clone());
         } else {
@@ -421,28 +433,11 @@ fn load_prediction_index(
     dataset: &Dataset,
     dir: &Path,
 ) -> Result<BTreeMap<(String, String), Predictions>> {
-    fn walk(dir: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
-        let entries =
-            std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
-        for entry in entries {
-            let path = entry
-                .with_context(|| format!("cannot list {}", dir.display()))?
-                .path();
-            if path.is_dir() {
-                walk(&path, out)?;
-            } else if path.extension().is_some_and(|e| e == "json")
-                && path.file_name().is_some_and(|n| n != DETECT_MARKER)
-            {
-                out.push(path);
-            }
-        }
-        Ok(())
-    }
     if !dir.is_dir() {
         bail!("no predictions folder: {}", dir.display());
     }
     let mut files = Vec::new();
-    walk(dir, &mut files)?;
+    files_with_extension(dir, "json", Some(DETECT_MARKER), &mut files)?;
     files.sort();
     let loaded: Vec<Predictions> = files
         .par_iter()

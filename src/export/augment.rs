@@ -435,12 +435,41 @@ pub fn render_sample(
 
 /// A value in [0, 1] as uint8: round(v · 255), clamped.
 pub fn to_u8(v: f32) -> u8 {
-    (v * 255.0).round().clamp(0.0, 255.0) as u8
+    let y = v * 255.0;
+    if y.is_nan() || y <= 0.0 {
+        return 0;
+    }
+    if y >= 255.0 {
+        return 255;
+    }
+    // round() half away from zero, without the libm call that dominated this loop: y is in
+    // (0, 255), so `y as u8` truncates and y − t is exact.
+    let t = y as u8;
+    t + u8::from(y - f32::from(t) >= 0.5)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn to_u8_rounds_like_round_and_clamps() {
+        for i in -1000..=300_000 {
+            let v = i as f32 / 255_000.0;
+            let expected = (v * 255.0).round().clamp(0.0, 255.0) as u8;
+            assert_eq!(to_u8(v), expected, "{v}");
+        }
+        for v in [
+            f32::NAN,
+            f32::NEG_INFINITY,
+            f32::INFINITY,
+            0.5 / 255.0,
+            1.5 / 255.0,
+        ] {
+            let expected = (v * 255.0).round().clamp(0.0, 255.0) as u8;
+            assert_eq!(to_u8(v), expected, "{v}");
+        }
+    }
 
     fn frame(width: u32, height: u32) -> FrameImage {
         let n = (width * height) as usize;

@@ -32,7 +32,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use ndarray::{Array2, Array3};
+use ndarray::{ArrayView2, ArrayView3};
 use ndarray_npy::WriteNpyExt;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -543,20 +543,24 @@ fn export_frame_npy(
         let input_bytes = match ctx.plan.options.dtype {
             InputDtype::Uint8 => {
                 let values: Vec<u8> = sample.input.iter().map(|&v| to_u8(v)).collect();
-                npy_bytes(Array3::from_shape_vec((4, side, side), values), &input_path)?
+                npy_bytes(
+                    ArrayView3::from_shape((4, side, side), &values[..]),
+                    &input_path,
+                )?
             }
             InputDtype::Float32 => npy_bytes(
-                Array3::from_shape_vec((4, side, side), sample.input.clone()),
+                ArrayView3::from_shape((4, side, side), &sample.input[..]),
                 &input_path,
             )?,
         };
         let input_len = write_file(&input_path, &input_bytes)?;
+        drop(input_bytes);
         let gt_path = split_dir.join(format!("{id}.gt.npy"));
-        let gt_len = write_file(&gt_path, &npy_bytes(Ok(sample.gt.clone()), &gt_path)?)?;
+        let gt_len = write_file(&gt_path, &npy_bytes(Ok(sample.gt.view()), &gt_path)?)?;
         let mask_path = split_dir.join(format!("{id}.mask.npy"));
         let valid = sample.mask.iter().filter(|&&m| m == 1).count();
         let mask_bytes = npy_bytes(
-            Array2::from_shape_vec((side, side), sample.mask),
+            ArrayView2::from_shape((side, side), &sample.mask[..]),
             &mask_path,
         )?;
         let mask_len = write_file(&mask_path, &mask_bytes)?;
@@ -647,7 +651,7 @@ fn manifest_line(
 }
 
 fn npy_bytes<A, D>(
-    array: Result<ndarray::Array<A, D>, ndarray::ShapeError>,
+    array: Result<ndarray::ArrayView<'_, A, D>, ndarray::ShapeError>,
     path: &Path,
 ) -> Result<Vec<u8>, ExportError>
 where

@@ -1,0 +1,38 @@
+//! Helpers shared by the integration tests that need a dataset of plain images on disk.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may unwrap.
+
+use std::path::Path;
+
+use stemmark::dataset::{
+    Dataset, DatasetMeta, SequenceMeta, save_dataset_meta, save_sequence_meta,
+};
+
+/// A native dataset named `name` with one sequence `A-W4` of `frames`: black RGB and NIR images
+/// of `width`×`height`, no annotations.
+pub fn blank_dataset(root: &Path, name: &str, frames: &[&str], width: u32, height: u32) -> Dataset {
+    save_dataset_meta(root, &DatasetMeta::new(name)).unwrap();
+    let seq = root.join("sequences").join("A-W4");
+    let meta = SequenceMeta {
+        schema_version: 1,
+        id: "A-W4".into(),
+        weeks_after_germination: Some(4),
+        date: None,
+        field: None,
+        notes: None,
+        extra: Default::default(),
+    };
+    save_sequence_meta(&seq, &meta).unwrap();
+    for dir in ["rgb", "nir"] {
+        std::fs::create_dir_all(seq.join(dir)).unwrap();
+    }
+    for name in frames {
+        image::RgbImage::new(width, height)
+            .save(seq.join("rgb").join(format!("{name}.png")))
+            .unwrap();
+        image::GrayImage::new(width, height)
+            .save(seq.join("nir").join(format!("{name}.png")))
+            .unwrap();
+    }
+    Dataset::open(root).unwrap()
+}
