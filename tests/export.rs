@@ -482,6 +482,30 @@ fn interrupted_export_resumes_to_the_same_bytes() {
 }
 
 #[test]
+fn a_rerun_redoes_the_samples_of_a_frame_whose_annotation_changed() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("ds");
+    let ds = dataset(&root);
+    let p = plan(&ds, &spec(&["A-W4"], &["B-W5"]), &options()).unwrap();
+    let out = dir.path().join("out");
+    run_export(&p, &out, &no_progress, &AtomicBool::new(false)).unwrap();
+
+    // The first plant of A-W4/0002 becomes uncertain: it leaves that frame's ground truth.
+    let seq = ds.sequence("A-W4").unwrap();
+    let frame = seq.frame("0002").unwrap();
+    let mut ann = ds.load_annotation(seq, frame).unwrap();
+    ann.plants[0].uncertain = true;
+    save_annotation_file(&frame.annotation, &ann, Some(&ds.meta), Some(ann.image)).unwrap();
+    let ds = Dataset::open(&root).unwrap();
+    let changed = plan(&ds, &spec(&["A-W4"], &["B-W5"]), &options()).unwrap();
+    let summary = run_export(&changed, &out, &no_progress, &AtomicBool::new(false)).unwrap();
+    assert_eq!(summary.written, changed.samples_per_frame());
+    let fresh = dir.path().join("fresh");
+    run_export(&changed, &fresh, &no_progress, &AtomicBool::new(false)).unwrap();
+    assert_eq!(tree(&out), tree(&fresh));
+}
+
+#[test]
 fn foreign_output_folder_is_refused_and_left_alone() {
     let dir = tempfile::tempdir().unwrap();
     let ds = dataset(&dir.path().join("ds"));

@@ -410,6 +410,14 @@ fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
         serde_json::from_str(&std::fs::read_to_string(root.join("splits.json")).unwrap()).unwrap();
     assert_eq!(splits["train"], serde_json::json!(["A-W4"]));
     assert_eq!(splits["test"], serde_json::json!(["B-W5"]));
+    assert!(
+        splits.get("val").is_none(),
+        "an unused split is left out: {splits}"
+    );
+    let from_file = stemmark::export::read_splits_file(&root).unwrap();
+    let dataset = Dataset::open(&root).unwrap();
+    let options = h.state().split_dialog().options.clone();
+    stemmark::export::plan(&dataset, &from_file, &options).unwrap();
 }
 
 #[test]

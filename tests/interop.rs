@@ -239,6 +239,16 @@ fn unsupported_labelme_shape_is_refused_and_nothing_is_written() {
     let ann = target.load_annotation(seq, &seq.frames[0]).unwrap();
     assert_eq!(ann.status, FrameStatus::Done);
     assert_eq!(ann.plants[0].sep, [3.5, 4.5]);
+
+    // Two files for one frame: refused, naming the frame; nothing is replaced.
+    std::fs::write(input.join("copy.json"), good.to_string()).unwrap();
+    let before = std::fs::read(&seq.frames[0].annotation).unwrap();
+    let read = read_annotations(InteropFormat::Labelme, &input, None, &target.meta).unwrap();
+    let msg = import_into(&target, &read, true, &input)
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("A-W4/0001") && msg.contains("twice"), "{msg}");
+    assert_eq!(std::fs::read(&seq.frames[0].annotation).unwrap(), before);
 }
 
 #[test]

@@ -20,9 +20,10 @@
 //! disk's sync latency: [`crate::dataset::io::write_atomic_unsynced`]); a sample's manifest line,
 //! with the byte size of each file, is appended only after its files exist, so a sample is
 //! complete exactly when its line is in the manifest. A rerun with the same plan keeps the
-//! complete samples (lines that parse and whose files exist with the recorded sizes),
-//! drops a torn last line and leftover temporary files, and writes the rest. Once every sample
-//! is written the manifest is rewritten in plan order and `export.json` marked complete, so an
+//! complete samples (lines that parse, whose files exist with the recorded sizes and whose
+//! frame's annotation is unchanged: `annotation_crc`), drops a torn last line and leftover
+//! temporary files, and writes the rest. Once every sample is written, all sample files are
+//! flushed to disk, the manifest is rewritten in plan order and `export.json` marked complete, so an
 //! interrupted and resumed export ends byte for byte equal to an uninterrupted one. An output
 //! folder that exists with other content, or with an export of other parameters, is refused.
 
@@ -77,6 +78,10 @@ pub struct ManifestLine {
     /// (sample files are written atomically but not flushed to disk one by one).
     #[serde(default)]
     pub file_bytes: BTreeMap<String, u64>,
+    /// CRC-32 (hex) of the source frame's plants when the sample was made: a rerun redoes the
+    /// samples of a frame whose annotation changed since.
+    #[serde(default)]
+    pub annotation_crc: String,
     /// [width, height] of the sample, in pixels.
     pub size: [u32; 2],
     pub rotation_deg: f64,
@@ -234,7 +239,16 @@ pub fn run_export(
     prepare_output(out, &description)?;
     remove_temp_files(out);
     let manifest_path = out.join(MANIFEST_FILE);
-    let done_ids = read_complete_lines(out, &manifest_path, &order)?;
+    let crcs: HashMap<(String, String), String> = plan
+        .frames()
+        .map(|(_, f)| {
+            (
+                (f.sequence.clone(), f.frame.name.clone()),
+                annotation_crc(&f.annotation),
+            )
+        })
+        .collect();
+    let done_ids = read_complete_lines(out, &manifest_path, &order, &crcs)?;
     // Rewrite the manifest with the complete lines only (drops a torn last line).
     write_manifest(&manifest_path, &done_ids, &order)?;
     let manifest = std::fs::OpenOptions::new()
@@ -287,6 +301,7 @@ pub fn run_export(
         }
     }
     drop(ctx.manifest);
+    sync_sample_files(out, &all)?;
     write_manifest(&manifest_path, &all, &order)?;
     let complete = ExportDescription {
         complete: true,
@@ -298,6 +313,40 @@ pub fn run_export(
         skipped,
         total: plan.total_samples(),
     })
+}
+
+/// Flushes every sample file (and the folders that hold them) to disk, in parallel, before the
+/// export is marked complete: samples are written unsynced for speed, and `complete: true` must
+/// not reach the disk before the data it vouches for.
+fn sync_sample_files(out: &Path, lines: &HashMap<String, String>) -> Result<(), ExportError> {
+    let files: Vec<PathBuf> = lines
+        .values()
+        .filter_map(|text| serde_json::from_str::<ManifestLine>(text).ok())
+        .flat_map(|line| line.files.into_values().map(|f| out.join(f)))
+        .collect();
+    let mut folders: Vec<PathBuf> = files
+        .iter()
+        .filter_map(|f| f.parent())
+        .map(Path::to_path_buf)
+        .collect();
+    folders.sort();
+    folders.dedup();
+    files.par_iter().try_for_each(|path| {
+        std::fs::File::open(path)
+            .and_then(|f| f.sync_all())
+            .map_err(|source| ExportError::Write {
+                path: path.clone(),
+                source,
+            })
+    })?;
+    // Folders cannot be opened for syncing everywhere; where they can't, the renames are
+    // still atomic.
+    for folder in folders {
+        if let Ok(d) = std::fs::File::open(&folder) {
+            let _ = d.sync_all();
+        }
+    }
+    Ok(())
 }
 
 /// Every sample id of the plan and its position in the export's order.
@@ -327,6 +376,12 @@ fn sample_order(plan: &ExportPlan) -> HashMap<String, usize> {
         }
     }
     order
+}
+
+/// The CRC-32 of what a frame's samples are made from: its image size and plants.
+fn annotation_crc(annotation: &FrameAnnotation) -> String {
+    let bytes = serde_json::to_vec(&(&annotation.image, &annotation.plants)).unwrap_or_default();
+    format!("{:08x}", crc32fast::hash(&bytes))
 }
 
 fn frame_id(f: &PlannedFrame) -> String {
@@ -436,11 +491,13 @@ fn remove_temp_files(dir: &Path) {
 }
 
 /// The manifest's lines that describe a complete sample of this plan: they parse, their id is
-/// in the plan, and their files exist with the sizes the line records. Keyed by id.
+/// in the plan, their files exist with the sizes the line records, and their frame's annotation
+/// is the one they were made from. Keyed by id.
 fn read_complete_lines(
     out: &Path,
     manifest: &Path,
     order: &HashMap<String, usize>,
+    crcs: &HashMap<(String, String), String>,
 ) -> Result<HashMap<String, String>, ExportError> {
     let text = match std::fs::read(manifest) {
         Ok(bytes) => String::from_utf8_lossy(&bytes).into_owned(),
@@ -462,7 +519,10 @@ fn read_complete_lines(
                 m.is_file() && line.file_bytes.get(key).is_none_or(|&n| m.len() == n)
             })
         });
-        if files_exist && order.contains_key(&line.id) {
+        let current = crcs
+            .get(&(line.sequence.clone(), line.frame.clone()))
+            .is_some_and(|crc| *crc == line.annotation_crc);
+        if files_exist && current && order.contains_key(&line.id) {
             lines.insert(line.id, raw.to_owned());
         }
     }
@@ -608,6 +668,7 @@ fn manifest_line(
         frame: pf.frame.name.clone(),
         files,
         file_bytes: BTreeMap::new(),
+        annotation_crc: annotation_crc(&pf.annotation),
         size: [params.crop_size, params.crop_size],
         rotation_deg: spec.angle_deg,
         mirrored: spec.mirrored,
@@ -757,6 +818,7 @@ fn export_frame_plantcentroids(
         frame: pf.frame.name.clone(),
         files,
         file_bytes,
+        annotation_crc: annotation_crc(a),
         size: [a.image.width, a.image.height],
         rotation_deg: 0.0,
         mirrored: false,

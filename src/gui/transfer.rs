@@ -155,7 +155,40 @@ impl SplitDialog {
             return;
         }
         self.root = Some(dataset.root.clone());
-        let from_file = read_splits_file(&dataset.root).ok();
+        self.preview = None;
+        self.outcome = None;
+        let path = dataset.root.join("splits.json");
+        let from_file = if path.is_file() {
+            match read_splits_file(&dataset.root) {
+                Ok(spec) => {
+                    let unknown: Vec<&str> = spec
+                        .splits
+                        .iter()
+                        .flat_map(|(_, names)| names.iter())
+                        .filter(|n| dataset.sequence(n).is_none())
+                        .map(String::as_str)
+                        .collect();
+                    if !unknown.is_empty() {
+                        self.outcome = Some((
+                            Level::Warning,
+                            format!(
+                                "splits.json names sequences the dataset does not have ({}), left \
+                                 out: {}",
+                                unknown.join(", "),
+                                path.display()
+                            ),
+                        ));
+                    }
+                    Some(spec)
+                }
+                Err(e) => {
+                    self.outcome = Some((Level::Warning, e.to_string()));
+                    None
+                }
+            }
+        } else {
+            None
+        };
         self.assignment = dataset
             .sequences
             .iter()
@@ -181,8 +214,6 @@ impl SplitDialog {
         let parent = dataset.root.parent().unwrap_or(&dataset.root);
         let name = crate::dataset::load::folder_name(&dataset.root);
         self.out = parent.join(format!("{name}-export")).display().to_string();
-        self.preview = None;
-        self.outcome = None;
     }
 }
 
@@ -391,8 +422,14 @@ impl Workbench {
         let Some(job) = &self.split_dialog.job else {
             return;
         };
-        let Ok(result) = job.result.try_recv() else {
-            return;
+        let result = match job.result.try_recv() {
+            Ok(result) => result,
+            Err(mpsc::TryRecvError::Empty) => return,
+            Err(mpsc::TryRecvError::Disconnected) => Err(format!(
+                "the export into {} stopped unexpectedly (its thread ended without a result); \
+                 run it again to complete it",
+                job.out.display()
+            )),
         };
         let out = job.out.display().to_string();
         let seconds = job.started.elapsed().as_secs_f64();
@@ -415,18 +452,28 @@ impl Workbench {
     /// --from-splits` and by this dialog next time).
     fn save_splits_file(&mut self) {
         let Some(doc) = &self.doc else { return };
-        let spec = self.split_dialog.spec();
-        let mut value = serde_json::Map::new();
-        for split in Split::ALL {
-            let names = spec
-                .splits
-                .iter()
-                .find(|(s, _)| *s == split)
-                .map(|(_, n)| n.clone())
-                .unwrap_or_default();
-            value.insert(split.name().to_owned(), names.into());
-        }
         let path = doc.dataset.root.join("splits.json");
+        if let Some(reason) = &doc.read_only {
+            self.split_dialog.outcome = Some((Level::Error, format!("Not saved: {reason}")));
+            return;
+        }
+        if path.is_file()
+            && let Err(e) = read_splits_file(&doc.dataset.root)
+        {
+            self.split_dialog.outcome = Some((
+                Level::Error,
+                format!("Not saved, the file there does not read and is kept as it is: {e}"),
+            ));
+            return;
+        }
+        // Splits without a sequence are left out: an empty list would be an empty split.
+        let value: serde_json::Map<String, serde_json::Value> = self
+            .split_dialog
+            .spec()
+            .splits
+            .into_iter()
+            .map(|(split, names)| (split.name().to_owned(), names.into()))
+            .collect();
         let outcome = match crate::dataset::io::write_json_atomic(&path, &value) {
             Ok(()) => (
                 Level::Info,
@@ -556,7 +603,9 @@ impl Workbench {
                     ));
                 }
                 Some(Ok(ann))
-                    if !ann.plants.is_empty() || ann.status != FrameStatus::Unlabelled =>
+                    if !ann.plants.is_empty()
+                        || ann.status != FrameStatus::Unlabelled
+                        || !ann.extra.is_empty() =>
                 {
                     occupied.push(key);
                 }
@@ -604,6 +653,10 @@ impl Workbench {
 pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     app.poll_split_export();
     if app.split_dialog.open {
+        // Another dataset may have been opened since the dialog was: start over for it.
+        if let Some(doc) = &app.doc {
+            app.split_dialog.prepare(&doc.dataset);
+        }
         app.refresh_split_preview();
         split_dialog_ui(app, ui);
     }

@@ -413,6 +413,22 @@ pub fn prepare_import(
                     violations,
                 });
             }
+            if let Some(earlier) = todo
+                .iter()
+                .find(|f: &&PreparedFrame| f.sequence == seq.id() && f.frame == frame.name)
+            {
+                return Err(parse_error(
+                    "import",
+                    source,
+                    format!(
+                        "frame {}/{} is annotated twice (image {:?}; the first had {} plants)",
+                        earlier.sequence,
+                        earlier.frame,
+                        entry.image_file,
+                        earlier.annotation.plants.len()
+                    ),
+                ));
+            }
             todo.push(PreparedFrame {
                 sequence: seq.id().to_owned(),
                 frame: frame.name.clone(),
