@@ -286,6 +286,27 @@ fn help_window_lists_the_shortcuts() {
     );
 }
 
+/// The app on a fresh test dataset under `dir`, its first frame on screen.
+fn open_app(dir: &Path) -> (std::path::PathBuf, Harness<'static, Workbench>) {
+    let root = dir.join("data");
+    dataset(&root);
+    let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
+    wait(&mut h, "the dataset", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
+    (root, h)
+}
+
+/// The split dialog's plan preview, which must be a plan.
+fn plan_preview(h: &Harness<'_, Workbench>) -> stemmark::gui::transfer::PlanPreview {
+    h.state()
+        .split_dialog()
+        .preview()
+        .cloned()
+        .unwrap()
+        .unwrap()
+}
+
 /// Opens a File menu entry as a user would.
 fn file_menu(h: &mut Harness<'_, Workbench>, entry: &str) {
     h.get_by_label("File").click();
@@ -322,12 +343,7 @@ fn manifest_lines(out: &Path) -> Vec<serde_json::Value> {
 #[test]
 fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("data");
-    dataset(&root);
-    let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
-    wait(&mut h, "the dataset", |a| {
-        !a.is_opening() && a.frame_on_screen()
-    });
+    let (root, mut h) = open_app(dir.path());
 
     file_menu(&mut h, "Export split…");
     assert!(h.state().split_dialog().open);
@@ -351,13 +367,7 @@ fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
         d.options.augment.crops = 3;
     }
     h.step();
-    let preview = h
-        .state()
-        .split_dialog()
-        .preview()
-        .cloned()
-        .unwrap()
-        .unwrap();
+    let preview = plan_preview(&h);
     assert_eq!(preview.splits.len(), 2);
     assert_eq!((preview.splits[0].frames, preview.splits[1].frames), (1, 1));
     assert_eq!(preview.samples, 24);
@@ -367,13 +377,7 @@ fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
     h.key_press(egui::Key::M);
     h.step();
     h.step();
-    let preview = h
-        .state()
-        .split_dialog()
-        .preview()
-        .cloned()
-        .unwrap()
-        .unwrap();
+    let preview = plan_preview(&h);
     assert_eq!(preview.splits[0].frames, 2, "{preview:?}");
     assert_eq!(preview.samples, 36);
     assert!(h.query_by_label("36 samples").is_some());
@@ -423,12 +427,7 @@ fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
 #[test]
 fn a_cancelled_export_resumes_when_run_again() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("data");
-    dataset(&root);
-    let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
-    wait(&mut h, "the dataset", |a| {
-        !a.is_opening() && a.frame_on_screen()
-    });
+    let (_root, mut h) = open_app(dir.path());
     h.key_press_modifiers(Modifiers::COMMAND, egui::Key::E);
     h.step();
     assert!(h.state().split_dialog().open);
@@ -473,12 +472,7 @@ fn a_cancelled_export_resumes_when_run_again() {
 #[test]
 fn import_and_export_annotations_through_the_dialog() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("data");
-    dataset(&root);
-    let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
-    wait(&mut h, "the dataset", |a| {
-        !a.is_opening() && a.frame_on_screen()
-    });
+    let (root, mut h) = open_app(dir.path());
     let key = h.state().current_key().unwrap();
     assert_eq!(key, FrameKey::new("A-W4", "000001"));
 

@@ -665,6 +665,18 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     }
 }
 
+/// The outcome line of a dialog, coloured by its level.
+fn outcome_ui(ui: &mut egui::Ui, outcome: Option<&(Level, String)>) {
+    if let Some((level, text)) = outcome {
+        let color = match level {
+            Level::Info => ui.visuals().text_color(),
+            Level::Warning => super::theme::WARNING_TEXT,
+            Level::Error => super::theme::ERROR_TEXT,
+        };
+        ui.colored_label(color, text.as_str());
+    }
+}
+
 /// Where a dialog first opens: over the canvas, clear of the menu, the tool bar and the dataset
 /// browser, so their buttons stay reachable while it is open.
 fn dialog_origin(ui: &egui::Ui) -> egui::Pos2 {
@@ -842,14 +854,7 @@ fn split_dialog_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     start = true;
                 }
             });
-            if let Some((level, text)) = &d.outcome {
-                let color = match level {
-                    Level::Info => ui.visuals().text_color(),
-                    Level::Warning => super::theme::WARNING_TEXT,
-                    Level::Error => super::theme::ERROR_TEXT,
-                };
-                ui.colored_label(color, text.as_str());
-            }
+            outcome_ui(ui, d.outcome.as_ref());
         });
     app.split_dialog.open = open;
     if save_splits {
@@ -947,14 +952,7 @@ fn interchange_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     run = true;
                 }
             });
-            if let Some((level, text)) = &d.outcome {
-                let color = match level {
-                    Level::Info => ui.visuals().text_color(),
-                    Level::Warning => super::theme::WARNING_TEXT,
-                    Level::Error => super::theme::ERROR_TEXT,
-                };
-                ui.colored_label(color, text.as_str());
-            }
+            outcome_ui(ui, d.outcome.as_ref());
         });
     app.interchange.open = open;
     if let Some(folder) = pick {
