@@ -58,3 +58,10 @@ shot ndvi-view
 key F5
 key o
 shot ground-truth-overlay
+key o
+
+# The Export split… dialog, with splits kept in the demo's splits.json.
+printf '{"train": ["A-W4", "C-W6", "D-W8"], "test": ["B-W5"]}\n' \
+    >"$XDG_DATA_HOME/stemmark/demo/splits.json"
+key ctrl+e
+shot export-split
