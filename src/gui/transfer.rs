@@ -720,7 +720,7 @@ fn split_dialog_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 ui.label("Whole sequences go into one split each (no frame of a sequence is in two splits).");
                 egui::Grid::new("split_assignment").striped(true).show(ui, |ui| {
                     ui.strong("Sequence");
-                    ui.strong("Progress");
+                    ui.strong("Frames");
                     ui.strong("Split");
                     ui.end_row();
                     for (i, (name, split)) in d.assignment.iter_mut().enumerate() {
