@@ -582,3 +582,65 @@ fn import_and_export_annotations_through_the_dialog() {
         assert!(outcome.contains("not empty"), "{outcome}");
     }
 }
+
+#[test]
+fn a_plantcentroids_dataset_opens_read_only_and_save_as_converts_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let source = dir.path().join("plantcentroids");
+    let seq = source.join("A_W4");
+    for sub in ["rgb_undistorted", "nir", "label_sparse"] {
+        std::fs::create_dir_all(seq.join(sub)).unwrap();
+    }
+    for name in ["0001", "0002"] {
+        image::RgbImage::from_pixel(64, 48, image::Rgb([90, 70, 50]))
+            .save(seq.join(format!("rgb_undistorted/{name}.png")))
+            .unwrap();
+        image::GrayImage::from_pixel(64, 48, image::Luma([80]))
+            .save(seq.join(format!("nir/{name}.png")))
+            .unwrap();
+        let mut label = image::GrayImage::new(64, 48);
+        label.put_pixel(10, 20, image::Luma([255]));
+        label.put_pixel(40, 5, image::Luma([255]));
+        label
+            .save(seq.join(format!("label_sparse/{name}.png")))
+            .unwrap();
+    }
+    let mut h = harness(Workbench::new(Source::Path(source.clone())).unwrap());
+    wait(&mut h, "the plantcentroids dataset", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
+    assert!(
+        h.state().title().contains("read-only"),
+        "{}",
+        h.state().title()
+    );
+    click_image(&mut h, 30.0, 30.0);
+    assert_eq!(annotation(&h).plants.len(), 2, "the click is refused");
+
+    // Save as… writes our format and opens it, editable, with the same SEPs.
+    let target = dir.path().join("converted");
+    h.state_mut()
+        .set_save_as_folder(&target.display().to_string());
+    file_menu(&mut h, "Save as… Ctrl");
+    wait(&mut h, "the converted dataset", |a| {
+        !a.is_opening()
+            && a.frame_on_screen()
+            && a.document().is_some_and(|d| d.read_only.is_none())
+    });
+    let doc = h.state().document().unwrap();
+    assert_eq!(doc.dataset.root, target);
+    let converted = Dataset::open(&target).unwrap();
+    assert_eq!(converted.frame_count(), 2);
+    let seq = &converted.sequences[0];
+    let ann = converted.load_annotation(seq, &seq.frames[0]).unwrap();
+    let seps: Vec<[f64; 2]> = ann.plants.iter().map(|p| p.sep).collect();
+    assert_eq!(seps, [[40.5, 5.5], [10.5, 20.5]]);
+    let key = h.state().current_key().unwrap();
+    click_image(&mut h, 30.0, 30.0);
+    let edited = annotation(&h);
+    assert_eq!(edited.plants.len(), 3);
+    wait_on_disk(&mut h, &target, &key, &edited);
+    // The source is untouched.
+    assert!(!seq.frames[0].annotation.starts_with(&source));
+    assert_eq!(std::fs::read_dir(source.join("A_W4")).unwrap().count(), 3);
+}

@@ -309,6 +309,11 @@ impl Workbench {
         self.loader.cache_usage()
     }
 
+    /// Types `path` into the "Save as…" folder field of the menu bar.
+    pub fn set_save_as_folder(&mut self, path: &str) {
+        self.save_as_input = path.to_owned();
+    }
+
     /// Queues a command as a menu, button or key would (applied after the next UI frame).
     pub fn queue(&mut self, command: Command) {
         self.commands.push(command);
