@@ -22,16 +22,17 @@
 //! complete exactly when its line is in the manifest. A rerun with the same plan keeps the
 //! complete samples (lines that parse, whose files exist with the recorded sizes and whose
 //! frame's annotation is unchanged: `annotation_crc`), drops a torn last line and leftover
-//! temporary files, and writes the rest. Once every sample is written, all sample files are
-//! flushed to disk, the manifest is rewritten in plan order and `export.json` marked complete, so an
+//! temporary files, and writes the rest. Sample files are flushed to disk by a thread of their
+//! own as they are written; once every sample is written and flushed, the manifest is rewritten
+//! in plan order and `export.json` marked complete, so an
 //! interrupted and resumed export ends byte for byte equal to an uninterrupted one. An output
 //! folder that exists with other content, or with an export of other parameters, is refused.
 
 use std::collections::{BTreeMap, HashMap};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Mutex, mpsc};
 
 use ndarray::{ArrayView2, ArrayView3};
 use ndarray_npy::WriteNpyExt;
@@ -182,9 +183,27 @@ struct Context<'a> {
     total: usize,
     progress: &'a (dyn Fn(usize, usize) + Sync),
     cancel: &'a AtomicBool,
+    flusher: Flusher,
 }
 
 impl Context<'_> {
+    /// Writes one file of a sample (atomically, not flushed: see [`write_atomic_unsynced`]),
+    /// hands it to the flusher and returns its size for the manifest.
+    fn write_file(&self, path: &Path, bytes: &[u8]) -> Result<u64, ExportError> {
+        if let Some(dir) = path.parent() {
+            std::fs::create_dir_all(dir).map_err(|source| ExportError::Write {
+                path: dir.to_owned(),
+                source,
+            })?;
+        }
+        write_atomic_unsynced(path, bytes).map_err(|source| ExportError::Write {
+            path: path.to_owned(),
+            source,
+        })?;
+        self.flusher.flush(path.to_owned());
+        Ok(bytes.len() as u64)
+    }
+
     fn tick(&self) {
         let done = self.done.fetch_add(1, Ordering::Relaxed) + 1;
         (self.progress)(done, self.total);
@@ -274,7 +293,16 @@ pub fn run_export(
         total: plan.total_samples(),
         progress,
         cancel,
+        flusher: Flusher::spawn(out)?,
     };
+    // Samples kept from an earlier run are flushed too before the export is marked complete.
+    for text in ctx.done_ids.values() {
+        if let Ok(line) = serde_json::from_str::<ManifestLine>(text) {
+            for f in line.files.values() {
+                ctx.flusher.flush(out.join(f));
+            }
+        }
+    }
     let frames: Vec<(usize, Split, &PlannedFrame)> = plan
         .frames()
         .enumerate()
@@ -301,7 +329,7 @@ pub fn run_export(
         }
     }
     drop(ctx.manifest);
-    sync_sample_files(out, &all)?;
+    ctx.flusher.finish()?;
     write_manifest(&manifest_path, &all, &order)?;
     let complete = ExportDescription {
         complete: true,
@@ -315,38 +343,75 @@ pub fn run_export(
     })
 }
 
-/// Flushes every sample file (and the folders that hold them) to disk, in parallel, before the
-/// export is marked complete: samples are written unsynced for speed, and `complete: true` must
-/// not reach the disk before the data it vouches for.
-fn sync_sample_files(out: &Path, lines: &HashMap<String, String>) -> Result<(), ExportError> {
-    let files: Vec<PathBuf> = lines
-        .values()
-        .filter_map(|text| serde_json::from_str::<ManifestLine>(text).ok())
-        .flat_map(|line| line.files.into_values().map(|f| out.join(f)))
-        .collect();
-    let mut folders: Vec<PathBuf> = files
-        .iter()
-        .filter_map(|f| f.parent())
-        .map(Path::to_path_buf)
-        .collect();
-    folders.sort();
-    folders.dedup();
-    files.par_iter().try_for_each(|path| {
-        std::fs::File::open(path)
-            .and_then(|f| f.sync_all())
-            .map_err(|source| ExportError::Write {
-                path: path.clone(),
-                source,
+/// Flushes the sample files to disk on a thread of its own while the export computes (they are
+/// written unsynced for speed), so that marking the export complete, which must not reach the
+/// disk before the data it vouches for, waits only for the last few files.
+struct Flusher {
+    tx: Option<mpsc::Sender<PathBuf>>,
+    handle: Option<std::thread::JoinHandle<Result<(), ExportError>>>,
+}
+
+impl Flusher {
+    fn spawn(out: &Path) -> Result<Self, ExportError> {
+        let (tx, rx) = mpsc::channel::<PathBuf>();
+        let handle = std::thread::Builder::new()
+            .name("stemmark-flush".to_owned())
+            .spawn(move || {
+                let mut first_error = None;
+                let mut folders = std::collections::BTreeSet::new();
+                for path in rx {
+                    let synced = std::fs::File::open(&path).and_then(|f| f.sync_all());
+                    if let Err(source) = synced
+                        && first_error.is_none()
+                    {
+                        first_error = Some(ExportError::Write {
+                            path: path.clone(),
+                            source,
+                        });
+                    }
+                    if let Some(dir) = path.parent() {
+                        folders.insert(dir.to_path_buf());
+                    }
+                }
+                // Make the renames durable. Folders cannot be opened for syncing everywhere;
+                // where they can't, the renames are still atomic.
+                for folder in folders {
+                    if let Ok(d) = std::fs::File::open(&folder) {
+                        let _ = d.sync_all();
+                    }
+                }
+                first_error.map_or(Ok(()), Err)
             })
-    })?;
-    // Folders cannot be opened for syncing everywhere; where they can't, the renames are
-    // still atomic.
-    for folder in folders {
-        if let Ok(d) = std::fs::File::open(&folder) {
-            let _ = d.sync_all();
+            .map_err(|source| ExportError::Write {
+                path: out.to_owned(),
+                source,
+            })?;
+        Ok(Self {
+            tx: Some(tx),
+            handle: Some(handle),
+        })
+    }
+
+    fn flush(&self, path: PathBuf) {
+        if let Some(tx) = &self.tx {
+            // The thread only stops after `finish`; a send cannot fail before.
+            let _ = tx.send(path);
         }
     }
-    Ok(())
+
+    /// Waits until every file handed over is on disk.
+    fn finish(mut self) -> Result<(), ExportError> {
+        drop(self.tx.take());
+        match self.handle.take() {
+            Some(handle) => handle.join().unwrap_or_else(|_| {
+                Err(ExportError::Write {
+                    path: PathBuf::new(),
+                    source: std::io::Error::other("the flushing thread panicked"),
+                })
+            }),
+            None => Ok(()),
+        }
+    }
 }
 
 /// Every sample id of the plan and its position in the export's order.
@@ -613,17 +678,17 @@ fn export_frame_npy(
                 &input_path,
             )?,
         };
-        let input_len = write_file(&input_path, &input_bytes)?;
+        let input_len = ctx.write_file(&input_path, &input_bytes)?;
         drop(input_bytes);
         let gt_path = split_dir.join(format!("{id}.gt.npy"));
-        let gt_len = write_file(&gt_path, &npy_bytes(Ok(sample.gt.view()), &gt_path)?)?;
+        let gt_len = ctx.write_file(&gt_path, &npy_bytes(Ok(sample.gt.view()), &gt_path)?)?;
         let mask_path = split_dir.join(format!("{id}.mask.npy"));
         let valid = sample.mask.iter().filter(|&&m| m == 1).count();
         let mask_bytes = npy_bytes(
             ArrayView2::from_shape((side, side), &sample.mask[..]),
             &mask_path,
         )?;
-        let mask_len = write_file(&mask_path, &mask_bytes)?;
+        let mask_len = ctx.write_file(&mask_path, &mask_bytes)?;
         let rel = |suffix: &str| format!("{}/{id}.{suffix}.npy", split.name());
         let files = BTreeMap::from([
             ("input".to_owned(), rel("input")),
@@ -732,22 +797,6 @@ where
     Ok(bytes)
 }
 
-/// Writes one file of a sample (atomically, not flushed; see [`write_atomic_unsynced`]) and
-/// returns its size for the manifest.
-fn write_file(path: &Path, bytes: &[u8]) -> Result<u64, ExportError> {
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).map_err(|source| ExportError::Write {
-            path: dir.to_owned(),
-            source,
-        })?;
-    }
-    write_atomic_unsynced(path, bytes).map_err(|source| ExportError::Write {
-        path: path.to_owned(),
-        source,
-    })?;
-    Ok(bytes.len() as u64)
-}
-
 /// The folder name of a sequence in the plantcentroids layout: `A-W4` → `A_W4`.
 fn plantcentroids_folder(sequence: &str) -> String {
     sequence.replace('-', "_")
@@ -796,7 +845,7 @@ fn export_frame_plantcentroids(
             source: source_err,
         })?;
         if let Some(rel) = files.get(key) {
-            file_bytes.insert(key.to_owned(), write_file(&ctx.out.join(rel), &bytes)?);
+            file_bytes.insert(key.to_owned(), ctx.write_file(&ctx.out.join(rel), &bytes)?);
         }
     }
     let label_rel = files.get("label").cloned().unwrap_or_default();
@@ -809,7 +858,7 @@ fn export_frame_plantcentroids(
             message: e.to_string(),
             path: label_path.clone(),
         })?;
-    file_bytes.insert("label".to_owned(), write_file(&label_path, &png)?);
+    file_bytes.insert("label".to_owned(), ctx.write_file(&label_path, &png)?);
     let a = &pf.annotation;
     let mut line = ManifestLine {
         id: id.clone(),
