@@ -111,6 +111,15 @@ impl Dataset {
         Ok(scanned.dataset)
     }
 
+    /// The ids of the sequences, `A-W4, B-W5`, for messages.
+    pub fn sequence_ids(&self) -> String {
+        self.sequences
+            .iter()
+            .map(Sequence::id)
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+
     /// The sequence called `id`, spelled `A-W4` or `A_W4`.
     pub fn sequence(&self, id: &str) -> Option<&Sequence> {
         self.sequences.iter().find(|s| s.is_named(id))

@@ -274,12 +274,7 @@ pub fn plan_with(
     if spec.splits.is_empty() {
         return Err(ExportError::NoSplits);
     }
-    let known = dataset
-        .sequences
-        .iter()
-        .map(|s| s.id().to_owned())
-        .collect::<Vec<_>>()
-        .join(", ");
+    let known = dataset.sequence_ids();
     let mut taken: Vec<(String, Split)> = Vec::new();
     let mut splits = Vec::new();
     let mut left_out = Vec::new();

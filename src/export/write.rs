@@ -267,7 +267,8 @@ pub fn run_export(
             )
         })
         .collect();
-    let done_ids = read_complete_lines(out, &manifest_path, &order, &crcs)?;
+    let flusher = Flusher::spawn(out)?;
+    let done_ids = read_complete_lines(out, &manifest_path, &order, &crcs, &flusher)?;
     // Rewrite the manifest with the complete lines only (drops a torn last line).
     write_manifest(&manifest_path, &done_ids, &order)?;
     let manifest = std::fs::OpenOptions::new()
@@ -293,16 +294,8 @@ pub fn run_export(
         total: plan.total_samples(),
         progress,
         cancel,
-        flusher: Flusher::spawn(out)?,
+        flusher,
     };
-    // Samples kept from an earlier run are flushed too before the export is marked complete.
-    for text in ctx.done_ids.values() {
-        if let Ok(line) = serde_json::from_str::<ManifestLine>(text) {
-            for f in line.files.values() {
-                ctx.flusher.flush(out.join(f));
-            }
-        }
-    }
     let frames: Vec<(usize, Split, &PlannedFrame)> = plan
         .frames()
         .enumerate()
@@ -557,12 +550,13 @@ fn remove_temp_files(dir: &Path) {
 
 /// The manifest's lines that describe a complete sample of this plan: they parse, their id is
 /// in the plan, their files exist with the sizes the line records, and their frame's annotation
-/// is the one they were made from. Keyed by id.
+/// is the one they were made from. Keyed by id. Their files go to `flusher`.
 fn read_complete_lines(
     out: &Path,
     manifest: &Path,
     order: &HashMap<String, usize>,
     crcs: &HashMap<(String, String), String>,
+    flusher: &Flusher,
 ) -> Result<HashMap<String, String>, ExportError> {
     let text = match std::fs::read(manifest) {
         Ok(bytes) => String::from_utf8_lossy(&bytes).into_owned(),
@@ -588,6 +582,10 @@ fn read_complete_lines(
             .get(&(line.sequence.clone(), line.frame.clone()))
             .is_some_and(|crc| *crc == line.annotation_crc);
         if files_exist && current && order.contains_key(&line.id) {
+            // Kept from an earlier run: flushed too before the export is marked complete.
+            for f in line.files.values() {
+                flusher.flush(out.join(f));
+            }
             lines.insert(line.id, raw.to_owned());
         }
     }

@@ -10,7 +10,7 @@ use crate::annotate::{
     Autosave, AutosaveOptions, ChangeState, DatasetLock, Fingerprint, FrameKey, LockError, Session,
     Target, changed_files,
 };
-use crate::dataset::{Dataset, FrameAnnotation, FrameStatus};
+use crate::dataset::{Dataset, Frame, FrameAnnotation, FrameStatus, Sequence};
 
 /// Where the workbench gets its dataset.
 #[derive(Clone, Debug, PartialEq)]
@@ -120,6 +120,27 @@ impl Document {
                     )
                 })
             })
+    }
+
+    /// A frame's annotation as the workbench holds it (read from its file when it is not held),
+    /// or why there is none.
+    pub fn held_annotation(
+        &self,
+        seq: &Sequence,
+        frame: &Frame,
+    ) -> Result<FrameAnnotation, String> {
+        match self.annotations.get(&FrameKey::new(seq.id(), &frame.name)) {
+            Some(Ok(ann)) => Ok(ann.clone()),
+            Some(Err(e)) => Err(format!(
+                "the annotation of {}/{} did not load: {e}",
+                seq.id(),
+                frame.name
+            )),
+            None => self
+                .dataset
+                .load_annotation(seq, frame)
+                .map_err(|e| e.to_string()),
+        }
     }
 
     /// The annotation file of a frame.

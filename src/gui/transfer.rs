@@ -14,7 +14,7 @@ use std::sync::mpsc::{self, Receiver};
 use std::time::Instant;
 
 use crate::annotate::FrameKey;
-use crate::dataset::{Dataset, FrameAnnotation, FrameStatus};
+use crate::dataset::{Dataset, Frame, FrameAnnotation, FrameStatus, Sequence};
 use crate::export::{
     AugmentParams, ExportError, ExportOptions, ExportPlan, ExportSummary, Format, InputDtype,
     Split, SplitSpec, plan_with, read_splits_file, run_export,
@@ -294,24 +294,12 @@ impl Workbench {
         &mut self.split_dialog
     }
 
-    /// The annotation of a frame as the workbench holds it.
-    fn annotation_in_memory(&self, key: &FrameKey) -> Option<&Result<FrameAnnotation, String>> {
-        self.doc.as_ref()?.annotations.get(key)
-    }
-
     /// Plans the dialog's export from the annotations in memory.
     fn plan_split_export(&self) -> Result<ExportPlan, String> {
         let doc = self.doc.as_ref().ok_or("no dataset is open")?;
-        let load = |seq: &crate::dataset::Sequence, frame: &crate::dataset::Frame| match self
-            .annotation_in_memory(&FrameKey::new(seq.id(), &frame.name))
-        {
-            Some(Ok(ann)) => Ok(ann.clone()),
-            Some(Err(e)) => Err(ExportError::InvalidParams(format!(
-                "the annotation of {}/{} did not load: {e}",
-                seq.id(),
-                frame.name
-            ))),
-            None => doc.dataset.load_annotation(seq, frame).map_err(Into::into),
+        let load = |seq: &Sequence, frame: &Frame| {
+            doc.held_annotation(seq, frame)
+                .map_err(ExportError::InvalidParams)
         };
         plan_with(
             &doc.dataset,
@@ -545,17 +533,13 @@ impl Workbench {
                 out.display()
             ));
         }
-        let load = |seq: &crate::dataset::Sequence, frame: &crate::dataset::Frame| match doc
-            .annotations
-            .get(&FrameKey::new(seq.id(), &frame.name))
-        {
-            Some(Ok(ann)) => Ok(ann.clone()),
-            Some(Err(e)) => Err(InteropError::Parse {
-                format: "stemmark",
-                message: format!("the annotation did not load: {e}"),
-                path: frame.annotation.clone(),
-            }),
-            None => doc.dataset.load_annotation(seq, frame).map_err(Into::into),
+        let load = |seq: &Sequence, frame: &Frame| {
+            doc.held_annotation(seq, frame)
+                .map_err(|message| InteropError::Parse {
+                    format: "stemmark",
+                    message,
+                    path: frame.annotation.clone(),
+                })
         };
         let sequences =
             collect_with(&doc.dataset, &load).map_err(|e| format!("Not exported: {e}"))?;
@@ -696,10 +680,7 @@ fn split_dialog_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 .enumerate()
                 .map(|(i, s)| {
                     let (done, total) = d.progress(i);
-                    let week = s
-                        .meta
-                        .weeks_after_germination
-                        .map_or(String::new(), |w| format!("week {w}"));
+                    let week = s.weeks().map_or(String::new(), |w| format!("week {w}"));
                     format!("{week}  {done}/{total} done")
                 })
                 .collect()

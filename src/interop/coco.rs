@@ -13,8 +13,8 @@ use serde_json::{Value, json};
 use crate::dataset::{DatasetMeta, FrameAnnotation, GeometryKind, ImageSize, Plant};
 use crate::geometry::Point;
 use crate::interop::{
-    FrameEntry, InteropError, SequenceAnnotations, known_classes, parse_error, status_from_name,
-    status_name,
+    FrameEntry, InteropError, SequenceAnnotations, known_classes, parse_error, polygon_plant,
+    status_from_name, status_name,
 };
 
 const FORMAT: &str = "COCO JSON";
@@ -244,12 +244,7 @@ pub fn from_json(
                     ));
                 };
                 let poly: Vec<[f64; 2]> = coords.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-                let sep = crate::geometry::polygon_sep_of(&poly)
-                    .map(|s| s.centroid)
-                    .unwrap_or_default();
-                let mut plant = Plant::point(id, name, sep);
-                plant.polygon = Some(poly);
-                plant
+                polygon_plant(id, name, poly)
             }
         };
         plant.uncertain = attributes

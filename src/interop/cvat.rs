@@ -20,7 +20,9 @@ use quick_xml::events::{BytesStart, Event};
 
 use crate::dataset::{DatasetMeta, FrameAnnotation, FrameStatus, GeometryKind, ImageSize, Plant};
 use crate::geometry::Point;
-use crate::interop::{FrameEntry, InteropError, SequenceAnnotations, known_classes, parse_error};
+use crate::interop::{
+    FrameEntry, InteropError, SequenceAnnotations, known_classes, parse_error, polygon_plant,
+};
 
 const FORMAT: &str = "CVAT 1.1 XML";
 const UNSUPPORTED: [&str; 7] = [
@@ -345,12 +347,7 @@ fn finish(
                 .unwrap_or_else(|| ann.next_plant_id());
             let mut plants = Vec::new();
             if s.polygon {
-                let sep = crate::geometry::polygon_sep_of(&s.points)
-                    .map(|p| p.centroid)
-                    .unwrap_or_default();
-                let mut plant = Plant::point(id, &s.label, sep);
-                plant.polygon = Some(s.points.clone());
-                plants.push(plant);
+                plants.push(polygon_plant(id, &s.label, s.points.clone()));
             } else {
                 // A CVAT points shape may hold several points: one plant each.
                 for (k, p) in s.points.iter().enumerate() {

@@ -9,7 +9,8 @@ use serde_json::{Map, Value, json};
 
 use crate::dataset::{DatasetMeta, FrameAnnotation, GeometryKind, ImageSize, Plant};
 use crate::interop::{
-    FrameEntry, InteropError, known_classes, parse_error, status_from_name, status_name,
+    FrameEntry, InteropError, known_classes, parse_error, polygon_plant, status_from_name,
+    status_name,
 };
 
 const FORMAT: &str = "LabelMe JSON";
@@ -177,14 +178,7 @@ pub fn from_json(text: &str, path: &Path, meta: &DatasetMeta) -> Result<FrameEnt
                 };
                 Plant::point(id, label, crate::geometry::Point::new(x, y))
             }
-            GeometryKind::Polygon => {
-                let sep = crate::geometry::polygon_sep_of(&vertices)
-                    .map(|s| s.centroid)
-                    .unwrap_or_default();
-                let mut plant = Plant::point(id, label, sep);
-                plant.polygon = Some(vertices);
-                plant
-            }
+            GeometryKind::Polygon => polygon_plant(id, label, vertices),
         };
         plant.uncertain = shape
             .get("flags")

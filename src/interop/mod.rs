@@ -29,8 +29,8 @@ pub mod labelme;
 use std::path::{Path, PathBuf};
 
 use crate::dataset::{
-    Dataset, DatasetError, DatasetMeta, Frame, FrameAnnotation, FrameStatus, ImageSize, Sequence,
-    Violation, check_annotation, save_annotation_file,
+    Dataset, DatasetError, DatasetMeta, Frame, FrameAnnotation, FrameStatus, ImageSize, Plant,
+    Sequence, Violation, check_annotation, save_annotation_file,
 };
 
 /// The formats we speak.
@@ -129,6 +129,17 @@ pub(crate) fn parse_error(
         message: message.to_string(),
         path: path.to_owned(),
     }
+}
+
+/// A plant of a polygon class: `ring` and its area centroid as the SEP. An invalid ring gets
+/// (0, 0); `check_annotation`, which every import runs, refuses it and names the problem.
+pub(crate) fn polygon_plant(id: u64, class: &str, ring: Vec<[f64; 2]>) -> Plant {
+    let sep = crate::geometry::polygon_sep_of(&ring)
+        .map(|s| s.centroid)
+        .unwrap_or_default();
+    let mut plant = Plant::point(id, class, sep);
+    plant.polygon = Some(ring);
+    plant
 }
 
 /// The class names of `meta`, for messages.
@@ -380,12 +391,7 @@ pub fn prepare_import(
     sequences: &[SequenceAnnotations],
     source: &Path,
 ) -> Result<Vec<PreparedFrame>, InteropError> {
-    let known_seqs = dataset
-        .sequences
-        .iter()
-        .map(|s| s.id().to_owned())
-        .collect::<Vec<_>>()
-        .join(", ");
+    let known_seqs = dataset.sequence_ids();
     let mut todo = Vec::new();
     for seq_ann in sequences {
         let Some(seq) = dataset.sequence(&seq_ann.sequence) else {
