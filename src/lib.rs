@@ -7,6 +7,9 @@
 //! - [`ground_truth`]: Gaussian likelihood maps from SEPs.
 //! - [`detection`]: SEP extraction from a likelihood map (Otsu, 8-connected components).
 //! - [`evaluation`]: matching detections to annotations, PR curves, AP, MAD.
+//! - [`network`]: the built-in network and users' ONNX models: the model contract, inference
+//!   on tract, padding and cropping.
+//! - [`predictions`]: the predictions folder that `detect`, `predict`, `eval` and the GUI share.
 //! - [`map_io`]: maps on disk (`.npy`) and their previews.
 //! - [`registration`]: the shift between two frames (phase correlation of NIR).
 //! - [`report`]: evaluation reports as JSON, CSV and plots.
@@ -34,6 +37,8 @@ pub mod ground_truth;
 pub mod gui;
 pub mod interop;
 pub mod map_io;
+pub mod network;
+pub mod predictions;
 pub mod registration;
 pub mod report;
 pub mod synthetic;

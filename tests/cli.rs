@@ -33,7 +33,9 @@ fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 #[test]
 fn every_subcommand_has_help() {
     stemmark().arg("--help").assert().success();
-    for sub in ["validate", "synth", "gt", "detect", "eval", "demo"] {
+    for sub in [
+        "validate", "synth", "gt", "detect", "predict", "eval", "demo",
+    ] {
         stemmark()
             .args([sub, "--help"])
             .assert()

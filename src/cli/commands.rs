@@ -16,11 +16,11 @@ use crate::dataset::{
     Dataset, FrameAnnotation, FrameStatus, Predictions, SCHEMA_VERSION, ScoredSep, Sequence,
 };
 use crate::evaluation::{Distance, FrameInput};
+use crate::predictions::{DETECT_MARKER, files_with_extension};
 use crate::report::{ReportInput, SequenceInput};
 
 /// Marker files that make an output folder recognisable as ours, so a rerun may overwrite it.
 const GT_MARKER: &str = "gt.json";
-const DETECT_MARKER: &str = "detect.json";
 const REPORT_MARKER: &str = "report.json";
 
 #[derive(Debug, Args)]
@@ -158,7 +158,10 @@ pub fn synth(args: &SynthArgs, ui: &Ui) -> Result<()> {
 }
 
 /// The sequences named on the command line (all when none), refusing unknown names.
-fn select_sequences<'a>(dataset: &'a Dataset, names: &[String]) -> Result<Vec<&'a Sequence>> {
+pub(super) fn select_sequences<'a>(
+    dataset: &'a Dataset,
+    names: &[String],
+) -> Result<Vec<&'a Sequence>> {
     if names.is_empty() {
         return Ok(dataset.sequences.iter().collect());
     }
@@ -281,39 +284,12 @@ pub fn gt(args: &GtArgs, ui: &Ui) -> Result<usize> {
     Ok(selected.len())
 }
 
-/// Appends every file under `dir` (recursively) whose extension is `ext` to `out`, except files
-/// named `skip`.
-fn files_with_extension(
-    dir: &Path,
-    ext: &str,
-    skip: Option<&str>,
-    out: &mut Vec<PathBuf>,
-) -> Result<()> {
-    let entries =
-        std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
-    for entry in entries {
-        let path = entry
-            .with_context(|| format!("cannot list {}", dir.display()))?
-            .path();
-        if path.is_dir() {
-            files_with_extension(&path, ext, skip, out)?;
-        } else if path.extension().is_some_and(|e| e == ext)
-            && path
-                .file_name()
-                .is_none_or(|n| Some(n.to_string_lossy().as_ref()) != skip)
-        {
-            out.push(path);
-        }
-    }
-    Ok(())
-}
-
 /// Every `.npy` under the given paths, sorted, each once.
 fn collect_maps(paths: &[PathBuf]) -> Result<Vec<PathBuf>> {
     let mut maps = Vec::new();
     for path in paths {
         if path.is_dir() {
-            files_with_extension(path, "npy", None, &mut maps)?;
+            files_with_extension(path, "npy", &[], &mut maps)?;
         } else if path.is_file() {
             maps.push(path.clone());
         } else {
@@ -403,22 +379,16 @@ pub fn detect(args: &DetectArgs, ui: &Ui) -> Result<usize> {
                     .collect(),
                 extra: Default::default(),
             };
-            let dir = args.out.join(sequence);
-            std::fs::create_dir_all(&dir)
-                .with_context(|| format!("cannot create {}", dir.display()))?;
-            let path = dir.join(format!("{frame}.json"));
-            write_json_atomic(&path, &predictions)
-                .with_context(|| format!("cannot write {}", path.display()))?;
+            crate::predictions::write_predictions(&args.out, &predictions)?;
             Ok(predictions.seps.len())
         })
         .collect::<Result<_>>()?;
     bar.finish_and_clear();
-    let marker = args.out.join(DETECT_MARKER);
-    write_json_atomic(
-        &marker,
+    crate::predictions::write_marker(
+        &args.out,
+        DETECT_MARKER,
         &serde_json::json!({ "kind": "stemmark-detect", "maps": counts.len() }),
-    )
-    .with_context(|| format!("cannot write {}", marker.display()))?;
+    )?;
     let total: usize = counts.iter().sum();
     ui.say(format!(
         "found {total} SEPs in {} maps; predictions in {}",
@@ -426,47 +396,6 @@ pub fn detect(args: &DetectArgs, ui: &Ui) -> Result<usize> {
         args.out.display()
     ));
     Ok(total)
-}
-
-/// Reads every predictions file under `dir`, keyed by (dataset sequence id, frame).
-fn load_prediction_index(
-    dataset: &Dataset,
-    dir: &Path,
-) -> Result<BTreeMap<(String, String), Predictions>> {
-    if !dir.is_dir() {
-        bail!("no predictions folder: {}", dir.display());
-    }
-    let mut files = Vec::new();
-    files_with_extension(dir, "json", Some(DETECT_MARKER), &mut files)?;
-    files.sort();
-    let loaded: Vec<Predictions> = files
-        .par_iter()
-        .map(|path| crate::dataset::load_predictions(path).map_err(anyhow::Error::from))
-        .collect::<Result<_>>()?;
-    let mut index = BTreeMap::new();
-    let mut unknown = 0usize;
-    for (predictions, path) in loaded.into_iter().zip(&files) {
-        let Some(seq) = dataset.sequence(&predictions.sequence) else {
-            unknown += 1;
-            tracing::debug!("predictions for an unknown sequence: {}", path.display());
-            continue;
-        };
-        let key = (seq.meta.id.clone(), predictions.frame.clone());
-        if index.insert(key.clone(), predictions).is_some() {
-            bail!(
-                "two predictions files are both sequence {} frame {} (one of them is {})",
-                key.0,
-                key.1,
-                path.display()
-            );
-        }
-    }
-    if unknown > 0 {
-        tracing::warn!(
-            "{unknown} predictions files name a sequence the dataset does not have; left out"
-        );
-    }
-    Ok(index)
 }
 
 pub fn eval(args: &EvalArgs, ui: &Ui) -> Result<crate::report::Report> {
@@ -485,7 +414,12 @@ pub fn eval(args: &EvalArgs, ui: &Ui) -> Result<crate::report::Report> {
             .with_context(|| format!("threshold {distance} for {}", args.dataset.display()))?;
     }
     let sequences = select_sequences(&dataset, &args.sequence)?;
-    let mut predictions = load_prediction_index(&dataset, &args.predictions)?;
+    let (mut predictions, unknown) = crate::predictions::load_index(&dataset, &args.predictions)?;
+    if unknown > 0 {
+        tracing::warn!(
+            "{unknown} predictions files name a sequence the dataset does not have; left out"
+        );
+    }
     let annotations = load_annotations(&dataset, &sequences, ui)?;
 
     let mut inputs: Vec<SequenceInput> = Vec::new();

@@ -13,6 +13,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 mod commands;
 pub mod convert;
 pub mod export;
+pub mod predict;
 
 pub use commands::{DetectArgs, EvalArgs, GtArgs};
 
@@ -43,6 +44,8 @@ pub enum Command {
     Gt(GtArgs),
     /// Extract SEPs from likelihood maps (.npy) into predictions files
     Detect(DetectArgs),
+    /// Run the built-in network (or an ONNX model) over a dataset's frames and extract their SEPs
+    Predict(predict::PredictArgs),
     /// Score predictions against a dataset's annotations: PR curves, AP and MAD
     Eval(EvalArgs),
     /// Generate the demo dataset, then run validate, gt, detect and eval on it
@@ -123,6 +126,7 @@ pub fn main() -> ExitCode {
         Some(Command::Synth(args)) => commands::synth(&args, &ui).map(|()| ExitCode::SUCCESS),
         Some(Command::Gt(args)) => commands::gt(&args, &ui).map(|_| ExitCode::SUCCESS),
         Some(Command::Detect(args)) => commands::detect(&args, &ui).map(|_| ExitCode::SUCCESS),
+        Some(Command::Predict(args)) => predict::run(&args, &ui).map(|_| ExitCode::SUCCESS),
         Some(Command::Eval(args)) => commands::eval(&args, &ui).map(|_| ExitCode::SUCCESS),
         Some(Command::Demo(args)) => commands::demo(&args, &ui).map(|()| ExitCode::SUCCESS),
         Some(Command::Export(args)) => export::run(&args, &ui).map(|()| ExitCode::SUCCESS),

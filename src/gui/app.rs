@@ -19,6 +19,7 @@ use super::command::Command;
 use super::document::{Document, Progress, Source, open_dataset};
 use super::loader::{DEFAULT_CACHE_BYTES, LoadRequest, Loader};
 use super::overlay::{OverlayImage, OverlayRequest, OverlayWorker};
+use super::predict::{ModelSource, ModelState};
 use super::tools::{ToolEffect, ToolInput, ToolKind, Tools};
 use super::transfer::{InterchangeDialog, InterchangeMode, PickFor, SplitDialog};
 use super::view::{Adjust, ViewMode, render_rgba};
@@ -119,6 +120,8 @@ pub struct Workbench {
     pub(super) loader: Loader,
     pub(super) overlay_worker: OverlayWorker,
     pub(super) overlay: OverlayState,
+    /// The model, its predictions and their overlay.
+    pub(super) model: ModelState,
     /// (sequence index, frame index) on screen.
     pub(super) current: (usize, usize),
     pub(super) tools: Tools,
@@ -156,6 +159,7 @@ impl Workbench {
         let r2 = repaint.clone();
         let loader = Loader::spawn(DEFAULT_CACHE_BYTES, Box::new(move || r1.request()))?;
         let overlay_worker = OverlayWorker::spawn(Box::new(move || r2.request()))?;
+        let model = ModelState::new(repaint.clone())?;
         let mut app = Self {
             repaint,
             doc: None,
@@ -172,6 +176,7 @@ impl Workbench {
                 revision: 0,
                 last_ms: None,
             },
+            model,
             current: (0, 0),
             tools: Tools::new(),
             class_index: 0,
@@ -366,6 +371,7 @@ impl Workbench {
         super::panels::ui(self, ui);
         self.update_texture(&ctx);
         self.update_overlay(&ctx);
+        self.update_prediction_overlay(&ctx);
         let commands = std::mem::take(&mut self.commands);
         for command in commands {
             self.run_command(command, &ctx);
@@ -375,6 +381,7 @@ impl Workbench {
             || self.proposal_job.is_some()
             || self.dialog.is_some()
             || self.split_dialog.is_running()
+            || self.model.is_busy()
             || self.doc.as_ref().is_some_and(|d| !d.unsaved.is_empty())
         {
             ctx.request_repaint_after(Duration::from_millis(50));
@@ -451,6 +458,10 @@ impl Workbench {
                 (PickFor::Interchange, Some(path)) => {
                     self.interchange.path = path.display().to_string();
                 }
+                (PickFor::Model, Some(path)) => {
+                    self.model.path_input = path.display().to_string();
+                    self.use_model(ModelSource::File(path));
+                }
                 (_, None) => self.message(
                     Level::Info,
                     "Nothing picked (where no file dialog is available, type the path into the \
@@ -459,6 +470,7 @@ impl Workbench {
                 ),
             }
         }
+        self.poll_model();
     }
 
     fn install(&mut self, doc: Document) {
@@ -481,6 +493,7 @@ impl Workbench {
         self.tools = Tools::new();
         self.texture = None;
         self.proposals = None;
+        self.model.forget_dataset();
         self.view = CanvasView::default();
         self.message(Level::Info, format!("Opened {name} ({frames} frames)"));
         for notice in notices {
@@ -1129,6 +1142,11 @@ impl Workbench {
             Command::ViewNdvi => self.mode = ViewMode::Ndvi,
             Command::ViewBlend => self.mode = ViewMode::Blend,
             Command::ToggleOverlay => self.overlay.enabled = !self.overlay.enabled,
+            Command::RunModelOnFrame => self.run_model_on_frame(),
+            Command::RunModelOnSequence => self.run_model_on_sequence(),
+            Command::LoadModel => self.load_model(),
+            Command::UseBuiltinModel => self.use_builtin_model(),
+            Command::TogglePredictions => self.model.show = !self.model.show,
             Command::ZoomFit => self.view.fit = true,
             Command::ZoomOneToOne => self.view.one_to_one(ctx.pixels_per_point()),
             Command::ZoomIn | Command::ZoomOut => {

@@ -38,6 +38,11 @@ pub enum Command {
     ViewNdvi,
     ViewBlend,
     ToggleOverlay,
+    RunModelOnFrame,
+    RunModelOnSequence,
+    LoadModel,
+    UseBuiltinModel,
+    TogglePredictions,
     ZoomFit,
     ZoomOneToOne,
     ZoomIn,
@@ -118,6 +123,11 @@ impl Command {
             Self::ViewNdvi,
             Self::ViewBlend,
             Self::ToggleOverlay,
+            Self::RunModelOnFrame,
+            Self::RunModelOnSequence,
+            Self::LoadModel,
+            Self::UseBuiltinModel,
+            Self::TogglePredictions,
             Self::ZoomFit,
             Self::ZoomOneToOne,
             Self::ZoomIn,
@@ -158,6 +168,11 @@ impl Command {
             Self::ViewNdvi => "NDVI".into(),
             Self::ViewBlend => "RGB/NIR blend".into(),
             Self::ToggleOverlay => "Ground-truth overlay".into(),
+            Self::RunModelOnFrame => "Run model on frame".into(),
+            Self::RunModelOnSequence => "Run model on sequence".into(),
+            Self::LoadModel => "Load model…".into(),
+            Self::UseBuiltinModel => "Use built-in model".into(),
+            Self::TogglePredictions => "Show predictions".into(),
             Self::ZoomFit => "Zoom to fit".into(),
             Self::ZoomOneToOne => "Zoom 1:1".into(),
             Self::ZoomIn => "Zoom in".into(),
@@ -212,6 +227,24 @@ impl Command {
             Self::ViewNdvi => "Show NDVI = (NIR - R) / (NIR + R) in false colour".into(),
             Self::ViewBlend => "Blend the colour and near-infrared images".into(),
             Self::ToggleOverlay => "Show the ground-truth likelihood of this frame".into(),
+            Self::RunModelOnFrame => {
+                "Predict this frame's likelihood map and SEPs with the model, in the background"
+                    .into()
+            }
+            Self::RunModelOnSequence => {
+                "Predict every frame of this sequence with the model, in the background (with \
+                 progress and cancel)"
+                    .into()
+            }
+            Self::LoadModel => {
+                "Use an ONNX model that follows stemmark's model contract (the path typed in the \
+                 Model section, else a file dialog)"
+                    .into()
+            }
+            Self::UseBuiltinModel => "Go back to the model that ships with stemmark".into(),
+            Self::TogglePredictions => {
+                "Show the model's likelihood map and predicted SEPs over the frame".into()
+            }
             Self::ZoomFit => "Fit the image into the canvas".into(),
             Self::ZoomOneToOne => "One image pixel per screen pixel".into(),
             Self::ZoomIn => "Zoom in about the canvas centre".into(),
@@ -252,6 +285,11 @@ impl Command {
             Self::ViewNdvi => key(Key::F7),
             Self::ViewBlend => key(Key::F8),
             Self::ToggleOverlay => key(Key::O),
+            Self::RunModelOnFrame => key(Key::R),
+            Self::RunModelOnSequence => shift(Key::R),
+            Self::LoadModel => cmd(Key::M),
+            Self::UseBuiltinModel => cmd_shift(Key::M),
+            Self::TogglePredictions => shift(Key::O),
             Self::ZoomFit => key(Key::F),
             Self::ZoomOneToOne => key(Key::Num0),
             Self::ZoomIn => key(Key::Equals),
@@ -303,5 +341,8 @@ mod tests {
         let pos = |c| order.iter().position(|(x, _)| *x == c).unwrap();
         assert!(pos(Command::Redo) < pos(Command::Undo));
         assert!(pos(Command::NextUnfinished) < pos(Command::NextFrame));
+        assert!(pos(Command::RunModelOnSequence) < pos(Command::RunModelOnFrame));
+        assert!(pos(Command::TogglePredictions) < pos(Command::ToggleOverlay));
+        assert!(pos(Command::UseBuiltinModel) < pos(Command::LoadModel));
     }
 }

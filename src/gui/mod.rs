@@ -4,6 +4,7 @@
 //! [`tools`] (point, polygon and select tools as plain state machines), [`canvas`] (zoom and pan
 //! transforms), [`view`] (pixel conversion for the RGB, NIR, NDVI and blend views), [`loader`]
 //! (background frame loading with an LRU cache), [`overlay`] (the ground-truth overlay worker),
+//! [`predict`] (the model thread, its predictions and their overlay),
 //! [`document`] (an opened dataset with its undo histories, autosave and lock), [`panels`]
 //! (drawing), [`transfer`] (the export split, import and export dialogs), [`theme`] (every
 //! colour) and [`app`] (the eframe application).
@@ -16,6 +17,7 @@ pub mod document;
 pub mod loader;
 pub mod overlay;
 pub mod panels;
+pub mod predict;
 pub mod theme;
 pub mod tools;
 pub mod transfer;

@@ -1,5 +1,6 @@
 //! The panels of the window: menu and tool bar, dataset browser and frame list, the canvas, the
-//! side panel (classes, view, overlay, selection, proposals), the status bar and the help window.
+//! side panel (classes, view, overlay, model, selection, proposals), the status bar and the help
+//! window.
 //! Widgets only emit [`Command`]s or set view state; edits go through the app.
 
 use egui::{Align2, Color32, FontId, Pos2, Rect, RichText, Sense, Shape, Stroke, Vec2};
@@ -38,7 +39,7 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
 }
 
 /// A button for a command, with its tooltip and shortcut.
-fn command_button(app: &mut Workbench, ui: &mut egui::Ui, command: Command) {
+pub(super) fn command_button(app: &mut Workbench, ui: &mut egui::Ui, command: Command) {
     let mut tip = command.tooltip();
     if let Some(s) = command.shortcut() {
         tip = format!("{tip} ({})", ui.ctx().format_shortcut(&s));
@@ -110,6 +111,15 @@ fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             ] {
                 menu_item(app, ui, c);
             }
+        });
+        ui.menu_button("Model", |ui| {
+            menu_item(app, ui, Command::RunModelOnFrame);
+            menu_item(app, ui, Command::RunModelOnSequence);
+            ui.separator();
+            menu_item(app, ui, Command::LoadModel);
+            menu_item(app, ui, Command::UseBuiltinModel);
+            ui.separator();
+            menu_item(app, ui, Command::TogglePredictions);
         });
         ui.menu_button("Help", |ui| menu_item(app, ui, Command::ShowHelp));
         ui.separator();
@@ -351,6 +361,7 @@ fn side_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         }
         ui.separator();
 
+        super::predict::model_ui(app, ui);
         selection_ui(app, ui);
         proposals_ui(app, ui);
         conflicts_ui(app, ui);
@@ -504,6 +515,14 @@ fn status_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                         ui.label(format!("R {r} G {g} B {b} NIR {n}"));
                     }
                 }
+                if app.predictions_shown()
+                    && let Some(v) = app
+                        .prediction_of_current_frame()
+                        .and_then(|prediction| prediction.likelihood_at(p))
+                {
+                    ui.label(format!("Predicted {v:.2}"))
+                        .on_hover_text("The model's likelihood under the pointer");
+                }
             }
             None => {
                 ui.label("—");
@@ -651,6 +670,7 @@ fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         let alpha = (app.overlay.opacity.clamp(0.0, 1.0) * 255.0) as u8;
         painter.image(tex.id(), image_rect, uv, Color32::from_white_alpha(alpha));
     }
+    super::predict::paint_overlay(app, &painter, &transform);
     if app.mode == ViewMode::Ndvi {
         ndvi_legend(&painter, rect);
     }
@@ -704,6 +724,7 @@ fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     }
 
     paint_plants(app, &painter, &transform);
+    super::predict::paint_seps(app, &painter, &transform);
     paint_canvas_message(app, &painter, rect);
 }
 

@@ -22,6 +22,11 @@ pub const SELECTION: Color32 = Color32::from_rgb(255, 255, 255);
 pub const UNCERTAIN: Color32 = Color32::from_rgb(255, 235, 59);
 /// Proposals copied from the previous frame, not accepted yet.
 pub const PROPOSAL: Color32 = Color32::from_rgb(0, 229, 255);
+/// SEPs predicted by the model (not annotations): hollow diamonds with a dark outline.
+pub const PREDICTION: Color32 = Color32::from_rgb(255, 48, 48);
+/// The colour map of the predicted likelihood overlay (viridis, so that it reads apart from the
+/// ground truth's magma when both are shown).
+pub const PREDICTION_MAP: colorous::Gradient = colorous::VIRIDIS;
 /// The polygon being drawn.
 pub const DRAWING: Color32 = Color32::from_rgb(255, 255, 255);
 /// The box of a box selection.

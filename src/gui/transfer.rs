@@ -31,6 +31,7 @@ pub enum PickFor {
     Dataset,
     SplitOutput,
     Interchange,
+    Model,
 }
 
 /// One split's line of the plan preview.

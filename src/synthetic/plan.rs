@@ -62,7 +62,11 @@ pub(crate) struct World {
 pub(crate) struct FrameLook {
     /// Gain per band (R, G, B, NIR): exposure, passing clouds, white balance.
     pub gain: [f32; 4],
+    /// Standard deviation of the lens's point spread in the visible bands, px.
     pub blur_sigma_px: f32,
+    /// Motion blur along the direction of travel (image x) during the exposure, as a standard
+    /// deviation, px.
+    pub motion_sigma_px: f32,
     pub noise_seed: u64,
 }
 
@@ -202,7 +206,8 @@ fn frame_looks(run_seed: u64, frames: usize) -> Vec<FrameLook> {
             let g = exposure * cloud * flicker;
             FrameLook {
                 gain: balance.map(|b| (b * g) as f32),
-                blur_sigma_px: rng.random_range(0.5..0.85),
+                blur_sigma_px: rng.random_range(1.05..1.35),
+                motion_sigma_px: rng.random_range(0.0..0.35),
                 noise_seed: derive(run_seed, "sensor noise", k as u64),
             }
         })

@@ -129,6 +129,9 @@ struct Vegetation {
     rank: Vec<u32>,
 }
 
+/// The NIR band's point spread is this much wider than the visible bands'.
+const NIR_PSF_FACTOR: f32 = 1.2;
+
 /// Rough width of the soil's coarse grid, px: the low-frequency factor is interpolated between.
 const COARSE_PX: usize = 8;
 
@@ -148,7 +151,8 @@ pub(crate) fn render_planned(plan: &SequencePlan, k: usize) -> RenderedFrame {
         .copied()
         .unwrap_or(super::plan::FrameLook {
             gain: [1.0; 4],
-            blur_sigma_px: 0.6,
+            blur_sigma_px: 1.2,
+            motion_sigma_px: 0.0,
             noise_seed: 0,
         });
     let cam = ImageCamera::new(pose, w, h);
@@ -184,7 +188,7 @@ pub(crate) fn render_planned(plan: &SequencePlan, k: usize) -> RenderedFrame {
         let label = index as u32 + 1;
         for mut leaf in plant.leaves(week) {
             // Leaves facing the sun are a little brighter.
-            leaf.shade *= (1.0 + 0.1 * (leaf.angle - plan.sun_azimuth).cos()) as f32;
+            leaf.shade *= (1.0 + 0.16 * (leaf.angle - plan.sun_azimuth).cos()) as f32;
             rank += 1;
             drawn[index] += raster_leaf(&leaf, world, &cam, (w, h), (label, rank), &mut veg);
         }
@@ -241,8 +245,15 @@ pub(crate) fn render_planned(plan: &SequencePlan, k: usize) -> RenderedFrame {
         }
     }
     apply_light(&mut img, w, h, look.gain);
-    for band in &mut img.bands {
-        gaussian_blur(band, w, h, look.blur_sigma_px);
+    // The lens's point spread (NIR a little wider: focus shift and deeper absorption in the
+    // silicon) and motion along the row during the exposure, along image x.
+    for (c, band) in img.bands.iter_mut().enumerate() {
+        let psf = if c == 3 {
+            NIR_PSF_FACTOR * look.blur_sigma_px
+        } else {
+            look.blur_sigma_px
+        };
+        gaussian_blur(band, w, h, psf.hypot(look.motion_sigma_px), psf);
     }
 
     // Sensor noise and quantization.
@@ -251,8 +262,9 @@ pub(crate) fn render_planned(plan: &SequencePlan, k: usize) -> RenderedFrame {
     let mut rgb = vec![0u16; 3 * n];
     let mut nir = vec![0u16; n];
     // Read noise and shot noise, as variances in units of the full scale.
-    let read_var = (1.0f32 / 255.0).powi(2);
-    let shot_gain = 1.6e-4f32;
+    // About 1 DN at soil levels and 1.3 DN on bright NIR leaves, on the 8-bit scale.
+    let read_var = (0.8f32 / 255.0).powi(2);
+    let shot_gain = 3.1e-5f32;
     for i in 0..n {
         for c in 0..4 {
             let v = img.bands[c][i];
@@ -556,35 +568,56 @@ fn apply_light(img: &mut Planes, w: usize, h: usize, gain: [f32; 4]) {
     }
 }
 
-/// Separable Gaussian blur with a 5-tap kernel (sigma up to about 1 px), borders clamped.
-fn gaussian_blur(band: &mut [f32], w: usize, h: usize, sigma: f32) {
-    let mut k = [0f32; 5];
-    for (t, kt) in k.iter_mut().enumerate() {
-        let x = t as f32 - 2.0;
-        *kt = (-x * x / (2.0 * sigma * sigma)).exp();
-    }
+/// Normalised Gaussian taps for `sigma` px, radius ⌈3σ⌉ (at least 1, at most 12).
+fn gaussian_taps(sigma: f32) -> Vec<f32> {
+    let sigma = sigma.max(0.05);
+    let r = ((3.0 * sigma).ceil() as usize).clamp(1, 12);
+    let mut k: Vec<f32> = (0..=2 * r)
+        .map(|t| {
+            let x = t as f32 - r as f32;
+            (-x * x / (2.0 * sigma * sigma)).exp()
+        })
+        .collect();
     let sum: f32 = k.iter().sum();
     k.iter_mut().for_each(|v| *v /= sum);
+    k
+}
+
+/// Separable Gaussian blur, `sigma_x` along rows and `sigma_y` along columns (px), borders
+/// clamped: the lens's point spread plus motion along the direction of travel.
+fn gaussian_blur(band: &mut [f32], w: usize, h: usize, sigma_x: f32, sigma_y: f32) {
+    if w == 0 || h == 0 {
+        return;
+    }
+    let kx = gaussian_taps(sigma_x);
+    let rx = kx.len() / 2;
     let mut tmp = vec![0f32; band.len()];
-    for row in 0..h {
-        let line = &band[row * w..(row + 1) * w];
-        for col in 0..w {
+    for (line, out) in band.chunks_exact(w).zip(tmp.chunks_exact_mut(w)) {
+        for (col, o) in out.iter_mut().enumerate() {
             let mut acc = 0.0;
-            for (t, kt) in k.iter().enumerate() {
-                let c = (col + t).saturating_sub(2).min(w - 1);
-                acc += kt * line[c];
+            if col >= rx && col + rx < w {
+                for (kt, &v) in kx.iter().zip(&line[col - rx..=col + rx]) {
+                    acc += kt * v;
+                }
+            } else {
+                for (t, kt) in kx.iter().enumerate() {
+                    let c = (col + t).saturating_sub(rx).min(w - 1);
+                    acc += kt * line[c];
+                }
             }
-            tmp[row * w + col] = acc;
+            *o = acc;
         }
     }
+    let ky = gaussian_taps(sigma_y);
+    let ry = ky.len() / 2;
     for row in 0..h {
-        for col in 0..w {
-            let mut acc = 0.0;
-            for (t, kt) in k.iter().enumerate() {
-                let r = (row + t).saturating_sub(2).min(h - 1);
-                acc += kt * tmp[r * w + col];
+        let out = &mut band[row * w..(row + 1) * w];
+        out.fill(0.0);
+        for (t, &kt) in ky.iter().enumerate() {
+            let r = (row + t).saturating_sub(ry).min(h - 1);
+            for (o, &v) in out.iter_mut().zip(&tmp[r * w..(r + 1) * w]) {
+                *o += kt * v;
             }
-            band[row * w + col] = acc;
         }
     }
 }
@@ -817,9 +850,12 @@ fn leaf_color(
             let q = (along - bb.abs() * 0.9) / leaf.vein_spacing;
             let fr = q - q.floor() - 0.5;
             let vein = bump(fr * leaf.vein_spacing / vein_w) * (1.0 - s * s);
-            let f = shade * (1.0 - 0.35 * s * s) * (1.0 + 0.2 * nz) * (0.92 + 0.16 * t);
+            let cup = shade * (1.0 - 0.35 * s * s);
+            let f = cup * (1.0 + 0.2 * nz) * (0.89 + 0.22 * t);
             let vis = f * (1.0 + 0.3 * mid + 0.1 * vein);
-            let nir = f * (1.0 + 0.04 * mid);
+            // NIR light scatters through the leaf and between leaves: its crinkle shading is
+            // softer than the visible bands'.
+            let nir = cup * (1.0 + 0.12 * nz) * (0.92 + 0.16 * t) * (1.0 + 0.04 * mid);
             let spec = (0.06 * smoothstep(0.1, 0.5, sheen + 0.3 * nz) * (1.0 - s * s)) as f32;
             let c = leaf.blade_color;
             (
@@ -874,6 +910,27 @@ mod tests {
         assert!((q[0] - 10.25).abs() < 1e-9 && (q[1] - 900.5).abs() < 1e-9);
         let c = cam.world(648.0, 483.0);
         assert!((c[0] - 1500.0).abs() < 1e-9 && (c[1] + 20.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn blur_keeps_the_level_and_spreads_an_impulse_by_sigma() {
+        let (w, h) = (41, 33);
+        let mut flat = vec![0.4f32; w * h];
+        gaussian_blur(&mut flat, w, h, 1.6, 1.2);
+        assert!(flat.iter().all(|&v| (v - 0.4).abs() < 1e-5));
+        let mut spot = vec![0f32; w * h];
+        spot[16 * w + 20] = 1.0;
+        gaussian_blur(&mut spot, w, h, 1.6, 1.2);
+        let (mut sum, mut vx, mut vy) = (0f64, 0f64, 0f64);
+        for (i, &v) in spot.iter().enumerate() {
+            let (dx, dy) = ((i % w) as f64 - 20.0, (i / w) as f64 - 16.0);
+            sum += f64::from(v);
+            vx += f64::from(v) * dx * dx;
+            vy += f64::from(v) * dy * dy;
+        }
+        assert!((sum - 1.0).abs() < 1e-5, "{sum}");
+        assert!((vx.sqrt() - 1.6).abs() < 0.02, "{}", vx.sqrt());
+        assert!((vy.sqrt() - 1.2).abs() < 0.02, "{}", vy.sqrt());
     }
 
     #[test]

@@ -98,7 +98,7 @@ impl Soil {
         let c = self.tone[0].get([bx / 240.0 + 17.0, by / 240.0 + 5.0]);
         let crust = self.crust * smoothstep(0.05, 0.35, c);
         [
-            ((1.0 + 0.3 * tone) * (1.0 - 0.28 * wet)) as f32,
+            ((1.0 + 0.55 * tone) * (1.0 - 0.28 * wet)) as f32,
             warp_x as f32,
             warp_y as f32,
             crust as f32,

@@ -1,0 +1,321 @@
+//! Running a likelihood model with tract: loading and checking it, padding, inference, cropping.
+
+use std::collections::HashMap;
+use std::io::Cursor;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+use ndarray::Array2;
+use tract_linalg::multithread::{Executor, multithread_tract_scope};
+use tract_onnx::prelude::*;
+
+use super::contract::{ModelInfo, check_signature, read_info};
+use super::error::NetworkError;
+use crate::dataset::FrameImage;
+use crate::detection::Detection;
+use crate::export::{StackedImage, downsample_stack};
+
+/// The largest ONNX file stemmark reads (the built-in one is far smaller).
+pub const MAX_MODEL_BYTES: u64 = 1 << 30;
+/// The largest input, in pixels of the network (after downsampling), run as one piece:
+/// about 4096 × 4096, a 8192 × 8192 frame at the paper's downsampling.
+pub const MAX_INPUT_PIXELS: usize = 4096 * 4096;
+
+type Plan = Arc<TypedRunnableModel>;
+
+/// A loaded model, checked against the contract, ready to run on frames of any size.
+///
+/// Plans are optimised per padded input size on first use and kept, so every frame of a
+/// sequence after the first runs on a plan made for its size. Safe to share between threads;
+/// runs are serialised by tract's executor, not by the caller.
+pub struct Network {
+    origin: String,
+    info: ModelInfo,
+    model: InferenceModel,
+    plans: Mutex<HashMap<(usize, usize), Plan>>,
+    executor: Executor,
+    threads: usize,
+}
+
+impl std::fmt::Debug for Network {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Network")
+            .field("origin", &self.origin)
+            .field("info", &self.info)
+            .field("threads", &self.threads)
+            .finish_non_exhaustive()
+    }
+}
+
+/// One frame's prediction: the likelihood map at the network's resolution and the SEPs
+/// extracted from it (DESIGN §4.3), in full-resolution pixels.
+#[derive(Clone, Debug)]
+pub struct FramePrediction {
+    pub map: Array2<f32>,
+    /// Factor from the full-resolution frame to `map`.
+    pub downsample: u32,
+    pub seps: Vec<Detection>,
+}
+
+impl Network {
+    /// Loads an ONNX file and checks it against the contract.
+    pub fn load(path: &Path) -> Result<Self, NetworkError> {
+        let origin = path.display().to_string();
+        let io = |source| NetworkError::Io {
+            path: path.to_owned(),
+            source,
+        };
+        let bytes = std::fs::metadata(path).map_err(io)?.len();
+        if bytes > MAX_MODEL_BYTES {
+            return Err(NetworkError::TooLarge { origin, bytes });
+        }
+        let data = std::fs::read(path).map_err(io)?;
+        Self::from_bytes(&data, origin)
+    }
+
+    /// Parses and checks a model from the bytes of an ONNX file; `origin` names it in messages.
+    pub fn from_bytes(data: &[u8], origin: String) -> Result<Self, NetworkError> {
+        if data.is_empty() {
+            return Err(NetworkError::NotOnnx {
+                origin,
+                reason: "the file is empty".to_owned(),
+            });
+        }
+        let onnx = tract_onnx::onnx();
+        let proto = onnx
+            .proto_model_for_read(&mut Cursor::new(data))
+            .map_err(|e| NetworkError::NotOnnx {
+                origin: origin.clone(),
+                reason: root_cause(&e),
+            })?;
+        if proto.graph.is_none() {
+            return Err(NetworkError::NotOnnx {
+                origin,
+                reason: "it holds no graph".to_owned(),
+            });
+        }
+        let model = onnx
+            .model_for_proto_model(&proto)
+            .map_err(|e| NetworkError::Unsupported {
+                origin: origin.clone(),
+                reason: root_cause(&e),
+            })?;
+        let info =
+            read_info(&model.properties, data.len()).map_err(|problem| NetworkError::Contract {
+                origin: origin.clone(),
+                problem,
+            })?;
+        check_signature(&model).map_err(|problem| NetworkError::Contract {
+            origin: origin.clone(),
+            problem,
+        })?;
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let network = Self {
+            origin,
+            info,
+            model,
+            plans: Mutex::new(HashMap::new()),
+            executor: executor(threads),
+            threads,
+        };
+        network.trial_run()?;
+        Ok(network)
+    }
+
+    /// Where the model came from: a path, or "the built-in model".
+    pub fn origin(&self) -> &str {
+        &self.origin
+    }
+
+    pub fn info(&self) -> &ModelInfo {
+        &self.info
+    }
+
+    /// Threads tract uses for one inference (default: all cores).
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    pub fn set_threads(&mut self, threads: usize) {
+        self.threads = threads.max(1);
+        self.executor = executor(self.threads);
+    }
+
+    /// Downsamples a frame by the model's factor and stacks R, G, B, NIR in [0, 1]: the input
+    /// [`Network::infer`] takes (the same arithmetic as the export, DESIGN §4.5).
+    pub fn prepare(&self, image: &FrameImage) -> Result<StackedImage, NetworkError> {
+        let stacked = downsample_stack(image, self.info.downsample);
+        if stacked.width == 0 || stacked.height == 0 {
+            return Err(NetworkError::FrameTooSmall {
+                width: image.width,
+                height: image.height,
+                downsample: self.info.downsample,
+            });
+        }
+        Ok(stacked)
+    }
+
+    /// The likelihood map of a prepared input, at the input's size: padded to a multiple of the
+    /// stride by repeating the edge pixels, inferred, cropped back.
+    pub fn infer(&self, input: &StackedImage) -> Result<Array2<f32>, NetworkError> {
+        let (w, h) = (input.width, input.height);
+        if w == 0 || h == 0 {
+            return Err(NetworkError::FrameTooSmall {
+                width: w as u32,
+                height: h as u32,
+                downsample: 1,
+            });
+        }
+        let stride = self.info.stride as usize;
+        let (ph, pw) = (h.div_ceil(stride) * stride, w.div_ceil(stride) * stride);
+        if ph.saturating_mul(pw) > MAX_INPUT_PIXELS {
+            return Err(NetworkError::FrameTooLarge {
+                width: w,
+                height: h,
+                max_pixels: MAX_INPUT_PIXELS,
+            });
+        }
+        let tensor = padded_planar(input, ph, pw)?;
+        let plan = self.plan(ph, pw)?;
+        let outputs =
+            multithread_tract_scope(self.executor.clone(), || plan.run(tvec![tensor.into()]))
+                .map_err(|e| self.inference_error(&e))?;
+        let output = outputs.first().ok_or_else(|| NetworkError::BadOutput {
+            origin: self.origin.clone(),
+            problem: "it returned no output".to_owned(),
+        })?;
+        let view = output
+            .to_plain_array_view::<f32>()
+            .map_err(|e| self.inference_error(&e))?;
+        if view.shape() != [1, 1, ph, pw] {
+            return Err(NetworkError::BadOutput {
+                origin: self.origin.clone(),
+                problem: format!(
+                    "its output is {:?} for a [1, 4, {ph}, {pw}] input; stemmark needs \
+                     [1, 1, {ph}, {pw}]",
+                    view.shape()
+                ),
+            });
+        }
+        let mut map = Array2::<f32>::zeros((h, w));
+        for ((row, col), out) in map.indexed_iter_mut() {
+            let v = view[[0, 0, row, col]];
+            if !v.is_finite() {
+                return Err(NetworkError::BadOutput {
+                    origin: self.origin.clone(),
+                    problem: format!("it gave {v} at pixel ({col}, {row})"),
+                });
+            }
+            *out = v;
+        }
+        Ok(map)
+    }
+
+    /// SEPs of a likelihood map at this model's downsampling, in full-resolution pixels.
+    pub fn extract(&self, map: &Array2<f32>) -> Result<Vec<Detection>, NetworkError> {
+        crate::detection::extract_seps_full_res(map.view(), f64::from(self.info.downsample))
+            .map_err(|e| NetworkError::BadOutput {
+                origin: self.origin.clone(),
+                problem: e.to_string(),
+            })
+    }
+
+    /// [`Network::prepare`], [`Network::infer`] and [`Network::extract`] in one call.
+    pub fn predict_frame(&self, image: &FrameImage) -> Result<FramePrediction, NetworkError> {
+        let input = self.prepare(image)?;
+        let map = self.infer(&input)?;
+        let seps = self.extract(&map)?;
+        Ok(FramePrediction {
+            map,
+            downsample: self.info.downsample,
+            seps,
+        })
+    }
+
+    /// The optimised plan for a padded input size, made on first use.
+    fn plan(&self, ph: usize, pw: usize) -> Result<Plan, NetworkError> {
+        let mut plans = self
+            .plans
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some(plan) = plans.get(&(ph, pw)) {
+            return Ok(plan.clone());
+        }
+        let plan = self
+            .model
+            .clone()
+            .with_input_fact(0, f32::fact([1, 4, ph, pw]).into())
+            .and_then(|m| m.into_optimized())
+            .and_then(|m| m.into_runnable())
+            .map_err(|e| NetworkError::Unsupported {
+                origin: self.origin.clone(),
+                reason: format!("for a [1, 4, {ph}, {pw}] input: {}", root_cause(&e)),
+            })?;
+        // A plan per size: a dataset has one or two sizes, a user clicking through odd crops a
+        // few more. Keep the cache bounded all the same.
+        if plans.len() >= 8 {
+            plans.clear();
+        }
+        plans.insert((ph, pw), plan.clone());
+        Ok(plan)
+    }
+
+    /// Runs the model once on a small input, so that a model which cannot run, or gives an
+    /// output of another size, is refused on load rather than on the first frame.
+    fn trial_run(&self) -> Result<(), NetworkError> {
+        let side = (2 * self.info.stride as usize).max(32);
+        let input = StackedImage {
+            width: side,
+            height: side,
+            pixels: vec![[0.5; 4]; side * side],
+        };
+        self.infer(&input).map(|_| ())
+    }
+
+    fn inference_error(&self, e: &TractError) -> NetworkError {
+        NetworkError::Inference {
+            origin: self.origin.clone(),
+            reason: root_cause(e),
+        }
+    }
+}
+
+fn executor(threads: usize) -> Executor {
+    if threads <= 1 {
+        Executor::SingleThread
+    } else {
+        Executor::multithread(threads)
+    }
+}
+
+/// The input as a `[1, 4, ph, pw]` tensor, channel-planar, the right and bottom borders filled
+/// by repeating the last column and row (zeros would read as a dark edge).
+fn padded_planar(input: &StackedImage, ph: usize, pw: usize) -> Result<Tensor, NetworkError> {
+    let (w, h) = (input.width, input.height);
+    let plane = ph * pw;
+    let mut data = vec![0f32; 4 * plane];
+    for row in 0..ph {
+        let src_row = row.min(h - 1);
+        let Some(src) = input.pixels.get(src_row * w..(src_row + 1) * w) else {
+            continue;
+        };
+        for col in 0..pw {
+            let px = src.get(col.min(w - 1)).copied().unwrap_or([0.0; 4]);
+            for (c, v) in px.iter().enumerate() {
+                if let Some(slot) = data.get_mut(c * plane + row * pw + col) {
+                    *slot = *v;
+                }
+            }
+        }
+    }
+    Tensor::from_shape(&[1, 4, ph, pw], &data).map_err(|e| NetworkError::Inference {
+        origin: "the input".to_owned(),
+        reason: root_cause(&e),
+    })
+}
+
+/// The innermost message of a tract error chain, with its context above it, on one line.
+fn root_cause(e: &TractError) -> String {
+    let parts: Vec<String> = e.chain().map(ToString::to_string).collect();
+    parts.join(": ")
+}
