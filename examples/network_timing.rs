@@ -11,10 +11,10 @@
 
 use std::time::Instant;
 
-use stemmark::dataset::FrameImage;
-use stemmark::export::StackedImage;
 use stemmark::network::Network;
-use stemmark::synthetic::{SynthConfig, render_frame};
+
+#[path = "../benches/support/network_input.rs"]
+mod network_input;
 
 fn stats(mut times: Vec<f64>) -> (f64, f64) {
     times.sort_by(f64::total_cmp);
@@ -45,17 +45,7 @@ fn main() -> anyhow::Result<()> {
     if let Some(threads) = args.get(2).and_then(|t| t.parse().ok()) {
         network.set_threads(threads);
     }
-    let side = 512;
-    let input = StackedImage {
-        width: side,
-        height: side,
-        pixels: (0..side * side)
-            .map(|i| {
-                let v = (i % 251) as f32 / 250.0;
-                [v, 1.0 - v, 0.5 * v, 0.25 + 0.5 * v]
-            })
-            .collect(),
-    };
+    let input = network_input::ramp(512);
     let (best, median) = time(runs, || network.infer(&input));
     println!(
         "{}: {} threads; infer 4x512x512: best {best:.1} ms, median {median:.1} ms ({:.1}/s)",
@@ -63,14 +53,8 @@ fn main() -> anyhow::Result<()> {
         network.threads(),
         1e3 / median
     );
-    let frame = render_frame(&SynthConfig::default(), "A-W4", 3)?;
-    let image = FrameImage {
-        width: frame.width,
-        height: frame.height,
-        bit_depth: frame.bit_depth,
-        rgb: frame.rgb,
-        nir: frame.nir,
-    };
+    let image = network_input::demo_frame()
+        .ok_or_else(|| anyhow::anyhow!("cannot render a synthetic frame"))?;
     let prepared = network.prepare(&image)?;
     let (best, median) = time(runs, || network.infer(&prepared));
     println!("infer 4x483x648 (padded): best {best:.1} ms, median {median:.1} ms");

@@ -36,6 +36,17 @@ pub struct Detection {
     pub area_px: usize,
 }
 
+impl Detection {
+    /// As a predictions file's entry: position and score.
+    pub fn scored_sep(&self) -> crate::dataset::ScoredSep {
+        crate::dataset::ScoredSep {
+            x: self.position.x,
+            y: self.position.y,
+            score: self.score,
+        }
+    }
+}
+
 /// Why SEPs cannot be extracted.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
 pub enum DetectionError {

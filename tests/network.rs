@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 
 use assert_cmd::Command;
 use predicates::prelude::*;
-use stemmark::dataset::ScoredSep;
 use stemmark::dataset::{Dataset, FrameImage, load_frame_image};
+use stemmark::detection::Detection;
 use stemmark::evaluation::{FrameInput, evaluate};
 use stemmark::network::{Network, NetworkError};
 
@@ -129,15 +129,7 @@ fn the_built_in_model_finds_the_plants_of_generated_frames() {
         frames.push(FrameInput {
             gt: annotation.certain_seps(),
             uncertain: annotation.uncertain_seps(),
-            detections: prediction
-                .seps
-                .iter()
-                .map(|d| ScoredSep {
-                    x: d.position.x,
-                    y: d.position.y,
-                    score: d.score,
-                })
-                .collect(),
+            detections: prediction.seps.iter().map(Detection::scored_sep).collect(),
         });
     }
     // At the table threshold, 12 mm (40 px at 0.3 mm/px).

@@ -13,8 +13,9 @@ use serde::{Deserialize, Serialize};
 use super::{DemoArgs, SynthArgs, Ui, ValidateArgs, prepare_output_dir};
 use crate::dataset::io::write_json_atomic;
 use crate::dataset::{
-    Dataset, FrameAnnotation, FrameStatus, Predictions, SCHEMA_VERSION, ScoredSep, Sequence,
+    Dataset, FrameAnnotation, FrameStatus, Predictions, SCHEMA_VERSION, Sequence,
 };
+use crate::detection::Detection;
 use crate::evaluation::{Distance, FrameInput};
 use crate::predictions::{DETECT_MARKER, files_with_extension};
 use crate::report::{ReportInput, SequenceInput};
@@ -369,14 +370,7 @@ pub fn detect(args: &DetectArgs, ui: &Ui) -> Result<usize> {
                 frame: frame.clone(),
                 downsample,
                 source: Some(map_path.display().to_string()),
-                seps: detections
-                    .iter()
-                    .map(|d| ScoredSep {
-                        x: d.position.x,
-                        y: d.position.y,
-                        score: d.score,
-                    })
-                    .collect(),
+                seps: detections.iter().map(Detection::scored_sep).collect(),
                 extra: Default::default(),
             };
             crate::predictions::write_predictions(&args.out, &predictions)?;

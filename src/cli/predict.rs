@@ -9,7 +9,8 @@ use ndarray::Array2;
 
 use super::commands::select_sequences;
 use super::{Ui, prepare_output_dir};
-use crate::dataset::{Dataset, Predictions, SCHEMA_VERSION, ScoredSep, load_frame_image};
+use crate::dataset::{Dataset, Predictions, SCHEMA_VERSION, load_frame_image};
+use crate::detection::Detection;
 use crate::export::StackedImage;
 use crate::network::Network;
 use crate::predictions::{PREDICT_MARKER, map_path, write_marker, write_predictions};
@@ -157,14 +158,7 @@ fn write_frame(
         frame: job.frame.name.clone(),
         downsample: f64::from(network.info().downsample),
         source,
-        seps: detections
-            .iter()
-            .map(|d| ScoredSep {
-                x: d.position.x,
-                y: d.position.y,
-                score: d.score,
-            })
-            .collect(),
+        seps: detections.iter().map(Detection::scored_sep).collect(),
         extra,
     };
     write_predictions(&args.out, &predictions)?;

@@ -907,8 +907,29 @@ fn paint_canvas_message(app: &Workbench, painter: &egui::Painter, rect: Rect) {
 }
 
 fn ndvi_legend(painter: &egui::Painter, rect: Rect) {
+    colour_bar_legend(
+        painter,
+        rect,
+        0.0,
+        |t| ndvi_color(t * 2.0 - 1.0),
+        &[(0.0, "-1"), (0.5, "0"), (1.0, "1")],
+        "NDVI",
+    );
+}
+
+/// A colour bar at the bottom right of `rect` (raised by `raise` points above another one):
+/// `colour` maps a position t in [0, 1] along the bar to a colour, `ticks` are labels at
+/// positions along it, `title` sits above it.
+pub(crate) fn colour_bar_legend(
+    painter: &egui::Painter,
+    rect: Rect,
+    raise: f32,
+    colour: impl Fn(f32) -> [u8; 3],
+    ticks: &[(f32, &str)],
+    title: &str,
+) {
     let bar = Rect::from_min_size(
-        rect.right_bottom() - Vec2::new(230.0, 44.0),
+        rect.right_bottom() - Vec2::new(230.0, 44.0 + raise),
         Vec2::new(200.0, 12.0),
     );
     painter.rect_filled(
@@ -920,14 +941,14 @@ fn ndvi_legend(painter: &egui::Painter, rect: Rect) {
     for i in 0..steps {
         let t0 = i as f32 / steps as f32;
         let t1 = (i + 1) as f32 / steps as f32;
-        let [r, g, b] = ndvi_color(t0 * 2.0 - 1.0);
+        let [r, g, b] = colour((t0 + t1) / 2.0);
         let cell = Rect::from_min_max(
             Pos2::new(bar.left() + t0 * bar.width(), bar.top()),
             Pos2::new(bar.left() + t1 * bar.width() + 0.5, bar.bottom()),
         );
         painter.rect_filled(cell, 0.0, theme::rgb(r, g, b));
     }
-    for (t, label) in [(0.0, "-1"), (0.5, "0"), (1.0, "1")] {
+    for &(t, label) in ticks {
         painter.text(
             Pos2::new(bar.left() + t * bar.width(), bar.bottom() + 2.0),
             Align2::CENTER_TOP,
@@ -939,7 +960,7 @@ fn ndvi_legend(painter: &egui::Painter, rect: Rect) {
     painter.text(
         bar.center_top() - Vec2::new(0.0, 2.0),
         Align2::CENTER_BOTTOM,
-        "NDVI",
+        title,
         FontId::proportional(12.0),
         theme::INFO_TEXT,
     );

@@ -850,43 +850,18 @@ pub(super) fn paint_seps(app: &Workbench, painter: &egui::Painter, t: &Transform
 /// The colour bar of the likelihood overlay, bottom right of the canvas (raised by `raise`
 /// points above another legend).
 fn likelihood_legend(painter: &egui::Painter, rect: Rect, raise: f32) {
-    let bar = Rect::from_min_size(
-        rect.right_bottom() - Vec2::new(230.0, 44.0 + raise),
-        Vec2::new(200.0, 12.0),
-    );
-    painter.rect_filled(
-        bar.expand2(Vec2::new(14.0, 20.0)),
-        4.0,
-        theme::LEGEND_BACKGROUND,
-    );
     let colors = overlay_colors();
-    let steps = 64;
-    for i in 0..steps {
-        let t0 = i as f32 / steps as f32;
-        let t1 = (i + 1) as f32 / steps as f32;
-        let index = ((t0 + t1) / 2.0 * 255.0).round() as usize;
-        let [r, g, b, _] = colors.get(index).copied().unwrap_or_default();
-        let cell = Rect::from_min_max(
-            Pos2::new(bar.left() + t0 * bar.width(), bar.top()),
-            Pos2::new(bar.left() + t1 * bar.width() + 0.5, bar.bottom()),
-        );
-        painter.rect_filled(cell, 0.0, theme::rgb(r, g, b));
-    }
-    for (t, label) in [(0.0, "0"), (1.0, "1")] {
-        painter.text(
-            Pos2::new(bar.left() + t * bar.width(), bar.bottom() + 2.0),
-            Align2::CENTER_TOP,
-            label,
-            FontId::proportional(12.0),
-            theme::INFO_TEXT,
-        );
-    }
-    painter.text(
-        bar.center_top() - Vec2::new(0.0, 2.0),
-        Align2::CENTER_BOTTOM,
+    crate::gui::panels::colour_bar_legend(
+        painter,
+        rect,
+        raise,
+        |t| {
+            let index = (t * 255.0).round() as usize;
+            let [r, g, b, _] = colors.get(index).copied().unwrap_or_default();
+            [r, g, b]
+        },
+        &[(0.0, "0"), (1.0, "1")],
         "Predicted likelihood (transparent at 0)",
-        FontId::proportional(12.0),
-        theme::INFO_TEXT,
     );
 }
 
