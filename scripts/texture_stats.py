@@ -27,8 +27,8 @@ Usage:
 sequence). ``--features`` writes, per patch, a few simple features (mean, std, gradient and
 |Laplacian| of red and NIR, and the NDVI mean) for a real-vs-generated classifier.
 
-Needs numpy, scipy and pillow (for example ``python3 -m venv /tmp/texture-venv &&
-/tmp/texture-venv/bin/pip install numpy scipy pillow``).
+Needs numpy, scipy and pillow (for example ``python3 -m venv ../venv &&
+../venv/bin/pip install numpy scipy pillow``).
 """
 
 from __future__ import annotations
