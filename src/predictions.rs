@@ -45,6 +45,8 @@ pub enum PredictionsError {
         path: PathBuf,
         source: std::io::Error,
     },
+    #[error(transparent)]
+    Map(#[from] crate::map_io::MapIoError),
 }
 
 /// Where the predictions file of a frame goes.
@@ -52,9 +54,10 @@ pub fn predictions_path(dir: &Path, sequence: &str, frame: &str) -> PathBuf {
     dir.join(sequence).join(format!("{frame}.json"))
 }
 
-/// Where the likelihood map of a frame goes.
-pub fn map_path(dir: &Path, sequence: &str, frame: &str) -> PathBuf {
-    dir.join(sequence).join(format!("{frame}.npy"))
+/// Where the likelihood map of a frame goes, relative to the folder (`/`-separated), as a
+/// predictions file's `source` names it.
+pub fn map_name(sequence: &str, frame: &str) -> String {
+    format!("{sequence}/{frame}.npy")
 }
 
 /// Writes one frame's predictions atomically, creating its sequence folder.
@@ -63,17 +66,37 @@ pub fn write_predictions(
     predictions: &Predictions,
 ) -> Result<PathBuf, PredictionsError> {
     let path = predictions_path(dir, &predictions.sequence, &predictions.frame);
-    if let Some(parent) = path.parent() {
-        std::fs::create_dir_all(parent).map_err(|source| PredictionsError::Write {
-            path: parent.to_owned(),
-            source,
-        })?;
-    }
+    create_parent(&path)?;
     write_json_atomic(&path, predictions).map_err(|source| PredictionsError::Write {
         path: path.clone(),
         source,
     })?;
     Ok(path)
+}
+
+/// Writes one frame's likelihood map atomically, creating its sequence folder; returns its
+/// [`map_name`].
+pub fn write_map(
+    dir: &Path,
+    sequence: &str,
+    frame: &str,
+    map: &ndarray::Array2<f32>,
+) -> Result<String, PredictionsError> {
+    let name = map_name(sequence, frame);
+    let path = dir.join(&name);
+    create_parent(&path)?;
+    crate::map_io::write_map(&path, map)?;
+    Ok(name)
+}
+
+fn create_parent(path: &Path) -> Result<(), PredictionsError> {
+    match path.parent() {
+        Some(parent) => std::fs::create_dir_all(parent).map_err(|source| PredictionsError::Write {
+            path: parent.to_owned(),
+            source,
+        }),
+        None => Ok(()),
+    }
 }
 
 /// Writes the marker file of a finished run.

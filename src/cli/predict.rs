@@ -13,7 +13,7 @@ use crate::dataset::{Dataset, Predictions, SCHEMA_VERSION, load_frame_image};
 use crate::detection::Detection;
 use crate::export::StackedImage;
 use crate::network::Network;
-use crate::predictions::{PREDICT_MARKER, map_path, write_marker, write_predictions};
+use crate::predictions::{PREDICT_MARKER, write_map, write_marker, write_predictions};
 
 #[derive(Debug, Args)]
 pub struct PredictArgs {
@@ -140,13 +140,7 @@ fn write_frame(
         .extract(map)
         .with_context(|| format!("frame {} of {}", job.frame.name, job.sequence))?;
     let source = if args.save_maps {
-        let path = map_path(&args.out, job.sequence, &job.frame.name);
-        if let Some(parent) = path.parent() {
-            std::fs::create_dir_all(parent)
-                .with_context(|| format!("cannot create {}", parent.display()))?;
-        }
-        crate::map_io::write_map(&path, map)?;
-        Some(format!("{}/{}.npy", job.sequence, job.frame.name))
+        Some(write_map(&args.out, job.sequence, &job.frame.name, map)?)
     } else {
         None
     };

@@ -484,11 +484,7 @@ fn messages_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     }
     ui.heading("Messages");
     for m in app.messages().iter().rev().take(8) {
-        let color = match m.level {
-            Level::Info => theme::INFO_TEXT,
-            Level::Warning => theme::WARNING_TEXT,
-            Level::Error => theme::ERROR_TEXT,
-        };
+        let color = theme::level_color(m.level);
         ui.label(RichText::new(&m.text).color(color));
     }
 }
@@ -886,11 +882,7 @@ fn paint_canvas_message(app: &Workbench, painter: &egui::Painter, rect: Rect) {
     painter
         .ctx()
         .request_repaint_after(INFO_MESSAGE_DURATION.saturating_sub(message.at.elapsed()));
-    let color = match message.level {
-        Level::Error => theme::ERROR_TEXT,
-        Level::Warning => theme::WARNING_TEXT,
-        Level::Info => theme::INFO_TEXT,
-    };
+    let color = theme::level_color(message.level);
     let pos = rect.center_top() + Vec2::new(0.0, 16.0);
     let galley = painter.layout(
         message.text.clone(),

@@ -76,6 +76,16 @@ pub fn with_alpha(color: Color32, a: u8) -> Color32 {
 }
 
 /// The colour that marks a frame status.
+/// The text colour of a message of `level`.
+pub fn level_color(level: crate::gui::app::Level) -> Color32 {
+    use crate::gui::app::Level;
+    match level {
+        Level::Info => INFO_TEXT,
+        Level::Warning => WARNING_TEXT,
+        Level::Error => ERROR_TEXT,
+    }
+}
+
 pub fn status_color(status: crate::dataset::FrameStatus) -> Color32 {
     use crate::dataset::FrameStatus;
     match status {

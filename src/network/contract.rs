@@ -94,8 +94,9 @@ pub fn read_info(
 }
 
 /// Checks the declared input and output of a parsed model against the contract: one input of
-/// rank 4 with 4 channels and free height and width, one output of rank 4 with 1 channel.
-/// `Err` says what is wrong, in words for the user.
+/// rank 4 with 4 channels and free height and width, and one output. `Err` says what is wrong,
+/// in words for the user. The output's shape is not declared to tract (the ONNX loader leaves
+/// output shapes to inference), so the engine's trial run on load checks it instead.
 pub fn check_signature(model: &InferenceModel) -> Result<(), String> {
     let inputs = model.input_outlets().map_err(|e| e.to_string())?;
     if inputs.len() != 1 {
@@ -139,24 +140,6 @@ pub fn check_signature(model: &InferenceModel) -> Result<(), String> {
             "its input has a fixed size of {w}×{h} px ({}); stemmark needs dynamic height and \
              width (export it with dynamic axes)",
             describe(&dims)
-        ));
-    }
-    let output = model.output_fact(0).map_err(|e| e.to_string())?;
-    let out_dims = concrete_dims(&output.shape);
-    if let Some(rank) = output.shape.rank().concretize()
-        && rank != 4
-    {
-        return Err(format!(
-            "its output has {rank} dimensions ({}); stemmark needs [N, 1, H, W]",
-            describe(&out_dims)
-        ));
-    }
-    if let Some(Some(c)) = out_dims.get(1)
-        && *c != 1
-    {
-        return Err(format!(
-            "its output has {c} channels ({}); stemmark needs 1, the likelihood map",
-            describe(&out_dims)
         ));
     }
     Ok(())

@@ -5,7 +5,7 @@ use std::io::Cursor;
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 
-use ndarray::Array2;
+use ndarray::{Array2, Axis, Ix2};
 use tract_linalg::multithread::{Executor, multithread_tract_scope};
 use tract_onnx::prelude::*;
 
@@ -197,18 +197,24 @@ impl Network {
                 ),
             });
         }
-        let mut map = Array2::<f32>::zeros((h, w));
-        for ((row, col), out) in map.indexed_iter_mut() {
-            let v = view[[0, 0, row, col]];
-            if !v.is_finite() {
-                return Err(NetworkError::BadOutput {
-                    origin: self.origin.clone(),
-                    problem: format!("it gave {v} at pixel ({col}, {row})"),
-                });
-            }
-            *out = v;
+        // The [0, 0] plane, its top-left h × w (the `s!` macro needs `unsafe`, which the crate
+        // forbids).
+        let plane = view
+            .index_axis(Axis(0), 0)
+            .index_axis_move(Axis(0), 0)
+            .into_dimensionality::<Ix2>()
+            .map_err(|e| NetworkError::BadOutput {
+                origin: self.origin.clone(),
+                problem: e.to_string(),
+            })?;
+        let cropped = plane.split_at(Axis(0), h).0.split_at(Axis(1), w).0;
+        if let Some(((row, col), v)) = cropped.indexed_iter().find(|(_, v)| !v.is_finite()) {
+            return Err(NetworkError::BadOutput {
+                origin: self.origin.clone(),
+                problem: format!("it gave {v} at pixel ({col}, {row})"),
+            });
         }
-        Ok(map)
+        Ok(cropped.to_owned())
     }
 
     /// SEPs of a likelihood map at this model's downsampling, in full-resolution pixels.

@@ -15,6 +15,9 @@ pub use contract::ModelInfo;
 pub use engine::{FramePrediction, MAX_INPUT_PIXELS, MAX_MODEL_BYTES, Network};
 pub use error::NetworkError;
 
+/// How messages name the built-in model ([`Network::origin`] of [`Network::builtin`]).
+pub const BUILTIN_ORIGIN: &str = "the built-in model";
+
 /// The built-in model's ONNX file, shipped in `assets/` and compiled into the binary.
 pub const BUILTIN_ONNX: &[u8] = include_bytes!("../../assets/network/stemmark-sep.onnx");
 
@@ -22,6 +25,6 @@ impl Network {
     /// The built-in model (DESIGN §6), trained by the project's training package on synthetic
     /// fields; see the model card in the README.
     pub fn builtin() -> Result<Self, NetworkError> {
-        Self::from_bytes(BUILTIN_ONNX, "the built-in model".to_owned())
+        Self::from_bytes(BUILTIN_ONNX, BUILTIN_ORIGIN.to_owned())
     }
 }

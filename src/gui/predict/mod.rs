@@ -676,12 +676,7 @@ pub(super) fn model_ui(app: &mut Workbench, ui: &mut egui::Ui) {
 
     run_progress_ui(app, ui);
     if let Some((level, text)) = &app.model.outcome {
-        let color = match level {
-            Level::Info => theme::INFO_TEXT,
-            Level::Warning => theme::WARNING_TEXT,
-            Level::Error => theme::ERROR_TEXT,
-        };
-        ui.label(RichText::new(text).color(color));
+        ui.label(RichText::new(text).color(theme::level_color(*level)));
     }
 
     let key = app.current_key();

@@ -44,7 +44,7 @@ impl ModelSource {
     /// How messages name it (what [`Network::origin`] will say once it is loaded).
     pub fn describe(&self) -> String {
         match self {
-            Self::Builtin => "the built-in model".to_owned(),
+            Self::Builtin => crate::network::BUILTIN_ORIGIN.to_owned(),
             Self::File(path) => path.display().to_string(),
         }
     }
