@@ -56,6 +56,13 @@ fn wait(h: &mut Harness<'_, Workbench>, what: &str, done: impl Fn(&Workbench) ->
     h.step();
 }
 
+/// After a click on "Import now" or "Export now": the job starts in that frame and runs in the
+/// background until its outcome is in the dialog.
+fn finish_transfer(h: &mut Harness<'_, Workbench>) {
+    h.step();
+    wait(h, "the import or export", |a| !a.interchange().is_running());
+}
+
 fn click_image(h: &mut Harness<'_, Workbench>, x: f64, y: f64) {
     let pos: Pos2 = h.state().ui_from_image(Point::new(x, y)).unwrap();
     h.event(Event::PointerMoved(pos));
@@ -500,7 +507,7 @@ fn import_and_export_annotations_through_the_dialog() {
     h.state_mut().interchange_mut().path = input.display().to_string();
     h.step();
     h.get_by_label("Import now").click();
-    h.step();
+    finish_transfer(&mut h);
     let ann = annotation(&h);
     let outcome = h.state().interchange().outcome.clone().unwrap().1;
     assert_eq!(ann.plants.len(), 2, "{outcome}");
@@ -512,14 +519,14 @@ fn import_and_export_annotations_through_the_dialog() {
 
     // Importing again is refused until "Replace existing annotations" is ticked.
     h.get_by_label("Import now").click();
-    h.step();
+    finish_transfer(&mut h);
     let outcome = h.state().interchange().outcome.clone().unwrap().1;
     assert!(outcome.contains("already have annotations"), "{outcome}");
     // A shape we do not support names the file and writes nothing.
     std::fs::write(input.join("000001.json"), labelme("000001", "rectangle")).unwrap();
     h.get_by_label("Replace existing annotations").click();
     h.get_by_label("Import now").click();
-    h.step();
+    finish_transfer(&mut h);
     let outcome = h.state().interchange().outcome.clone().unwrap().1;
     assert!(
         outcome.contains("rectangle") && outcome.contains("000001.json"),
@@ -570,14 +577,14 @@ fn import_and_export_annotations_through_the_dialog() {
         h.state_mut().interchange_mut().path = out.display().to_string();
         h.step();
         h.get_by_label("Export now").click();
-        h.step();
+        finish_transfer(&mut h);
         let outcome = h.state().interchange().outcome.clone().unwrap().1;
         assert!(outcome.contains("Exported 4 frames"), "{outcome}");
         let text = std::fs::read_to_string(out.join(file)).unwrap();
         assert!(text.contains(x) && text.contains(y), "{format}: {text}");
         // Into a folder that is not empty: refused.
         h.get_by_label("Export now").click();
-        h.step();
+        finish_transfer(&mut h);
         let outcome = h.state().interchange().outcome.clone().unwrap().1;
         assert!(outcome.contains("not empty"), "{outcome}");
     }

@@ -1,7 +1,8 @@
 //! The editing core of the annotation workbench: edits, undo, autosave, the dataset lock, change
 //! detection and proposals copied from the previous frame. No GUI toolkit here.
 //!
-//! How a front end uses it, in order:
+//! [`Document`] is the editing service that does steps 1 to 6 and 9 for a front end: the
+//! workbench opens one and calls it for every change. Underneath, in order:
 //! 1. [`DatasetLock::acquire`] on the dataset root; on [`LockError::Held`] open read-only and
 //!    show the error's message.
 //! 2. [`changed_since_last_session`]: tell the user which annotation files another program
@@ -23,6 +24,7 @@
 pub mod autosave;
 pub mod changes;
 pub mod copy;
+pub mod document;
 pub mod edit;
 pub mod history;
 pub mod lock;
@@ -33,6 +35,7 @@ pub use changes::{
     ChangeState, Fingerprint, annotation_files, changed_files, changed_since_last_session,
 };
 pub use copy::{proposals_from_previous, without_duplicates};
+pub use document::{Document, DocumentError, Resolution, Snapshot};
 pub use edit::{Applied, Edit, EditError, PROPOSAL_KEY, apply, is_proposal, plant_geometry};
 pub use history::{DEFAULT_UNDO_LIMIT, History, Session};
 pub use lock::{DatasetLock, LOCK_FILE_NAME, LockError, LockHolder};

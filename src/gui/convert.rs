@@ -1,17 +1,22 @@
 //! "Save as…": writes the open dataset (any layout, plantcentroids included) in stemmark's own
-//! format into a new folder, with the annotations as they are in memory. Built on the dataset
-//! module's writers; images are copied byte for byte (only the layout changes).
+//! format into a new folder, with the annotations as they were in memory when the user asked.
+//! Built on the dataset module's writers; images are copied byte for byte (only the layout
+//! changes). It runs as a background job: it copies every image.
 
 use std::path::Path;
 
-use crate::annotate::FrameKey;
+use crate::annotate::Snapshot;
 use crate::dataset::{save_annotation_file, save_dataset_meta, save_sequence_meta};
 
-use super::document::Document;
+use super::jobs::JobProgress;
 
-/// Writes `doc` into `target` (which must be missing or empty); returns the number of frames.
-/// On an error the files already written stay, and the message names what failed.
-pub fn save_as(doc: &Document, target: &Path) -> Result<usize, String> {
+/// Writes `snapshot` into `target` (which must be missing or empty); returns the number of
+/// frames. On an error the files already written stay, and the message names what failed.
+pub fn save_as(
+    snapshot: &Snapshot,
+    target: &Path,
+    progress: &JobProgress,
+) -> Result<usize, String> {
     if target.exists() {
         let empty = std::fs::read_dir(target)
             .map(|mut d| d.next().is_none())
@@ -23,7 +28,8 @@ pub fn save_as(doc: &Document, target: &Path) -> Result<usize, String> {
             ));
         }
     }
-    let dataset = &doc.dataset;
+    let dataset = &snapshot.dataset;
+    let total = dataset.frame_count();
     save_dataset_meta(target, &dataset.meta).map_err(|e| format!("cannot save as: {e}"))?;
     let mut frames = 0;
     for sequence in &dataset.sequences {
@@ -48,18 +54,14 @@ pub fn save_as(doc: &Document, target: &Path) -> Result<usize, String> {
                     )
                 })?;
             }
-            let key = FrameKey::new(sequence.id(), &frame.name);
-            let ann = match doc.annotations.get(&key) {
-                Some(Ok(ann)) => ann.clone(),
-                Some(Err(e)) => return Err(format!("cannot save as: frame {key}: {e}")),
-                None => dataset
-                    .load_annotation(sequence, frame)
-                    .map_err(|e| format!("cannot save as: {e}"))?,
-            };
+            let ann = snapshot
+                .held_annotation(sequence, frame)
+                .map_err(|e| format!("cannot save as: {e}"))?;
             let path = dir.join("annotations").join(format!("{}.json", frame.name));
             save_annotation_file(&path, &ann, Some(&dataset.meta), Some(ann.image))
                 .map_err(|e| format!("cannot save as: {e}"))?;
             frames += 1;
+            progress.set(frames, total);
         }
     }
     Ok(frames)

@@ -1,20 +1,28 @@
 //! The egui annotation workbench: the only module that imports egui (feature `gui`).
 //!
-//! [`run`] opens the window. Layers: [`command`] (every action, its label and shortcut),
-//! [`tools`] (point, polygon and select tools as plain state machines), [`canvas`] (zoom and pan
-//! transforms), [`view`] (pixel conversion for the RGB, NIR, NDVI and blend views), [`loader`]
-//! (background frame loading with an LRU cache), [`overlay`] (the ground-truth overlay worker),
-//! [`predict`] (the model thread, its predictions and their overlay),
-//! [`document`] (an opened dataset with its undo histories, autosave and lock), [`panels`]
-//! (drawing), [`transfer`] (the export split, import and export dialogs), [`theme`] (every
-//! colour) and [`app`] (the eframe application).
+//! [`run`] opens the window. Where a click becomes an edit: a panel ([`panels`]) or a tool
+//! ([`tools`]) pushes an [`actions::Action`]; [`app`]'s frame loop applies the actions once after
+//! drawing ([`actions`]); edits go through [`editing`] to the editing service
+//! ([`crate::annotate::Document`]), which keeps the undo history and hands them to autosave.
+//! The other layers: [`command`] (the user-facing commands, their labels and shortcuts),
+//! [`frames`] (frame switching and textures), [`canvas`] (zoom and pan transforms), [`view`]
+//! (pixel conversion for the RGB, NIR, NDVI and blend views), [`loader`] (background frame
+//! loading with an LRU cache), [`overlay`] (the ground-truth overlay worker), [`predict`] (the
+//! model thread, its predictions and their overlay), [`jobs`] (named background jobs),
+//! [`messages`], [`opening`] (sources and the demo dataset), [`transfer`] (the export split,
+//! import and export dialogs), [`convert`] (Save as…) and [`theme`] (every colour).
 
+pub mod actions;
 pub mod app;
 pub mod canvas;
 pub mod command;
 pub mod convert;
-pub mod document;
+pub mod editing;
+pub mod frames;
+pub mod jobs;
 pub mod loader;
+pub mod messages;
+pub mod opening;
 pub mod overlay;
 pub mod panels;
 pub mod predict;
@@ -27,7 +35,7 @@ use std::path::PathBuf;
 
 pub use app::Workbench;
 pub use command::Command;
-pub use document::Source;
+pub use opening::Source;
 
 /// The folder of the built-in demo dataset: `demo` in the user's data folder
 /// (`$XDG_DATA_HOME/stemmark/demo` on Linux).

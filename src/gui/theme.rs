@@ -77,8 +77,8 @@ pub fn with_alpha(color: Color32, a: u8) -> Color32 {
 
 /// The colour that marks a frame status.
 /// The text colour of a message of `level`.
-pub fn level_color(level: crate::gui::app::Level) -> Color32 {
-    use crate::gui::app::Level;
+pub fn level_color(level: crate::gui::messages::Level) -> Color32 {
+    use crate::gui::messages::Level;
     match level {
         Level::Info => INFO_TEXT,
         Level::Warning => WARNING_TEXT,

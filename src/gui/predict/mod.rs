@@ -22,9 +22,10 @@ use crate::dataset::Frame;
 use crate::detection::Detection;
 use crate::geometry::Point;
 
-use super::app::{Level, Repaint, Workbench};
+use super::app::{Repaint, Workbench};
 use super::canvas::Transform;
 use super::command::Command;
+use super::messages::Level;
 use super::panels::command_button;
 use super::theme;
 use super::transfer::PickFor;
@@ -766,7 +767,7 @@ fn run_progress_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .on_hover_text("Stop after the frame in flight; what is predicted stays")
         .clicked();
     if cancel {
-        app.cancel_model_run();
+        app.actions.push(super::actions::Action::CancelModelRun);
     }
 }
 

@@ -1,38 +1,21 @@
-//! The transfer dialogs: "Export split…" (training data with the paper's augmentation, DESIGN
-//! §4.5) and "Import…" / "Export…" (annotations as LabelMe, COCO or CVAT 1.1).
-//!
-//! Both work from the annotations in memory, so what leaves the workbench is what the user sees,
-//! even in the second before autosave writes it; an import becomes one undoable step per frame
-//! and reaches the disk through autosave like any other edit. The split export runs on a
-//! background thread ([`crate::export::run_export`]) with a progress bar and a cancel button; a
-//! cancelled export resumes when it is run again into the same folder.
+//! The "Export split…" dialog: whole sequences into train, validation and test splits, the
+//! augmentation options, a preview of what would be written (planned from the annotations in
+//! memory), and the export itself as a background job with progress and cancel.
 
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::mpsc::{self, Receiver};
-use std::time::Instant;
+use std::path::PathBuf;
 
 use crate::annotate::FrameKey;
-use crate::dataset::{Dataset, Frame, FrameAnnotation, FrameStatus, Sequence};
+use crate::dataset::{Dataset, Frame, FrameStatus, Sequence};
 use crate::export::{
     AugmentParams, ExportError, ExportOptions, ExportPlan, ExportSummary, Format, InputDtype,
     Split, SplitSpec, plan_with, read_splits_file, run_export,
 };
-use crate::interop::{
-    InteropError, InteropFormat, collect_with, prepare_import, read_annotations, write_sequences,
-};
 
-use super::app::{Level, Workbench};
-
-/// What a picked path is for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum PickFor {
-    Dataset,
-    SplitOutput,
-    Interchange,
-    Model,
-}
+use super::super::actions::Action;
+use super::super::app::Workbench;
+use super::super::jobs::Job;
+use super::super::messages::Level;
+use super::{PickFor, dialog_origin, human_bytes, outcome_ui};
 
 /// One split's line of the plan preview.
 #[derive(Clone, Debug, PartialEq)]
@@ -83,14 +66,11 @@ struct PreviewKey {
     statuses: Vec<Option<FrameStatus>>,
 }
 
-/// An export running on a background thread.
+/// The split export running as a job: where it writes and how many samples it makes.
 pub struct ExportJob {
     pub out: PathBuf,
     pub total: usize,
-    pub done: Arc<AtomicUsize>,
-    pub cancel: Arc<AtomicBool>,
-    pub started: Instant,
-    result: Receiver<Result<ExportSummary, String>>,
+    job: Job<Result<ExportSummary, String>>,
 }
 
 impl ExportJob {
@@ -98,14 +78,27 @@ impl ExportJob {
         if self.total == 0 {
             return 1.0;
         }
-        self.done.load(Ordering::Relaxed) as f32 / self.total as f32
+        self.done() as f32 / self.total as f32
+    }
+
+    /// Samples written or found already there.
+    pub fn done(&self) -> usize {
+        self.job.progress().done_total().0
+    }
+
+    pub fn is_stopping(&self) -> bool {
+        self.job.progress().is_cancelled()
+    }
+
+    pub fn summary(&self) -> super::super::jobs::JobSummary {
+        self.job.summary()
     }
 }
 
 impl Drop for ExportJob {
     /// Closing the window stops the export after the samples in flight; it resumes on a rerun.
     fn drop(&mut self) {
-        self.cancel.store(true, Ordering::Relaxed);
+        self.job.cancel();
     }
 }
 
@@ -151,7 +144,7 @@ impl SplitDialog {
 
     /// Sets up the dialog for `dataset` (once per dataset): splits from `splits.json` when the
     /// dataset has one, the dataset's σ, and an output folder next to the dataset.
-    fn prepare(&mut self, dataset: &Dataset) {
+    pub(super) fn prepare(&mut self, dataset: &Dataset) {
         if self.root.as_deref() == Some(dataset.root.as_path()) {
             return;
         }
@@ -218,66 +211,9 @@ impl SplitDialog {
     }
 }
 
-/// Import or export of annotations.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum InterchangeMode {
-    Import,
-    Export,
-}
-
-/// State of the "Import…" / "Export…" dialog.
-pub struct InterchangeDialog {
-    pub open: bool,
-    pub mode: InterchangeMode,
-    pub format: InteropFormat,
-    pub path: String,
-    /// Import: the sequence the files belong to (empty: from the files or their folders).
-    pub sequence: String,
-    /// Import: replace frames that already have plants or a status.
-    pub overwrite: bool,
-    pub outcome: Option<(Level, String)>,
-}
-
-impl Default for InterchangeDialog {
-    fn default() -> Self {
-        Self {
-            open: false,
-            mode: InterchangeMode::Import,
-            format: InteropFormat::Labelme,
-            path: String::new(),
-            sequence: String::new(),
-            overwrite: false,
-            outcome: None,
-        }
-    }
-}
-
-/// The name of a format in the dialog.
-pub fn format_label(format: InteropFormat) -> &'static str {
-    match format {
-        InteropFormat::Labelme => "LabelMe JSON",
-        InteropFormat::Coco => "COCO JSON",
-        InteropFormat::Cvat => "CVAT for images 1.1 XML",
-    }
-}
-
-/// Bytes for people: 3.6 GB, 512 MB, 20 kB.
-pub fn human_bytes(bytes: u64) -> String {
-    let b = bytes as f64;
-    if b >= 1e9 {
-        format!("{:.1} GB", b / 1e9)
-    } else if b >= 1e6 {
-        format!("{:.0} MB", b / 1e6)
-    } else {
-        format!("{:.0} kB", (b / 1e3).ceil())
-    }
-}
-
 impl Workbench {
-    // ---- Export split ----
-
     /// Opens the "Export split…" dialog for the open dataset.
-    pub(super) fn open_split_dialog(&mut self) {
+    pub(in crate::gui) fn open_split_dialog(&mut self) {
         let Some(doc) = &self.doc else {
             self.message(Level::Info, "Open a dataset first".into());
             return;
@@ -296,7 +232,7 @@ impl Workbench {
     }
 
     /// Plans the dialog's export from the annotations in memory.
-    fn plan_split_export(&self) -> Result<ExportPlan, String> {
+    pub(in crate::gui) fn plan_split_export(&self) -> Result<ExportPlan, String> {
         let doc = self.doc.as_ref().ok_or("no dataset is open")?;
         let load = |seq: &Sequence, frame: &Frame| {
             doc.held_annotation(seq, frame)
@@ -312,7 +248,7 @@ impl Workbench {
     }
 
     /// Recomputes the preview when the splits, the options or a frame's status changed.
-    pub(super) fn refresh_split_preview(&mut self) {
+    pub(in crate::gui) fn refresh_split_preview(&mut self) {
         let Some(doc) = &self.doc else { return };
         let statuses = doc
             .dataset
@@ -362,67 +298,45 @@ impl Workbench {
         };
         let out = PathBuf::from(out);
         let total = plan.total_samples();
-        let done = Arc::new(AtomicUsize::new(0));
-        let cancel = Arc::new(AtomicBool::new(false));
-        let (tx, rx) = mpsc::channel();
-        let (thread_done, thread_cancel, thread_out) =
-            (Arc::clone(&done), Arc::clone(&cancel), out.clone());
-        let repaint = self.repaint.clone();
-        let spawned = std::thread::Builder::new()
-            .name("stemmark-export".to_owned())
-            .spawn(move || {
-                let progress = |n: usize, _total: usize| {
-                    thread_done.fetch_max(n, Ordering::Relaxed);
-                    repaint.request();
-                };
-                let result = run_export(&plan, &thread_out, &progress, &thread_cancel)
-                    .map_err(|e| e.to_string());
-                let _ = tx.send(result);
-                repaint.request();
-            });
-        match spawned {
-            Ok(_) => {
+        let thread_out = out.clone();
+        let job = Job::spawn("Export split", &self.repaint, move |progress| {
+            let report = |n: usize, total: usize| {
+                let (done, _) = progress.done_total();
+                progress.set(done.max(n), total);
+            };
+            run_export(&plan, &thread_out, &report, progress.cancel_flag())
+                .map_err(|e| e.to_string())
+        });
+        match job {
+            Ok(job) => {
                 self.split_dialog.outcome = None;
-                self.split_dialog.job = Some(ExportJob {
-                    out,
-                    total,
-                    done,
-                    cancel,
-                    started: Instant::now(),
-                    result: rx,
-                });
+                self.split_dialog.job = Some(ExportJob { out, total, job });
             }
-            Err(e) => {
-                self.split_dialog.outcome =
-                    Some((Level::Error, format!("cannot start the export thread: {e}")));
-            }
+            Err(e) => self.split_dialog.outcome = Some((Level::Error, e)),
         }
     }
 
     /// Asks the running export to stop after the samples in flight.
     pub fn cancel_split_export(&mut self) {
-        if let Some(job) = &self.split_dialog.job {
-            job.cancel.store(true, Ordering::Relaxed);
+        if let Some(export) = &self.split_dialog.job {
+            export.job.cancel();
         }
     }
 
     /// Collects the result of a finished export.
-    pub(super) fn poll_split_export(&mut self) {
-        let Some(job) = &self.split_dialog.job else {
+    pub(in crate::gui) fn poll_split_export(&mut self) {
+        let Some(export) = &mut self.split_dialog.job else {
             return;
         };
-        let result = match job.result.try_recv() {
-            Ok(result) => result,
-            Err(mpsc::TryRecvError::Empty) => return,
-            Err(mpsc::TryRecvError::Disconnected) => Err(format!(
-                "the export into {} stopped unexpectedly (its thread ended without a result); \
-                 run it again to complete it",
-                job.out.display()
-            )),
+        let out = export.out.display().to_string();
+        let seconds = export.job.elapsed_secs();
+        let Some(result) = export.job.finished() else {
+            return;
         };
-        let out = job.out.display().to_string();
-        let seconds = job.started.elapsed().as_secs_f64();
         self.split_dialog.job = None;
+        let result = result
+            .and_then(|r| r)
+            .map_err(|e| format!("{e}; run the export into {out} again to complete it"));
         let (level, text) = match result {
             Ok(summary) => (
                 Level::Info,
@@ -439,7 +353,7 @@ impl Workbench {
 
     /// Writes the dialog's splits into `<dataset>/splits.json` (read by `stemmark export
     /// --from-splits` and by this dialog next time).
-    fn save_splits_file(&mut self) {
+    pub(in crate::gui) fn save_splits_file(&mut self) {
         let Some(doc) = &self.doc else { return };
         let path = doc.dataset.root.join("splits.json");
         if let Some(reason) = &doc.read_only {
@@ -475,200 +389,9 @@ impl Workbench {
         };
         self.split_dialog.outcome = Some(outcome);
     }
-
-    // ---- Import / export of annotations ----
-
-    pub(super) fn open_interchange(&mut self, mode: InterchangeMode) {
-        if self.doc.is_none() {
-            self.message(Level::Info, "Open a dataset first".into());
-            return;
-        }
-        let d = &mut self.interchange;
-        if d.mode != mode {
-            d.path.clear();
-            d.outcome = None;
-        }
-        d.mode = mode;
-        d.open = true;
-    }
-
-    pub fn interchange(&self) -> &InterchangeDialog {
-        &self.interchange
-    }
-
-    pub fn interchange_mut(&mut self) -> &mut InterchangeDialog {
-        &mut self.interchange
-    }
-
-    /// Runs the dialog's import or export now.
-    pub fn run_interchange(&mut self) {
-        let path = PathBuf::from(self.interchange.path.trim());
-        let result = if self.interchange.path.trim().is_empty() {
-            Err("Choose a file or folder first".to_owned())
-        } else {
-            match self.interchange.mode {
-                InterchangeMode::Export => self.export_annotations(&path),
-                InterchangeMode::Import => self.import_annotations(&path),
-            }
-        };
-        let outcome = match result {
-            Ok(text) => (Level::Info, text),
-            Err(text) => (Level::Error, text),
-        };
-        self.message(outcome.0, outcome.1.clone());
-        self.interchange.outcome = Some(outcome);
-    }
-
-    /// Writes every frame's annotation, as held in memory, in the chosen format into `out`.
-    fn export_annotations(&self, out: &Path) -> Result<String, String> {
-        let doc = self.doc.as_ref().ok_or("no dataset is open")?;
-        let format = self.interchange.format;
-        let non_empty = out.exists()
-            && std::fs::read_dir(out)
-                .map_err(|e| format!("cannot read the folder: {e}: {}", out.display()))?
-                .next()
-                .is_some();
-        if non_empty {
-            return Err(format!(
-                "Not exported: the folder is not empty, pick a new one: {}",
-                out.display()
-            ));
-        }
-        let load = |seq: &Sequence, frame: &Frame| {
-            doc.held_annotation(seq, frame)
-                .map_err(|message| InteropError::Parse {
-                    format: "stemmark",
-                    message,
-                    path: frame.annotation.clone(),
-                })
-        };
-        let sequences =
-            collect_with(&doc.dataset, &load).map_err(|e| format!("Not exported: {e}"))?;
-        let files = write_sequences(&sequences, &doc.dataset.meta, format, out)
-            .map_err(|e| format!("Not exported: {e}"))?;
-        let frames: usize = sequences.iter().map(|s| s.frames.len()).sum();
-        Ok(format!(
-            "Exported {frames} frames as {} into {} ({} file{})",
-            format_label(format),
-            out.display(),
-            files.len(),
-            if files.len() == 1 { "" } else { "s" }
-        ))
-    }
-
-    /// Reads annotations in the chosen format and puts them into the matching frames, one undo
-    /// step per frame; autosave writes them. Nothing changes unless every file passes.
-    fn import_annotations(&mut self, input: &Path) -> Result<String, String> {
-        let d = &self.interchange;
-        let (format, overwrite) = (d.format, d.overwrite);
-        let sequence = Some(d.sequence.trim()).filter(|s| !s.is_empty());
-        let doc = self.doc.as_mut().ok_or("no dataset is open")?;
-        if let Some(reason) = &doc.read_only {
-            return Err(format!("Not imported: {reason}"));
-        }
-        let read = read_annotations(format, input, sequence, &doc.dataset.meta)
-            .map_err(|e| format!("Not imported: {e}"))?;
-        let prepared =
-            prepare_import(&doc.dataset, &read, input).map_err(|e| format!("Not imported: {e}"))?;
-        if prepared.is_empty() {
-            return Err(format!(
-                "Not imported: no {} annotations found in {}",
-                format_label(format),
-                input.display()
-            ));
-        }
-        let mut occupied = Vec::new();
-        for f in &prepared {
-            let key = FrameKey::new(&f.sequence, &f.frame);
-            match doc.annotations.get(&key) {
-                Some(Err(e)) => {
-                    return Err(format!(
-                        "Not imported: the annotation of {key} did not load, fix or remove it \
-                         first: {e}"
-                    ));
-                }
-                Some(Ok(ann))
-                    if !ann.plants.is_empty()
-                        || ann.status != FrameStatus::Unlabelled
-                        || !ann.extra.is_empty() =>
-                {
-                    occupied.push(key);
-                }
-                _ => {}
-            }
-        }
-        if !overwrite && let Some(first) = occupied.first() {
-            return Err(format!(
-                "Not imported: {} frame(s) already have annotations (first: {first}); tick \
-                 \"Replace existing annotations\" to replace them",
-                occupied.len()
-            ));
-        }
-        let (mut frames, mut plants) = (0, 0);
-        for f in prepared {
-            let key = FrameKey::new(&f.sequence, &f.frame);
-            let before = match doc.annotations.get(&key) {
-                Some(Ok(ann)) => ann.clone(),
-                _ => FrameAnnotation::new(f.image),
-            };
-            if before == f.annotation {
-                continue;
-            }
-            plants += f.annotation.plants.len();
-            frames += 1;
-            doc.session.history(&key).record(before);
-            if let Some(autosave) = &doc.autosave {
-                autosave.save(&key, &f.annotation);
-            }
-            doc.unsaved.insert(key.clone());
-            doc.annotations.insert(key, Ok(f.annotation));
-        }
-        self.tools.selection.clear();
-        self.proposals = None;
-        Ok(format!(
-            "Imported {plants} plants into {frames} frames from {} (Ctrl+Z undoes a frame's import)",
-            input.display()
-        ))
-    }
 }
 
-// ---- Drawing ----
-
-/// Draws the dialogs that are open.
-pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    app.poll_split_export();
-    if app.split_dialog.open {
-        // Another dataset may have been opened since the dialog was: start over for it.
-        if let Some(doc) = &app.doc {
-            app.split_dialog.prepare(&doc.dataset);
-        }
-        app.refresh_split_preview();
-        split_dialog_ui(app, ui);
-    }
-    if app.interchange.open {
-        interchange_ui(app, ui);
-    }
-}
-
-/// The outcome line of a dialog, coloured by its level.
-fn outcome_ui(ui: &mut egui::Ui, outcome: Option<&(Level, String)>) {
-    if let Some((level, text)) = outcome {
-        let color = match level {
-            Level::Info => ui.visuals().text_color(),
-            Level::Warning => super::theme::WARNING_TEXT,
-            Level::Error => super::theme::ERROR_TEXT,
-        };
-        ui.colored_label(color, text.as_str());
-    }
-}
-
-/// Where a dialog first opens: over the canvas, clear of the menu, the tool bar and the dataset
-/// browser, so their buttons stay reachable while it is open.
-fn dialog_origin(ui: &egui::Ui) -> egui::Pos2 {
-    ui.ctx().content_rect().left_top() + egui::vec2(260.0, 90.0)
-}
-
-fn split_dialog_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     let mut open = app.split_dialog.open;
     let running = app.split_dialog.is_running();
     let weeks: Vec<String> = app
@@ -801,15 +524,15 @@ fn split_dialog_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     }
                 }
                 Some(Err(e)) => {
-                    ui.colored_label(super::theme::ERROR_TEXT, e.as_str());
+                    ui.colored_label(crate::gui::theme::ERROR_TEXT, e.as_str());
                 }
                 None => {}
             }
             let ready = matches!(d.preview(), Some(Ok(_)));
             ui.horizontal(|ui| {
                 if let Some(job) = &d.job {
-                    let done = job.done.load(Ordering::Relaxed);
-                    let elapsed = job.started.elapsed().as_secs_f64();
+                    let done = job.done();
+                    let elapsed = job.job.elapsed_secs();
                     let rate = if elapsed > 0.0 { done as f64 / elapsed } else { 0.0 };
                     let left = if rate > 0.0 {
                         format!(", {:.0} s left", (job.total - done.min(job.total)) as f64 / rate)
@@ -821,7 +544,7 @@ fn split_dialog_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                             .desired_width(300.0)
                             .text(format!("{done} / {} samples, {rate:.1}/s{left}", job.total)),
                     );
-                    let stopping = job.cancel.load(Ordering::Relaxed);
+                    let stopping = job.is_stopping();
                     if ui
                         .add_enabled(!stopping, egui::Button::new(if stopping { "Stopping…" } else { "Cancel export" }))
                         .clicked()
@@ -840,111 +563,19 @@ fn split_dialog_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         });
     app.split_dialog.open = open;
     if save_splits {
-        app.save_splits_file();
+        app.actions.push(Action::SaveSplits);
     }
     if pick {
-        app.pick_path(PickFor::SplitOutput, true, "Output folder of the export");
+        app.actions.push(Action::PickPath {
+            purpose: PickFor::SplitOutput,
+            folder: true,
+            title: "Output folder of the export".into(),
+        });
     }
     if start {
-        app.start_split_export();
+        app.actions.push(Action::StartSplitExport);
     }
     if cancel {
-        app.cancel_split_export();
-    }
-}
-
-fn interchange_ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    let mut open = app.interchange.open;
-    let mut run = false;
-    let mut pick: Option<bool> = None;
-    let title = match app.interchange.mode {
-        InterchangeMode::Import => "Import annotations",
-        InterchangeMode::Export => "Export annotations",
-    };
-    egui::Window::new(title)
-        .id(egui::Id::unique("interchange"))
-        .open(&mut open)
-        .default_pos(dialog_origin(ui))
-        .collapsible(false)
-        .default_width(480.0)
-        .show(ui.ctx(), |ui| {
-            let d = &mut app.interchange;
-            ui.horizontal(|ui| {
-                ui.selectable_value(&mut d.mode, InterchangeMode::Import, "Import");
-                ui.selectable_value(&mut d.mode, InterchangeMode::Export, "Export");
-            });
-            ui.horizontal(|ui| {
-                ui.label("Format");
-                for f in [
-                    InteropFormat::Labelme,
-                    InteropFormat::Coco,
-                    InteropFormat::Cvat,
-                ] {
-                    ui.radio_value(&mut d.format, f, format_label(f));
-                }
-            });
-            let (what, hint) = match (d.mode, d.format) {
-                (InterchangeMode::Export, _) => ("Output folder", "a new or empty folder"),
-                (InterchangeMode::Import, InteropFormat::Labelme) => (
-                    "From",
-                    "a .json file or a folder of them (one per sequence)",
-                ),
-                (InterchangeMode::Import, InteropFormat::Coco) => (
-                    "From",
-                    "a COCO .json file (one per sequence) or a folder of them",
-                ),
-                (InterchangeMode::Import, InteropFormat::Cvat) => (
-                    "From",
-                    "a CVAT .xml file (one per sequence) or a folder of them",
-                ),
-            };
-            ui.horizontal(|ui| {
-                let label = ui.label(what);
-                ui.add(
-                    egui::TextEdit::singleline(&mut d.path)
-                        .hint_text(hint)
-                        .desired_width(300.0),
-                )
-                .labelled_by(label.id);
-                if d.mode == InterchangeMode::Import && ui.button("File…").clicked() {
-                    pick = Some(false);
-                }
-                if ui.button("Folder…").clicked() {
-                    pick = Some(true);
-                }
-            });
-            if d.mode == InterchangeMode::Import {
-                ui.horizontal(|ui| {
-                    let label = ui.label("Sequence");
-                    ui.add(
-                        egui::TextEdit::singleline(&mut d.sequence)
-                            .hint_text("from the files")
-                            .desired_width(120.0),
-                    )
-                    .labelled_by(label.id);
-                });
-                ui.checkbox(&mut d.overwrite, "Replace existing annotations");
-            }
-            let action = match d.mode {
-                InterchangeMode::Import => "Import",
-                InterchangeMode::Export => "Export",
-            };
-            ui.horizontal(|ui| {
-                if ui.button(format!("{action} now")).clicked() {
-                    run = true;
-                }
-            });
-            outcome_ui(ui, d.outcome.as_ref());
-        });
-    app.interchange.open = open;
-    if let Some(folder) = pick {
-        let title = match app.interchange.mode {
-            InterchangeMode::Import => "Annotations to import",
-            InterchangeMode::Export => "Folder to export the annotations into",
-        };
-        app.pick_path(PickFor::Interchange, folder, title);
-    }
-    if run {
-        app.run_interchange();
+        app.actions.push(Action::CancelSplitExport);
     }
 }

@@ -1,0 +1,246 @@
+//! What the panels ask for, as [`Action`]s with their payloads, and [`Workbench::apply`], the one
+//! place where they change the state: once per UI frame, after the panels are drawn.
+//!
+//! A panel reads the state and pushes actions; it never edits an annotation, switches the frame
+//! or starts background work itself. [`Command`]s (the user-facing commands with labels and
+//! shortcuts, for menus, buttons, keys and F1) are one kind of action.
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+
+use crate::annotate::{Edit, FrameKey, Resolution};
+
+use super::app::Workbench;
+use super::command::Command;
+use super::jobs::Job;
+use super::messages::Level;
+use super::opening::Source;
+use super::tools::{ToolEffect, ToolInput, ToolKind};
+use super::transfer::PickFor;
+use super::view::ViewMode;
+
+/// One thing a panel asks for.
+#[must_use]
+#[derive(Clone, Debug, PartialEq)]
+pub enum Action {
+    /// A user-facing command (menu, button, key).
+    Command(Command),
+    /// Show frame `frame` of sequence `seq`.
+    GoTo {
+        seq: usize,
+        frame: usize,
+    },
+    /// Open a dataset.
+    Open(Source),
+    /// An edit of the frame on screen.
+    Edit(Edit),
+    /// What a tool returned (an edit, an interaction boundary, a selection, a hint).
+    Tool(ToolEffect),
+    /// Accept one proposal (by its index) or all of them.
+    AcceptProposal(Option<usize>),
+    /// Resolve a save conflict.
+    ResolveConflict {
+        key: FrameKey,
+        resolution: Resolution,
+    },
+    /// Open a native file dialog for `purpose`.
+    PickPath {
+        purpose: PickFor,
+        folder: bool,
+        title: String,
+    },
+    /// Save the split dialog's assignment into the dataset's `splits.json`.
+    SaveSplits,
+    /// Start or cancel the split export.
+    StartSplitExport,
+    CancelSplitExport,
+    /// Run the import or export of the interchange dialog.
+    RunInterchange,
+    /// Stop the model's sequence run.
+    CancelModelRun,
+    /// An error to show over the canvas.
+    CanvasError(String),
+}
+
+impl Workbench {
+    /// Applies one action. Every change the panels ask for goes through here.
+    pub(super) fn apply(&mut self, action: Action, ctx: &egui::Context) {
+        match action {
+            Action::Command(command) => self.run_command(command, ctx),
+            Action::GoTo { seq, frame } => self.go_to(seq, frame),
+            Action::Open(source) => self.open(source),
+            Action::Edit(edit) => {
+                self.apply_edit(&edit);
+            }
+            Action::Tool(effect) => self.apply_effect(effect),
+            Action::AcceptProposal(index) => self.accept_proposals(index),
+            Action::ResolveConflict { key, resolution } => {
+                if let Some(doc) = &mut self.doc {
+                    doc.resolve_conflict(&key, resolution);
+                }
+            }
+            Action::PickPath {
+                purpose,
+                folder,
+                title,
+            } => self.pick_path(purpose, folder, &title),
+            Action::SaveSplits => self.save_splits_file(),
+            Action::StartSplitExport => self.start_split_export(),
+            Action::CancelSplitExport => self.cancel_split_export(),
+            Action::RunInterchange => self.run_interchange(),
+            Action::CancelModelRun => self.cancel_model_run(),
+            Action::CanvasError(text) => self.canvas_error(text),
+        }
+    }
+
+    /// Applies one command.
+    pub fn run_command(&mut self, command: Command, ctx: &egui::Context) {
+        match command {
+            Command::OpenDataset => {
+                let path = self.inputs.path.trim();
+                if path.is_empty() {
+                    self.pick_path(PickFor::Dataset, true, "Open a dataset folder");
+                } else {
+                    let path = PathBuf::from(path);
+                    self.open(Source::Path(path));
+                }
+            }
+            Command::SaveAs => self.save_as(),
+            Command::Import => self.open_interchange(super::transfer::InterchangeMode::Import),
+            Command::Export => self.open_interchange(super::transfer::InterchangeMode::Export),
+            Command::ExportSplit => self.open_split_dialog(),
+            Command::Undo => self.undo_redo(false),
+            Command::Redo | Command::RedoAlt => self.undo_redo(true),
+            Command::NextFrame => self.step_frame(1),
+            Command::PreviousFrame => self.step_frame(-1),
+            Command::FirstFrame => self.go_to(self.current.0, 0),
+            Command::LastFrame => {
+                let n = self
+                    .doc
+                    .as_ref()
+                    .and_then(|d| d.dataset.sequences.get(self.current.0))
+                    .map_or(0, |s| s.frames.len());
+                self.go_to(self.current.0, n.saturating_sub(1));
+            }
+            Command::NextUnfinished => {
+                if let Some((s, f)) = self
+                    .doc
+                    .as_ref()
+                    .and_then(|d| d.next_unfinished_after(Some(self.current)))
+                {
+                    self.go_to(s, f);
+                }
+            }
+            Command::PointTool => self.set_tool(ToolKind::Point),
+            Command::PolygonTool => self.set_tool(ToolKind::Polygon),
+            Command::SelectTool => self.set_tool(ToolKind::Select),
+            Command::Class(n) => self.pick_class(n),
+            Command::ToggleUncertain => self.toggle_uncertain(),
+            Command::DeleteSelection => {
+                let input = ToolInput {
+                    pointer: self.pointer_in_image,
+                    delete: true,
+                    pick_radius_px: self.transform.map_or(5.0, |t| t.image_len(8.0)),
+                    ..ToolInput::default()
+                };
+                let class = self
+                    .current_class()
+                    .map(|c| c.name.clone())
+                    .unwrap_or_default();
+                let ann = self.current_annotation().cloned();
+                let effects = self.tools.handle(&input, ann.as_ref(), &class);
+                for effect in effects {
+                    self.apply_effect(effect);
+                }
+            }
+            Command::ToggleDragLock => self.tools.drag_lock = !self.tools.drag_lock,
+            Command::MarkDone => {
+                self.apply_edit(&Edit::SetStatus(crate::dataset::FrameStatus::Done));
+            }
+            Command::CopyFromPrevious => self.copy_from_previous(),
+            Command::AcceptProposals => self.accept_proposals(None),
+            Command::DropProposals => self.proposals = None,
+            Command::ViewRgb => self.mode = ViewMode::Rgb,
+            Command::ViewNir => self.mode = ViewMode::Nir,
+            Command::ViewNdvi => self.mode = ViewMode::Ndvi,
+            Command::ViewBlend => self.mode = ViewMode::Blend,
+            Command::ToggleOverlay => self.overlay.enabled = !self.overlay.enabled,
+            Command::RunModelOnFrame => self.run_model_on_frame(),
+            Command::RunModelOnSequence => self.run_model_on_sequence(),
+            Command::LoadModel => self.load_model(),
+            Command::UseBuiltinModel => self.use_builtin_model(),
+            Command::TogglePredictions => self.model.show = !self.model.show,
+            Command::ZoomFit => self.view.fit = true,
+            Command::ZoomOneToOne => self.view.one_to_one(ctx.pixels_per_point()),
+            Command::ZoomIn | Command::ZoomOut => {
+                if let (Some(t), Some(tex)) = (self.transform, &self.texture) {
+                    let factor = if command == Command::ZoomIn {
+                        1.5
+                    } else {
+                        1.0 / 1.5
+                    };
+                    let size = (tex.image.width, tex.image.height);
+                    self.view.zoom_about(
+                        factor,
+                        t.canvas_in_ui.center(),
+                        &t,
+                        size,
+                        ctx.pixels_per_point(),
+                    );
+                }
+            }
+            Command::ShowHelp => self.help_open = !self.help_open,
+        }
+    }
+
+    /// Opens a native dialog in a job; the path it gives goes where `purpose` says.
+    pub(super) fn pick_path(&mut self, purpose: PickFor, folder: bool, title: &str) {
+        if self.picker.is_some() {
+            return;
+        }
+        let title = title.to_owned();
+        let job = Job::spawn("File dialog", &self.repaint, move |_| {
+            let dialog = rfd::FileDialog::new().set_title(title);
+            if folder {
+                dialog.pick_folder()
+            } else {
+                dialog.pick_file()
+            }
+        });
+        match job {
+            Ok(job) => self.picker = Some((purpose, job)),
+            Err(e) => self.message(Level::Error, e),
+        }
+    }
+
+    /// Save as…: writes the dataset as held now into the typed folder, in a job.
+    fn save_as(&mut self) {
+        let target = self.inputs.save_as.trim().to_owned();
+        let Some(doc) = &self.doc else { return };
+        if target.is_empty() {
+            self.message(
+                Level::Info,
+                "Type the folder to write the dataset into in the field next to Save as…".into(),
+            );
+            return;
+        }
+        if self.save_as_job.is_some() {
+            self.message(Level::Info, "Save as… is already running".into());
+            return;
+        }
+        let snapshot = doc.snapshot();
+        let target = PathBuf::from(target);
+        let job = Job::spawn("Save as", &self.repaint, move |progress| {
+            super::convert::save_as(&snapshot, &target, progress).map(|n| (n, target))
+        });
+        match job {
+            Ok(job) => self.save_as_job = Some(job),
+            Err(e) => self.message(Level::Error, e),
+        }
+    }
+
+    /// The plants selected now, kept to those the frame still has.
+    pub(super) fn keep_selection(&mut self, ids: &BTreeSet<u64>) {
+        self.tools.selection.retain(|id| ids.contains(id));
+    }
+}

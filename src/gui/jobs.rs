@@ -1,0 +1,252 @@
+//! Named background jobs: every piece of work that would block the UI thread (opening a dataset,
+//! copy from the previous frame, Save as…, importing and exporting annotations, a file dialog)
+//! runs as a [`Job`] on a thread of its own, with a name, progress, a cancel flag and a result,
+//! and is reported when its thread dies without one. The UI polls each job once per frame and
+//! the status bar lists the running ones.
+
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::mpsc::{self, Receiver, TryRecvError};
+use std::thread::JoinHandle;
+use std::time::Instant;
+
+use super::app::Repaint;
+
+/// Progress and cancellation shared between a job's thread and the UI.
+#[derive(Debug, Default)]
+pub struct JobProgress {
+    done: AtomicUsize,
+    total: AtomicUsize,
+    cancel: AtomicBool,
+}
+
+impl JobProgress {
+    /// Reports `done` of `total` steps.
+    pub fn set(&self, done: usize, total: usize) {
+        self.done.store(done, Ordering::Relaxed);
+        self.total.store(total, Ordering::Relaxed);
+    }
+
+    /// The fraction done, when the job knows its total.
+    pub fn fraction(&self) -> Option<f32> {
+        let total = self.total.load(Ordering::Relaxed);
+        (total > 0).then(|| self.done.load(Ordering::Relaxed) as f32 / total as f32)
+    }
+
+    /// Steps done and the total (0 when unknown).
+    pub fn done_total(&self) -> (usize, usize) {
+        (
+            self.done.load(Ordering::Relaxed),
+            self.total.load(Ordering::Relaxed),
+        )
+    }
+
+    /// The flag behind [`Self::is_cancelled`], for library functions that take one.
+    pub fn cancel_flag(&self) -> &AtomicBool {
+        &self.cancel
+    }
+
+    /// Whether the user asked the job to stop; long jobs check it between steps.
+    pub fn is_cancelled(&self) -> bool {
+        self.cancel.load(Ordering::Relaxed)
+    }
+}
+
+/// What polling a job found.
+#[derive(Debug, PartialEq)]
+pub enum Poll<T> {
+    Running,
+    Done(T),
+    /// The thread ended without a result (it panicked); the text says how.
+    Died(String),
+}
+
+/// One background job and its result of type `T`.
+pub struct Job<T> {
+    name: String,
+    progress: Arc<JobProgress>,
+    result: Receiver<T>,
+    thread: Option<JoinHandle<()>>,
+    started: Instant,
+}
+
+/// A running job as the status bar lists it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JobSummary {
+    pub name: String,
+    pub fraction: Option<f32>,
+    pub seconds: f64,
+}
+
+impl<T: Send + 'static> Job<T> {
+    /// Starts `work` on a thread named after the job; the UI is asked to repaint when it ends.
+    /// The error is the message for the user when no thread could be started.
+    pub fn spawn(
+        name: &str,
+        repaint: &Repaint,
+        work: impl FnOnce(&JobProgress) -> T + Send + 'static,
+    ) -> Result<Self, String> {
+        let progress = Arc::new(JobProgress::default());
+        let (tx, rx) = mpsc::channel();
+        let thread_progress = Arc::clone(&progress);
+        let repaint = repaint.clone();
+        let thread = std::thread::Builder::new()
+            .name(format!(
+                "stemmark-{}",
+                name.to_lowercase().replace(' ', "-")
+            ))
+            .spawn(move || {
+                let result = work(&thread_progress);
+                let _ = tx.send(result);
+                repaint.request();
+            })
+            .map_err(|e| format!("cannot start {name}: {e}"))?;
+        Ok(Self {
+            name: name.to_owned(),
+            progress,
+            result: rx,
+            thread: Some(thread),
+            started: Instant::now(),
+        })
+    }
+}
+
+impl<T> Job<T> {
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    pub fn progress(&self) -> &JobProgress {
+        &self.progress
+    }
+
+    /// Asks the job to stop at its next check.
+    pub fn cancel(&self) {
+        self.progress.cancel.store(true, Ordering::Relaxed);
+    }
+
+    pub fn elapsed_secs(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    pub fn summary(&self) -> JobSummary {
+        JobSummary {
+            name: self.name.clone(),
+            fraction: self.progress.fraction(),
+            seconds: self.started.elapsed().as_secs_f64(),
+        }
+    }
+
+    /// Once the job ended: its result, or the message of how its thread died.
+    pub fn finished(&mut self) -> Option<Result<T, String>> {
+        match self.poll() {
+            Poll::Running => None,
+            Poll::Done(result) => Some(Ok(result)),
+            Poll::Died(message) => Some(Err(message)),
+        }
+    }
+
+    /// The result once the job is done, or how its thread died.
+    pub fn poll(&mut self) -> Poll<T> {
+        match self.result.try_recv() {
+            Ok(result) => {
+                if let Some(thread) = self.thread.take() {
+                    let _ = thread.join();
+                }
+                Poll::Done(result)
+            }
+            Err(TryRecvError::Empty) => Poll::Running,
+            Err(TryRecvError::Disconnected) => {
+                let how = match self.thread.take().map(JoinHandle::join) {
+                    Some(Err(payload)) => panic_text(payload.as_ref()),
+                    _ => "it ended without a result".to_owned(),
+                };
+                Poll::Died(format!("{} stopped unexpectedly: {how}", self.name))
+            }
+        }
+    }
+}
+
+/// Polls the job in `slot`: its result when done, the message when its thread died (the slot is
+/// emptied in both cases), `None` while it runs or when there is no job.
+pub fn take_finished<T>(slot: &mut Option<Job<T>>) -> Option<Result<T, String>> {
+    let outcome = slot.as_mut()?.finished()?;
+    *slot = None;
+    Some(outcome)
+}
+
+/// The message a panic carried.
+fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        (*s).to_owned()
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s.clone()
+    } else {
+        "it panicked".to_owned()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wait<T>(job: &mut Job<T>) -> Poll<T> {
+        for _ in 0..500 {
+            match job.poll() {
+                Poll::Running => std::thread::sleep(std::time::Duration::from_millis(5)),
+                other => return other,
+            }
+        }
+        panic!("the job did not end");
+    }
+
+    #[test]
+    fn a_job_returns_its_result_and_progress() {
+        let mut job = Job::spawn("Count", &Repaint::default(), |p| {
+            p.set(3, 4);
+            42
+        })
+        .unwrap();
+        assert_eq!(wait(&mut job), Poll::Done(42));
+        assert_eq!(job.progress().fraction(), Some(0.75));
+        assert_eq!(job.summary().name, "Count");
+    }
+
+    #[test]
+    fn a_dead_thread_is_reported_with_its_panic() {
+        let mut job: Job<u8> = Job::spawn("Crash", &Repaint::default(), |_| {
+            panic!("disk on fire");
+        })
+        .unwrap();
+        match wait(&mut job) {
+            Poll::Died(message) => {
+                assert!(message.contains("Crash"), "{message}");
+                assert!(message.contains("disk on fire"), "{message}");
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn cancel_reaches_the_thread() {
+        let job = Job::spawn("Wait", &Repaint::default(), |p| {
+            while !p.is_cancelled() {
+                std::thread::sleep(std::time::Duration::from_millis(1));
+            }
+            "stopped"
+        })
+        .unwrap();
+        job.cancel();
+        let mut slot = Some(job);
+        let mut outcome = None;
+        for _ in 0..500 {
+            outcome = take_finished(&mut slot);
+            if outcome.is_some() {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        assert_eq!(outcome, Some(Ok("stopped")));
+        assert!(slot.is_none());
+    }
+}

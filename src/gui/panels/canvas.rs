@@ -1,0 +1,331 @@
+//! The canvas: the frame in the chosen view, the overlays, the plants, the tool's input, zoom and
+//! pan, and the message over it.
+
+use egui::{Align2, Color32, FontId, Pos2, Rect, Sense, Shape, Stroke, Vec2};
+
+use crate::geometry::Point;
+
+use super::super::actions::Action;
+use super::super::app::Workbench;
+use super::super::messages::Level;
+use super::super::theme;
+use super::super::tools::{ToolInput, ToolKind};
+use super::super::view::{ViewMode, ndvi_color};
+use super::colour_bar_legend;
+
+/// How long an information message stays on the canvas.
+const INFO_MESSAGE_DURATION: std::time::Duration = std::time::Duration::from_secs(3);
+
+/// The canvas: image, overlay, plants, the tool's input, zoom and pan.
+pub(super) fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    let rect = ui.max_rect();
+    let response = ui.allocate_rect(rect, Sense::click_and_drag());
+    let painter = ui.painter_at(rect);
+    let Some(size) = app.current_annotation().map(|a| a.image) else {
+        app.transform = None;
+        let text = if app.is_opening() {
+            "Opening…"
+        } else {
+            "No dataset open"
+        };
+        painter.text(
+            rect.center(),
+            Align2::CENTER_CENTER,
+            text,
+            FontId::proportional(20.0),
+            theme::INFO_TEXT,
+        );
+        return;
+    };
+    let ppp = ui.ctx().pixels_per_point();
+    let transform = app.view.transform(rect, size.width, size.height);
+
+    // Zoom with the wheel about the cursor; pan with the middle button or Space + drag.
+    let (scroll, zoom_delta, space) = ui.input(|i| {
+        (
+            i.smooth_scroll_delta.y,
+            i.zoom_delta(),
+            i.key_down(egui::Key::Space),
+        )
+    });
+    if let Some(hover) = response.hover_pos() {
+        let factor = (scroll / 200.0).exp() * zoom_delta;
+        if (factor - 1.0).abs() > 1e-4 {
+            app.view
+                .zoom_about(factor, hover, &transform, (size.width, size.height), ppp);
+        }
+    }
+    let panning = response.dragged_by(egui::PointerButton::Middle)
+        || (space && response.dragged_by(egui::PointerButton::Primary));
+    if panning {
+        app.view.pan_by(response.drag_delta());
+    }
+    app.pan_grab = space;
+    let transform = app.view.transform(rect, size.width, size.height);
+    app.transform = Some(transform);
+
+    // Image and overlay.
+    let image_rect = transform.image_rect_in_ui(size.width, size.height);
+    let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
+    let key = app.current_key();
+    match &app.texture {
+        Some(t) if Some(&t.key) == key.as_ref() => {
+            painter.image(t.handle.id(), image_rect, uv, Color32::WHITE);
+        }
+        _ => {
+            painter.text(
+                rect.center(),
+                Align2::CENTER_CENTER,
+                "Loading…",
+                FontId::proportional(20.0),
+                theme::INFO_TEXT,
+            );
+        }
+    }
+    if app.overlay.enabled
+        && let Some(tex) = &app.overlay.texture
+        && app.overlay.shown.as_ref().map(|s| &s.0) == key.as_ref()
+    {
+        let alpha = (app.overlay.opacity.clamp(0.0, 1.0) * 255.0) as u8;
+        painter.image(tex.id(), image_rect, uv, Color32::from_white_alpha(alpha));
+    }
+    super::super::predict::paint_overlay(app, &painter, &transform);
+    if app.mode == ViewMode::Ndvi {
+        ndvi_legend(&painter, rect);
+    }
+
+    // Tool input.
+    let hover = response.hover_pos();
+    app.pointer_in_image = hover.map(|p| transform.image_from_ui(p));
+    let (pressed, down, released, keys) = ui.input(|i| {
+        (
+            i.pointer.primary_pressed(),
+            i.pointer.primary_down(),
+            i.pointer.primary_released(),
+            (
+                i.key_pressed(egui::Key::Enter),
+                i.key_pressed(egui::Key::Backspace),
+                i.key_pressed(egui::Key::Escape),
+                i.modifiers.shift,
+            ),
+        )
+    });
+    let typing = ui.ctx().egui_wants_keyboard_input();
+    let pointer_on_canvas = hover.is_some() && response.contains_pointer();
+    if !panning && !space && (pointer_on_canvas || app.tools.is_dragging()) {
+        let input = ToolInput {
+            pointer: app.pointer_in_image,
+            pressed: pressed && pointer_on_canvas,
+            down,
+            released,
+            pick_radius_px: transform.image_len(8.0),
+            enter: keys.0 && !typing,
+            backspace: keys.1 && !typing,
+            escape: keys.2 && !typing,
+            delete: false,
+            shift: keys.3,
+        };
+        let proposal_hit = pressed
+            && pointer_on_canvas
+            && app.tool() == ToolKind::Select
+            && proposal_at(app, input.pointer, input.pick_radius_px);
+        if !proposal_hit {
+            let class = app
+                .current_class()
+                .map(|c| c.name.clone())
+                .unwrap_or_default();
+            let ann = app.current_annotation().cloned();
+            let effects = app.tools.handle(&input, ann.as_ref(), &class);
+            app.actions.extend(effects.into_iter().map(Action::Tool));
+        }
+    }
+
+    paint_plants(app, &painter, &transform);
+    super::super::predict::paint_seps(app, &painter, &transform);
+    paint_canvas_message(app, &painter, rect);
+}
+
+/// With the select tool, a click on a proposal accepts it.
+fn proposal_at(app: &mut Workbench, pointer: Option<Point>, radius: f64) -> bool {
+    let (Some(p), Some(proposals)) = (pointer, &app.proposals) else {
+        return false;
+    };
+    let hit = proposals
+        .plants
+        .iter()
+        .position(|plant| plant.sep_point().distance(p) <= radius);
+    if let Some(i) = hit {
+        app.actions.push(Action::AcceptProposal(Some(i)));
+        true
+    } else {
+        false
+    }
+}
+
+fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::super::canvas::Transform) {
+    let Some(ann) = app.current_annotation() else {
+        return;
+    };
+    let classes = app.classes();
+    let color_of = |name: &str| {
+        let i = classes.iter().position(|c| c.name == name).unwrap_or(0);
+        theme::class_color(classes.get(i), i)
+    };
+    let outline = Stroke::new(1.5, theme::MARKER_OUTLINE);
+    let clip = painter.clip_rect().expand(20.0);
+    let show_vertices = app.tool() == ToolKind::Polygon;
+    for plant in &ann.plants {
+        let color = color_of(&plant.class);
+        let selected = app.selection().contains(&plant.id);
+        let sep = t.ui_from_image(plant.sep_point());
+        if let Some(ring) = &plant.polygon {
+            let pts: Vec<Pos2> = ring.iter().map(|&v| t.ui_from_image(v.into())).collect();
+            let bounds = Rect::from_points(&pts);
+            if !clip.intersects(bounds) {
+                continue;
+            }
+            let stroke = Stroke::new(
+                if selected { 2.5 } else { 1.5 },
+                if selected { theme::SELECTION } else { color },
+            );
+            if plant.uncertain {
+                let mut closed = pts.clone();
+                closed.extend(pts.first());
+                painter.extend(Shape::dashed_line(&closed, stroke, 6.0, 4.0));
+            } else {
+                painter.add(Shape::closed_line(pts.clone(), stroke));
+            }
+            // Vertex handles only where they do not crowd the outline (or on the selection).
+            let roomy = bounds.width().max(bounds.height()) > 12.0 * pts.len() as f32;
+            if (show_vertices && roomy) || selected {
+                for p in &pts {
+                    painter.rect_filled(Rect::from_center_size(*p, Vec2::splat(6.0)), 0.0, color);
+                    painter.rect_stroke(
+                        Rect::from_center_size(*p, Vec2::splat(6.0)),
+                        0.0,
+                        outline,
+                        egui::StrokeKind::Outside,
+                    );
+                }
+            }
+        } else if !clip.contains(sep) {
+            continue;
+        }
+        let radius = 5.0;
+        if plant.uncertain {
+            painter.circle_stroke(sep, radius + 2.0, Stroke::new(2.0, theme::UNCERTAIN));
+            painter.circle_stroke(sep, radius - 1.0, Stroke::new(2.0, color));
+            painter.text(
+                sep + Vec2::new(8.0, -8.0),
+                Align2::LEFT_BOTTOM,
+                "?",
+                FontId::proportional(14.0),
+                theme::UNCERTAIN,
+            );
+        } else {
+            painter.circle_filled(sep, radius, color);
+            painter.circle_stroke(sep, radius, outline);
+        }
+        if plant.polygon.is_some() {
+            // The SEP of a polygon: a cross, so it reads as derived.
+            let d = Vec2::splat(4.0);
+            painter.line_segment([sep - d, sep + d], Stroke::new(2.0, theme::MARKER_OUTLINE));
+            painter.line_segment(
+                [sep + Vec2::new(-4.0, 4.0), sep + Vec2::new(4.0, -4.0)],
+                Stroke::new(2.0, theme::MARKER_OUTLINE),
+            );
+        }
+        if selected {
+            painter.circle_stroke(sep, radius + 4.0, Stroke::new(2.0, theme::SELECTION));
+        }
+    }
+    // Proposals: hollow, dashed, in their own colour.
+    if let Some(proposals) = &app.proposals {
+        let stroke = Stroke::new(2.0, theme::PROPOSAL);
+        for plant in &proposals.plants {
+            let sep = t.ui_from_image(plant.sep_point());
+            painter.circle_stroke(sep, 7.0, stroke);
+            painter.line_segment(
+                [sep - Vec2::new(4.0, 0.0), sep + Vec2::new(4.0, 0.0)],
+                stroke,
+            );
+            painter.line_segment(
+                [sep - Vec2::new(0.0, 4.0), sep + Vec2::new(0.0, 4.0)],
+                stroke,
+            );
+            if let Some(ring) = &plant.polygon {
+                let mut pts: Vec<Pos2> = ring.iter().map(|&v| t.ui_from_image(v.into())).collect();
+                pts.extend(pts.first().copied());
+                painter.extend(Shape::dashed_line(&pts, stroke, 5.0, 4.0));
+            }
+        }
+    }
+    // The polygon being drawn, with its live centroid.
+    if !app.tools.drawing.is_empty() {
+        let mut pts: Vec<Pos2> = app
+            .tools
+            .drawing
+            .iter()
+            .map(|&p| t.ui_from_image(p))
+            .collect();
+        let pointer = app.pointer_in_image;
+        if let Some(p) = pointer {
+            pts.push(t.ui_from_image(p));
+        }
+        painter.add(Shape::line(pts.clone(), Stroke::new(2.0, theme::DRAWING)));
+        for p in pts.iter().take(app.tools.drawing.len()) {
+            painter.circle_filled(*p, 3.5, theme::DRAWING);
+        }
+        if let Some(c) = app.tools.drawing_centroid(pointer) {
+            let c = t.ui_from_image(c);
+            painter.circle_stroke(c, 5.0, Stroke::new(2.0, theme::DRAWING));
+        }
+    }
+    if let Some((a, b)) = app.tools.selection_box(app.pointer_in_image) {
+        let r = Rect::from_two_pos(t.ui_from_image(a), t.ui_from_image(b));
+        painter.rect_stroke(
+            r,
+            0.0,
+            Stroke::new(1.5, theme::BOX_SELECT),
+            egui::StrokeKind::Middle,
+        );
+    }
+}
+
+fn paint_canvas_message(app: &Workbench, painter: &egui::Painter, rect: Rect) {
+    let Some(message) = app.messages.canvas() else {
+        return;
+    };
+    // Information fades after a few seconds; refusals and errors stay until the next edit.
+    if message.level == Level::Info && message.at.elapsed() > INFO_MESSAGE_DURATION {
+        return;
+    }
+    painter
+        .ctx()
+        .request_repaint_after(INFO_MESSAGE_DURATION.saturating_sub(message.at.elapsed()));
+    let color = theme::level_color(message.level);
+    let pos = rect.center_top() + Vec2::new(0.0, 16.0);
+    let galley = painter.layout(
+        message.text.clone(),
+        FontId::proportional(16.0),
+        color,
+        rect.width() - 40.0,
+    );
+    let bg = Rect::from_center_size(
+        pos + Vec2::new(0.0, galley.size().y / 2.0),
+        galley.size() + Vec2::splat(12.0),
+    );
+    painter.rect_filled(bg, 4.0, theme::ERROR_BACKGROUND);
+    painter.galley(bg.min + Vec2::splat(6.0), galley, color);
+}
+
+fn ndvi_legend(painter: &egui::Painter, rect: Rect) {
+    colour_bar_legend(
+        painter,
+        rect,
+        0.0,
+        |t| ndvi_color(t * 2.0 - 1.0),
+        &[(0.0, "-1"), (0.5, "0"), (1.0, "1")],
+        "NDVI",
+    );
+}

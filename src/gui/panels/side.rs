@@ -1,0 +1,226 @@
+//! The side panel: classes, view adjustments, the ground-truth overlay, the model, the selected
+//! plants, proposals, conflicts with files changed on disk, and the messages.
+
+use egui::{Color32, RichText};
+
+use crate::annotate::{Edit, Resolution};
+use crate::dataset::GeometryKind;
+
+use super::super::actions::Action;
+use super::super::app::Workbench;
+use super::super::command::Command;
+use super::super::overlay::SIGMA_RANGE_PX;
+use super::super::theme;
+use super::super::tools::ToolEffect;
+use super::super::view::ViewMode;
+use super::{color_dot, command_button};
+
+pub(super) fn side_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    egui::ScrollArea::vertical().show(ui, |ui| {
+        ui.heading("Classes");
+        let classes: Vec<(usize, String, GeometryKind, Color32)> = app
+            .classes()
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                (
+                    i,
+                    c.name.clone(),
+                    c.geometry,
+                    theme::class_color(Some(c), i),
+                )
+            })
+            .collect();
+        for (i, name, geometry, color) in classes {
+            ui.horizontal(|ui| {
+                color_dot(ui, color);
+                let kind = match geometry {
+                    GeometryKind::Point => "point",
+                    GeometryKind::Polygon => "polygon",
+                };
+                let label = format!("{} {name} ({kind})", i + 1);
+                if ui.selectable_label(app.class_index == i, label).clicked()
+                    && let Ok(n) = u8::try_from(i + 1)
+                {
+                    app.actions.push(Action::Command(Command::Class(n)));
+                }
+            });
+        }
+        ui.checkbox(&mut app.tools.drag_lock, "Lock against drags")
+            .on_hover_text(Command::ToggleDragLock.tooltip());
+        ui.separator();
+
+        ui.heading("View");
+        ui.horizontal_wrapped(|ui| {
+            for mode in ViewMode::ALL {
+                ui.selectable_value(&mut app.mode, mode, mode.label());
+            }
+        });
+        ui.add(egui::Slider::new(&mut app.adjust.brightness, -1.0..=1.0).text("Brightness"));
+        ui.add(egui::Slider::new(&mut app.adjust.contrast, 0.1..=5.0).text("Contrast"));
+        ui.add(egui::Slider::new(&mut app.adjust.gamma, 0.2..=5.0).text("Gamma"));
+        if app.mode == ViewMode::Blend {
+            ui.add(egui::Slider::new(&mut app.adjust.blend, 0.0..=1.0).text("NIR weight"));
+        }
+        if ui.button("Reset view adjustments").clicked() {
+            app.adjust = super::super::view::Adjust::default();
+        }
+        ui.separator();
+
+        ui.heading("Ground truth");
+        ui.checkbox(&mut app.overlay.enabled, "Ground-truth overlay")
+            .on_hover_text(Command::ToggleOverlay.tooltip());
+        let sigma = ui
+            .add(
+                egui::Slider::new(&mut app.overlay.sigma_px, SIGMA_RANGE_PX)
+                    .text("Sigma px")
+                    .step_by(0.5),
+            )
+            .on_hover_text("σ of the likelihood, in pixels of the network's input");
+        app.overlay.dragging = sigma.dragged();
+        ui.add(egui::Slider::new(&mut app.overlay.opacity, 0.0..=1.0).text("Opacity"));
+        if let Some(ms) = app.overlay.last_ms {
+            ui.label(format!("Computed in {ms:.1} ms"));
+        }
+        ui.separator();
+
+        super::super::predict::model_ui(app, ui);
+        selection_ui(app, ui);
+        proposals_ui(app, ui);
+        conflicts_ui(app, ui);
+        messages_ui(app, ui);
+    });
+}
+
+fn selection_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    let Some(ann) = app.current_annotation().cloned() else {
+        return;
+    };
+    ui.heading("Plants");
+    ui.label(format!(
+        "{} plants, {} selected, {} uncertain",
+        ann.plants.len(),
+        app.selection().len(),
+        ann.plants.iter().filter(|p| p.uncertain).count()
+    ));
+    let selected: Vec<_> = ann
+        .plants
+        .iter()
+        .filter(|p| app.selection().contains(&p.id))
+        .cloned()
+        .collect();
+    if let [plant] = selected.as_slice() {
+        ui.label(format!(
+            "Plant {} · {} · SEP ({:.1}, {:.1})",
+            plant.id, plant.class, plant.sep[0], plant.sep[1]
+        ));
+        let mut uncertain = plant.uncertain;
+        if ui.checkbox(&mut uncertain, "Uncertain").changed() {
+            app.actions.push(Action::Edit(Edit::SetUncertain {
+                plant_ids: vec![plant.id],
+                uncertain,
+            }));
+        }
+        // Typing a note is one undo step: an interaction from focus to the loss of it.
+        let mut note = plant.note.clone().unwrap_or_default();
+        let response = ui.add(egui::TextEdit::singleline(&mut note).hint_text("note"));
+        if response.gained_focus() {
+            app.actions.push(Action::Tool(ToolEffect::BeginInteraction));
+        }
+        if response.changed() {
+            app.actions.push(Action::Edit(Edit::SetNote {
+                plant_id: plant.id,
+                note: Some(note),
+            }));
+        }
+        if response.lost_focus() {
+            app.actions.push(Action::Tool(ToolEffect::EndInteraction));
+        }
+    }
+    let uncertain: Vec<_> = ann.plants.iter().filter(|p| p.uncertain).collect();
+    if !uncertain.is_empty() {
+        ui.label("Uncertain plants");
+        for p in uncertain {
+            let text = format!("? {} {} ({:.0}, {:.0})", p.id, p.class, p.sep[0], p.sep[1]);
+            if ui
+                .selectable_label(app.selection().contains(&p.id), text)
+                .clicked()
+            {
+                let only = std::collections::BTreeSet::from([p.id]);
+                app.actions.push(Action::Tool(ToolEffect::Select(only)));
+            }
+        }
+    }
+    ui.separator();
+}
+
+fn proposals_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    let Some(proposals) = &app.proposals else {
+        if app.proposal_job.is_some() {
+            ui.label("Estimating the shift from the previous frame…");
+        }
+        return;
+    };
+    ui.heading("Proposals");
+    let list: Vec<String> = proposals
+        .plants
+        .iter()
+        .map(|p| format!("{} ({:.0}, {:.0})", p.class, p.sep[0], p.sep[1]))
+        .collect();
+    ui.horizontal(|ui| {
+        command_button(app, ui, Command::AcceptProposals);
+        command_button(app, ui, Command::DropProposals);
+    });
+    let mut accept = None;
+    for (i, text) in list.iter().enumerate() {
+        ui.horizontal(|ui| {
+            ui.label(RichText::new(text).color(theme::PROPOSAL));
+            if ui.small_button("Accept").clicked() {
+                accept = Some(i);
+            }
+        });
+    }
+    if let Some(i) = accept {
+        app.actions.push(Action::AcceptProposal(Some(i)));
+    }
+    ui.separator();
+}
+
+fn conflicts_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    let conflicts = app
+        .document()
+        .map(|d| d.conflicts().to_vec())
+        .unwrap_or_default();
+    if conflicts.is_empty() {
+        return;
+    }
+    ui.heading(RichText::new("Changed on disk").color(theme::ERROR_TEXT));
+    for key in conflicts {
+        ui.label(format!("{key} was changed by another program"));
+        ui.horizontal(|ui| {
+            for (label, resolution) in [
+                ("Keep mine", Resolution::KeepMine),
+                ("Reload from disk", Resolution::Reload),
+            ] {
+                if ui.button(label).clicked() {
+                    app.actions.push(Action::ResolveConflict {
+                        key: key.clone(),
+                        resolution,
+                    });
+                }
+            }
+        });
+    }
+    ui.separator();
+}
+
+fn messages_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    if app.messages().is_empty() {
+        return;
+    }
+    ui.heading("Messages");
+    for m in app.messages().iter().rev().take(8) {
+        let color = theme::level_color(m.level);
+        ui.label(RichText::new(&m.text).color(color));
+    }
+}

@@ -1,0 +1,119 @@
+//! The status bar (pointer position and pixel values, zoom, frame status, saving, timings, the
+//! cache and the running jobs) and the help window with every shortcut.
+
+use super::super::app::Workbench;
+use super::super::command::Command;
+use super::status_name;
+
+pub(super) fn status_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    ui.horizontal(|ui| {
+        match app.pointer_in_image {
+            Some(p) => {
+                let mut text = format!("x {:.1} y {:.1} px", p.x, p.y);
+                if let Some(gsd) = app.document().and_then(|d| d.dataset.meta.gsd_mm_per_px) {
+                    text.push_str(&format!(" ({:.1}, {:.1} mm)", p.x * gsd, p.y * gsd));
+                }
+                ui.label(text);
+                if let Some(t) = &app.texture
+                    && let (Ok(col), Ok(row)) =
+                        (u32::try_from(p.x as i64), u32::try_from(p.y as i64))
+                    && col < t.image.width
+                    && row < t.image.height
+                {
+                    let i = (row * t.image.width + col) as usize;
+                    let rgb = t.image.rgb.get(i * 3..i * 3 + 3);
+                    let nir = t.image.nir.get(i);
+                    if let (Some([r, g, b]), Some(n)) = (rgb.map(|c| [c[0], c[1], c[2]]), nir) {
+                        ui.label(format!("R {r} G {g} B {b} NIR {n}"));
+                    }
+                }
+                if app.predictions_shown()
+                    && let Some(v) = app
+                        .prediction_of_current_frame()
+                        .and_then(|prediction| prediction.likelihood_at(p))
+                {
+                    ui.label(format!("Predicted {v:.2}"))
+                        .on_hover_text("The model's likelihood under the pointer");
+                }
+            }
+            None => {
+                ui.label("—");
+            }
+        }
+        ui.separator();
+        if let Some(t) = app.transform {
+            let ppp = ui.ctx().pixels_per_point();
+            ui.label(format!("Zoom {:.0} %", t.zoom * ppp * 100.0));
+        }
+        ui.separator();
+        if let Some(ann) = app.current_annotation() {
+            ui.label(format!("Frame {}", status_name(Some(ann.status))));
+        }
+        ui.separator();
+        let saved = if app.document().is_some_and(|d| d.read_only.is_some()) {
+            "Read-only".to_owned()
+        } else if app.all_saved() {
+            "All changes saved".to_owned()
+        } else {
+            "Saving…".to_owned()
+        };
+        ui.label(saved);
+        if let Some(ms) = app.last_switch().and_then(|s| s.on_screen_ms) {
+            ui.separator();
+            ui.label(format!("Frame shown in {ms:.0} ms"));
+        }
+        let (bytes, frames) = app.cache_usage();
+        ui.separator();
+        ui.label(format!("Cache {frames} frames, {} MiB", bytes >> 20));
+        for job in app.running_jobs() {
+            ui.separator();
+            ui.spinner();
+            let text = match job.fraction {
+                Some(f) => format!("{} {:.0} %", job.name, f * 100.0),
+                None => format!("{} ({:.0} s)", job.name, job.seconds),
+            };
+            ui.label(text);
+        }
+    });
+}
+
+pub(super) fn help_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    let mut open = app.help_open;
+    egui::Window::new("Shortcuts")
+        .open(&mut open)
+        .collapsible(false)
+        .default_width(420.0)
+        .show(ui.ctx(), |ui| {
+            egui::Grid::new("shortcuts").striped(true).show(ui, |ui| {
+                for command in Command::all().into_iter().filter(|c| c.is_listed()) {
+                    let mut keys = command
+                        .shortcut()
+                        .map(|s| ui.ctx().format_shortcut(&s))
+                        .unwrap_or_default();
+                    if command == Command::Redo
+                        && let Some(alt) = Command::RedoAlt.shortcut()
+                    {
+                        keys = format!("{keys} or {}", ui.ctx().format_shortcut(&alt));
+                    }
+                    ui.label(keys);
+                    ui.label(command.label());
+                    ui.label(command.tooltip());
+                    ui.end_row();
+                }
+                for (keys, what) in [
+                    ("Enter", "Close the polygon being drawn"),
+                    ("Backspace", "Remove the polygon's last vertex"),
+                    ("Esc", "Cancel the polygon, or clear the selection"),
+                    ("Mouse wheel", "Zoom about the cursor"),
+                    ("Middle drag or Space + drag", "Pan"),
+                    ("Shift + click", "Add to or remove from the selection"),
+                ] {
+                    ui.label(keys);
+                    ui.label(what);
+                    ui.label("");
+                    ui.end_row();
+                }
+            });
+        });
+    app.help_open = open;
+}

@@ -1,0 +1,379 @@
+//! The "Import…" / "Export…" dialog: annotations to and from LabelMe, COCO and CVAT 1.1. The
+//! files are read and checked (or written) in a background job; an import is then put into the
+//! frames through the editing service, one undo step per frame.
+
+use std::path::{Path, PathBuf};
+
+use crate::annotate::{FrameKey, Snapshot};
+use crate::dataset::{Frame, FrameStatus, Sequence};
+use crate::interop::{
+    InteropError, InteropFormat, PreparedFrame, collect_with, prepare_import, read_annotations,
+    write_sequences,
+};
+
+use super::super::actions::Action;
+use super::super::app::Workbench;
+use super::super::jobs::{Job, take_finished};
+use super::super::messages::Level;
+use super::{PickFor, dialog_origin, format_label, outcome_ui};
+
+/// Import or export of annotations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InterchangeMode {
+    Import,
+    Export,
+}
+
+/// State of the "Import…" / "Export…" dialog.
+pub struct InterchangeDialog {
+    pub open: bool,
+    pub mode: InterchangeMode,
+    pub format: InteropFormat,
+    pub path: String,
+    /// Import: the sequence the files belong to (empty: from the files or their folders).
+    pub sequence: String,
+    /// Import: replace frames that already have plants or a status.
+    pub overwrite: bool,
+    pub outcome: Option<(Level, String)>,
+    /// The import or export running now.
+    pub job: Option<Job<Transfer>>,
+}
+
+impl InterchangeDialog {
+    pub fn is_running(&self) -> bool {
+        self.job.is_some()
+    }
+}
+
+impl Default for InterchangeDialog {
+    fn default() -> Self {
+        Self {
+            open: false,
+            mode: InterchangeMode::Import,
+            format: InteropFormat::Labelme,
+            path: String::new(),
+            sequence: String::new(),
+            overwrite: false,
+            outcome: None,
+            job: None,
+        }
+    }
+}
+
+impl Workbench {
+    pub(in crate::gui) fn open_interchange(&mut self, mode: InterchangeMode) {
+        if self.doc.is_none() {
+            self.message(Level::Info, "Open a dataset first".into());
+            return;
+        }
+        let d = &mut self.interchange;
+        if d.mode != mode {
+            d.path.clear();
+            d.outcome = None;
+        }
+        d.mode = mode;
+        d.open = true;
+    }
+
+    pub fn interchange(&self) -> &InterchangeDialog {
+        &self.interchange
+    }
+
+    pub fn interchange_mut(&mut self) -> &mut InterchangeDialog {
+        &mut self.interchange
+    }
+
+    /// Starts the dialog's import or export in a job.
+    pub fn run_interchange(&mut self) {
+        let path = PathBuf::from(self.interchange.path.trim());
+        if self.interchange.path.trim().is_empty() {
+            self.interchange_outcome(Err("Choose a file or folder first".to_owned()));
+            return;
+        }
+        if self.interchange.job.is_some() {
+            return;
+        }
+        let Some(doc) = &self.doc else { return };
+        let d = &self.interchange;
+        let (format, overwrite, mode) = (d.format, d.overwrite, d.mode);
+        let sequence = Some(d.sequence.trim().to_owned()).filter(|s| !s.is_empty());
+        if mode == InterchangeMode::Import
+            && let Some(reason) = &doc.read_only
+        {
+            let text = format!("Not imported: {reason}");
+            self.interchange_outcome(Err(text));
+            return;
+        }
+        let snapshot = doc.snapshot();
+        let job = match mode {
+            InterchangeMode::Export => Job::spawn("Export annotations", &self.repaint, move |_| {
+                Transfer::Exported(export_annotations(&snapshot, format, &path))
+            }),
+            InterchangeMode::Import => Job::spawn("Import annotations", &self.repaint, move |_| {
+                let prepared = prepare(&snapshot, format, overwrite, sequence.as_deref(), &path);
+                Transfer::Read {
+                    input: path,
+                    prepared,
+                }
+            }),
+        };
+        match job {
+            Ok(job) => {
+                self.interchange.outcome = None;
+                self.interchange.job = Some(job);
+            }
+            Err(e) => self.interchange_outcome(Err(e)),
+        }
+    }
+
+    /// Collects a finished import or export; an import's frames go into the editing service.
+    pub(in crate::gui) fn poll_interchange(&mut self) {
+        let outcome = match take_finished(&mut self.interchange.job) {
+            None => return,
+            Some(Err(died)) => Err(died),
+            Some(Ok(Transfer::Exported(result))) => result,
+            Some(Ok(Transfer::Read { input, prepared })) => {
+                prepared.and_then(|frames| self.import_frames(frames, &input))
+            }
+        };
+        self.interchange_outcome(outcome);
+    }
+
+    fn interchange_outcome(&mut self, result: Result<String, String>) {
+        let outcome = match result {
+            Ok(text) => (Level::Info, text),
+            Err(text) => (Level::Error, text),
+        };
+        self.message(outcome.0, outcome.1.clone());
+        self.interchange.outcome = Some(outcome);
+    }
+
+    /// Puts imported annotations into their frames, one undo step each; autosave writes them.
+    fn import_frames(
+        &mut self,
+        prepared: Vec<PreparedFrame>,
+        input: &Path,
+    ) -> Result<String, String> {
+        let doc = self.doc.as_mut().ok_or("no dataset is open")?;
+        let (mut frames, mut plants) = (0, 0);
+        for f in prepared {
+            let key = FrameKey::new(&f.sequence, &f.frame);
+            let n = f.annotation.plants.len();
+            match doc.replace(&key, f.annotation) {
+                Ok(true) => {
+                    plants += n;
+                    frames += 1;
+                }
+                Ok(false) => {}
+                Err(e) => return Err(format!("Not imported into {key} and after: {e}")),
+            }
+        }
+        self.tools.selection.clear();
+        self.proposals = None;
+        Ok(format!(
+            "Imported {plants} plants into {frames} frames from {} (Ctrl+Z undoes a frame's import)",
+            input.display()
+        ))
+    }
+}
+
+/// What an import or export job gives back.
+pub enum Transfer {
+    Exported(Result<String, String>),
+    /// The files read and checked against the dataset, ready to go into their frames.
+    Read {
+        input: PathBuf,
+        prepared: Result<Vec<PreparedFrame>, String>,
+    },
+}
+
+/// Writes every frame's annotation, as held, in `format` into `out`.
+fn export_annotations(
+    snapshot: &Snapshot,
+    format: InteropFormat,
+    out: &Path,
+) -> Result<String, String> {
+    let non_empty = out.exists()
+        && std::fs::read_dir(out)
+            .map_err(|e| format!("cannot read the folder: {e}: {}", out.display()))?
+            .next()
+            .is_some();
+    if non_empty {
+        return Err(format!(
+            "Not exported: the folder is not empty, pick a new one: {}",
+            out.display()
+        ));
+    }
+    let load = |seq: &Sequence, frame: &Frame| {
+        snapshot
+            .held_annotation(seq, frame)
+            .map_err(|message| InteropError::Parse {
+                format: "stemmark",
+                message,
+                path: frame.annotation.clone(),
+            })
+    };
+    let sequences =
+        collect_with(&snapshot.dataset, &load).map_err(|e| format!("Not exported: {e}"))?;
+    let files = write_sequences(&sequences, &snapshot.dataset.meta, format, out)
+        .map_err(|e| format!("Not exported: {e}"))?;
+    let frames: usize = sequences.iter().map(|s| s.frames.len()).sum();
+    Ok(format!(
+        "Exported {frames} frames as {} into {} ({} file{})",
+        format_label(format),
+        out.display(),
+        files.len(),
+        if files.len() == 1 { "" } else { "s" }
+    ))
+}
+
+/// Reads annotations in `format` and checks them against the dataset and the frames as held:
+/// nothing is imported unless every file passes, and frames that already have annotations are
+/// only replaced when `overwrite` is set.
+fn prepare(
+    snapshot: &Snapshot,
+    format: InteropFormat,
+    overwrite: bool,
+    sequence: Option<&str>,
+    input: &Path,
+) -> Result<Vec<PreparedFrame>, String> {
+    let read = read_annotations(format, input, sequence, &snapshot.dataset.meta)
+        .map_err(|e| format!("Not imported: {e}"))?;
+    let prepared = prepare_import(&snapshot.dataset, &read, input)
+        .map_err(|e| format!("Not imported: {e}"))?;
+    if prepared.is_empty() {
+        return Err(format!(
+            "Not imported: no {} annotations found in {}",
+            format_label(format),
+            input.display()
+        ));
+    }
+    let mut occupied = Vec::new();
+    for f in &prepared {
+        let key = FrameKey::new(&f.sequence, &f.frame);
+        match snapshot.annotation(&key) {
+            Some(Err(e)) => {
+                return Err(format!(
+                    "Not imported: the annotation of {key} did not load, fix or remove it first: \
+                     {e}"
+                ));
+            }
+            Some(Ok(ann))
+                if !ann.plants.is_empty()
+                    || ann.status != FrameStatus::Unlabelled
+                    || !ann.extra.is_empty() =>
+            {
+                occupied.push(key);
+            }
+            _ => {}
+        }
+    }
+    if !overwrite && let Some(first) = occupied.first() {
+        return Err(format!(
+            "Not imported: {} frame(s) already have annotations (first: {first}); tick \
+             \"Replace existing annotations\" to replace them",
+            occupied.len()
+        ));
+    }
+    Ok(prepared)
+}
+
+pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    let mut open = app.interchange.open;
+    let mut run = false;
+    let mut pick: Option<bool> = None;
+    let title = match app.interchange.mode {
+        InterchangeMode::Import => "Import annotations",
+        InterchangeMode::Export => "Export annotations",
+    };
+    egui::Window::new(title)
+        .id(egui::Id::unique("interchange"))
+        .open(&mut open)
+        .default_pos(dialog_origin(ui))
+        .collapsible(false)
+        .default_width(480.0)
+        .show(ui.ctx(), |ui| {
+            let d = &mut app.interchange;
+            ui.horizontal(|ui| {
+                ui.selectable_value(&mut d.mode, InterchangeMode::Import, "Import");
+                ui.selectable_value(&mut d.mode, InterchangeMode::Export, "Export");
+            });
+            ui.horizontal(|ui| {
+                ui.label("Format");
+                for f in [
+                    InteropFormat::Labelme,
+                    InteropFormat::Coco,
+                    InteropFormat::Cvat,
+                ] {
+                    ui.radio_value(&mut d.format, f, format_label(f));
+                }
+            });
+            let (what, hint) = match (d.mode, d.format) {
+                (InterchangeMode::Export, _) => ("Output folder", "a new or empty folder"),
+                (InterchangeMode::Import, InteropFormat::Labelme) => (
+                    "From",
+                    "a .json file or a folder of them (one per sequence)",
+                ),
+                (InterchangeMode::Import, InteropFormat::Coco) => (
+                    "From",
+                    "a COCO .json file (one per sequence) or a folder of them",
+                ),
+                (InterchangeMode::Import, InteropFormat::Cvat) => (
+                    "From",
+                    "a CVAT .xml file (one per sequence) or a folder of them",
+                ),
+            };
+            ui.horizontal(|ui| {
+                let label = ui.label(what);
+                ui.add(
+                    egui::TextEdit::singleline(&mut d.path)
+                        .hint_text(hint)
+                        .desired_width(300.0),
+                )
+                .labelled_by(label.id);
+                if d.mode == InterchangeMode::Import && ui.button("File…").clicked() {
+                    pick = Some(false);
+                }
+                if ui.button("Folder…").clicked() {
+                    pick = Some(true);
+                }
+            });
+            if d.mode == InterchangeMode::Import {
+                ui.horizontal(|ui| {
+                    let label = ui.label("Sequence");
+                    ui.add(
+                        egui::TextEdit::singleline(&mut d.sequence)
+                            .hint_text("from the files")
+                            .desired_width(120.0),
+                    )
+                    .labelled_by(label.id);
+                });
+                ui.checkbox(&mut d.overwrite, "Replace existing annotations");
+            }
+            let action = match d.mode {
+                InterchangeMode::Import => "Import",
+                InterchangeMode::Export => "Export",
+            };
+            ui.horizontal(|ui| {
+                if ui.button(format!("{action} now")).clicked() {
+                    run = true;
+                }
+            });
+            outcome_ui(ui, d.outcome.as_ref());
+        });
+    app.interchange.open = open;
+    if let Some(folder) = pick {
+        let title = match app.interchange.mode {
+            InterchangeMode::Import => "Annotations to import",
+            InterchangeMode::Export => "Folder to export the annotations into",
+        };
+        app.actions.push(Action::PickPath {
+            purpose: PickFor::Interchange,
+            folder,
+            title: title.into(),
+        });
+    }
+    if run {
+        app.actions.push(Action::RunInterchange);
+    }
+}

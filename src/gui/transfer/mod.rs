@@ -1,0 +1,92 @@
+//! The transfer dialogs: "Export split…" (training data with the paper's augmentation, DESIGN
+//! §4.5, in [`split_export`]) and "Import…" / "Export…" (annotations as LabelMe, COCO or CVAT
+//! 1.1, in [`interchange`]).
+//!
+//! Both work from the annotations in memory, so what leaves the workbench is what the user sees,
+//! even in the second before autosave writes it; an import becomes one undoable step per frame
+//! through the editing service and reaches the disk through autosave like any other edit. The
+//! file work (reading and checking the files to import, writing exports, the split export) runs
+//! in background jobs; a cancelled split export resumes when it is run again into the same
+//! folder.
+
+pub mod interchange;
+pub mod split_export;
+
+pub use interchange::{InterchangeDialog, InterchangeMode};
+pub use split_export::{PlanPreview, SplitDialog, SplitPreview};
+
+use super::app::Workbench;
+use super::messages::Level;
+use crate::interop::InteropFormat;
+
+/// What a picked path is for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PickFor {
+    Dataset,
+    SplitOutput,
+    Interchange,
+    Model,
+}
+
+/// The name of a format in the dialog.
+pub fn format_label(format: InteropFormat) -> &'static str {
+    match format {
+        InteropFormat::Labelme => "LabelMe JSON",
+        InteropFormat::Coco => "COCO JSON",
+        InteropFormat::Cvat => "CVAT for images 1.1 XML",
+    }
+}
+
+/// Bytes for people: 3.6 GB, 512 MB, 20 kB.
+pub fn human_bytes(bytes: u64) -> String {
+    let b = bytes as f64;
+    if b >= 1e9 {
+        format!("{:.1} GB", b / 1e9)
+    } else if b >= 1e6 {
+        format!("{:.0} MB", b / 1e6)
+    } else {
+        format!("{:.0} kB", (b / 1e3).ceil())
+    }
+}
+
+impl Workbench {
+    /// Brings the open dialogs up to date before they are drawn: the split dialog follows the
+    /// open dataset and its preview the settings.
+    pub(in crate::gui) fn update_dialogs(&mut self) {
+        if self.split_dialog.open {
+            // Another dataset may have been opened since the dialog was: start over for it.
+            if let Some(doc) = &self.doc {
+                self.split_dialog.prepare(&doc.dataset);
+            }
+            self.refresh_split_preview();
+        }
+    }
+}
+
+/// Draws the dialogs that are open.
+pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    if app.split_dialog.open {
+        split_export::ui(app, ui);
+    }
+    if app.interchange.open {
+        interchange::ui(app, ui);
+    }
+}
+
+/// The outcome line of a dialog, coloured by its level.
+pub(super) fn outcome_ui(ui: &mut egui::Ui, outcome: Option<&(Level, String)>) {
+    if let Some((level, text)) = outcome {
+        let color = match level {
+            Level::Info => ui.visuals().text_color(),
+            Level::Warning => crate::gui::theme::WARNING_TEXT,
+            Level::Error => crate::gui::theme::ERROR_TEXT,
+        };
+        ui.colored_label(color, text.as_str());
+    }
+}
+
+/// Where a dialog first opens: over the canvas, clear of the menu, the tool bar and the dataset
+/// browser, so their buttons stay reachable while it is open.
+pub(super) fn dialog_origin(ui: &egui::Ui) -> egui::Pos2 {
+    ui.ctx().content_rect().left_top() + egui::vec2(260.0, 90.0)
+}
