@@ -14,7 +14,7 @@ use egui::{Event, Modifiers, PointerButton, Pos2};
 use egui_kittest::Harness;
 use stemmark::dataset::{FrameAnnotation, FrameStatus, Plant, save_annotation_file};
 use stemmark::geometry::Point;
-use stemmark::gui::overlay::{OverlayRequest, render};
+use stemmark::gui::overlay::{DistanceCache, OverlayRequest, render};
 use stemmark::gui::{Command, Source, Workbench};
 use stemmark::synthetic::{SynthConfig, generate_dataset};
 
@@ -169,6 +169,8 @@ fn main() {
         .collect();
     for coarse in [1, 2] {
         let mut ms = Vec::new();
+        // As the overlay thread does: the SEPs stay, σ changes (the first σ pays the distances).
+        let mut cache = DistanceCache::default();
         for sigma in [5.0, 17.0, 30.0, 60.0] {
             let request = OverlayRequest {
                 revision: 0,
@@ -180,7 +182,7 @@ fn main() {
                 coarse,
             };
             let t = Instant::now();
-            render(&request).unwrap();
+            render(&request, &mut cache).unwrap();
             ms.push(t.elapsed().as_secs_f64() * 1e3);
         }
         println!(

@@ -120,7 +120,7 @@ pub fn polygon_sep(vertices: &[Point]) -> Result<PolygonSep, PolygonError> {
     if let Some(i) = vertices.iter().position(|p| !p.is_finite()) {
         return Err(PolygonError::NonFiniteVertex(i));
     }
-    let ring = dedup_ring(vertices);
+    let ring = normalized_ring(vertices);
     if ring.len() < 3 {
         return Err(PolygonError::TooFewVertices(ring.len()));
     }
@@ -143,7 +143,9 @@ pub fn polygon_sep_of(vertices: &[[f64; 2]]) -> Result<PolygonSep, PolygonError>
     polygon_sep(&points)
 }
 
-fn dedup_ring(vertices: &[Point]) -> Vec<Point> {
+/// The ring as stored: consecutive repeated vertices and a closing vertex equal to the first
+/// dropped, so that vertex indices are the ones the annotator sees.
+pub fn normalized_ring(vertices: &[Point]) -> Vec<Point> {
     let mut ring: Vec<Point> = Vec::with_capacity(vertices.len());
     for &p in vertices {
         if ring.last() != Some(&p) {

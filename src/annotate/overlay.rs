@@ -10,6 +10,7 @@ use ndarray::Array2;
 use rayon::prelude::*;
 
 use crate::dataset::{DatasetMeta, FrameAnnotation};
+use crate::geometry::Point;
 use crate::ground_truth::{GroundTruthError, render};
 
 /// The overlay's default σ in full-resolution pixels: the dataset's σ, which is given at the
@@ -62,13 +63,24 @@ impl OverlayDistances {
     /// distance as a function of x is the lower envelope of one parabola per SEP, which the
     /// Felzenszwalb–Huttenlocher sweep finds for centres at any real position.
     pub fn new(ann: &FrameAnnotation, downsample: usize) -> Self {
+        Self::from_seps(
+            ann.image.width,
+            ann.image.height,
+            &ann.certain_seps(),
+            downsample,
+        )
+    }
+
+    /// The distances for `seps` (full-resolution pixels, certain ones only) on a `width` ×
+    /// `height` frame downsampled by `downsample`: what [`Self::new`] computes from an
+    /// annotation.
+    pub fn from_seps(width: u32, height: u32, seps: &[Point], downsample: usize) -> Self {
         let k = downsample.max(1);
-        let width = (ann.image.width as usize).div_ceil(k);
-        let height = (ann.image.height as usize).div_ceil(k);
+        let width = (width as usize).div_ceil(k);
+        let height = (height as usize).div_ceil(k);
         let factor = k as f64;
-        let mut seps: Vec<(f64, f64)> = ann
-            .certain_seps()
-            .into_iter()
+        let mut seps: Vec<(f64, f64)> = seps
+            .iter()
             .filter(|p| p.is_finite())
             .map(|p| {
                 let p = p.downsampled(factor);

@@ -1,14 +1,16 @@
 //! The ground-truth overlay: the likelihood map of the frame's certain SEPs for the σ of the
 //! slider (DESIGN §4.2), as a colour map with alpha, computed on a named background thread. The
 //! newest request wins, so dragging the slider never queues work; while dragging, the map is
-//! computed at a coarser resolution.
+//! computed at a coarser resolution. The thread keeps the distance of every pixel to its nearest
+//! SEP ([`OverlayDistances`]) while the SEPs stay the same, so a σ change costs one exponential
+//! per pixel.
 
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::thread::JoinHandle;
 use std::time::Instant;
 
+use crate::annotate::OverlayDistances;
 use crate::geometry::Point;
-use crate::ground_truth::render_downsampled;
 
 /// Name of the overlay thread.
 pub const THREAD_NAME: &str = "stemmark-overlay";
@@ -63,16 +65,37 @@ pub fn colorize(values: &[f32]) -> Vec<u8> {
     out
 }
 
-/// Renders one request (on any thread).
-pub fn render(request: &OverlayRequest) -> Result<OverlayImage, String> {
+/// The distances of the last request, for the SEPs, frame size and downsampling it had.
+#[derive(Default)]
+pub struct DistanceCache {
+    key: Option<(u32, u32, u32, Vec<Point>)>,
+    distances: Option<OverlayDistances>,
+}
+
+/// Renders one request (on any thread), reusing `cache` when only σ changed.
+pub fn render(request: &OverlayRequest, cache: &mut DistanceCache) -> Result<OverlayImage, String> {
     let started = Instant::now();
     let factor = request
         .network_downsample
         .max(1)
         .saturating_mul(request.coarse.max(1));
-    let sigma = request.sigma_px / f64::from(request.coarse.max(1));
-    let map = render_downsampled(request.width, request.height, &request.seps, sigma, factor)
-        .map_err(|e| format!("cannot render the ground truth: {e}"))?;
+    let key = (request.width, request.height, factor, request.seps.clone());
+    let distances = match (&cache.key, cache.distances.take()) {
+        (Some(k), Some(d)) if *k == key => d,
+        _ => OverlayDistances::from_seps(
+            request.width,
+            request.height,
+            &request.seps,
+            factor as usize,
+        ),
+    };
+    // σ is given at the network's input; the distances are in full-resolution pixels.
+    let sigma_full = request.sigma_px * f64::from(request.network_downsample.max(1));
+    let map = distances
+        .likelihood(sigma_full)
+        .ok_or_else(|| format!("cannot render the ground truth: σ {} px", request.sigma_px))?;
+    cache.key = Some(key);
+    cache.distances = Some(distances);
     let (height, width) = map.dim();
     let values: Vec<f32> = map.iter().copied().collect();
     let rgba = colorize(&values);
@@ -99,9 +122,10 @@ impl OverlayWorker {
         let worker = std::thread::Builder::new()
             .name(THREAD_NAME.to_owned())
             .spawn(move || {
+                let mut cache = DistanceCache::default();
                 while let Ok(first) = request_rx.recv() {
                     let request = request_rx.try_iter().last().unwrap_or(first);
-                    if result_tx.send(render(&request)).is_err() {
+                    if result_tx.send(render(&request, &mut cache)).is_err() {
                         return;
                     }
                     on_done();
@@ -150,17 +174,36 @@ mod tests {
             network_downsample: 2,
             coarse: 1,
         };
-        let image = render(&request).unwrap();
+        let mut cache = DistanceCache::default();
+        let image = render(&request, &mut cache).unwrap();
         assert_eq!((image.width, image.height, image.revision), (32, 16, 7));
         // Full-res (21, 11) is (10.5, 5.5) at half resolution: pixel (row 5, col 10).
         let alpha = |x: usize, y: usize| image.rgba[(y * image.width + x) * 4 + 3];
         assert_eq!(alpha(10, 5), 255);
         assert_eq!(alpha(31, 15), 0);
-        let coarse = render(&OverlayRequest {
-            coarse: 2,
-            ..request
-        })
+        let coarse = render(
+            &OverlayRequest {
+                coarse: 2,
+                ..request.clone()
+            },
+            &mut cache,
+        )
         .unwrap();
         assert_eq!((coarse.width, coarse.height), (16, 8));
+        // Only σ changed: the cached distances give the map ground_truth renders.
+        let wider = OverlayRequest {
+            sigma_px: 3.0,
+            ..request.clone()
+        };
+        let cached = render(&wider, &mut cache).unwrap();
+        let fresh = render(&wider, &mut DistanceCache::default()).unwrap();
+        assert_eq!(cached.rgba, fresh.rgba);
+        let truth = crate::ground_truth::render_downsampled(64, 32, &request.seps, 3.0, 2).unwrap();
+        let expected = colorize(&truth.iter().copied().collect::<Vec<f32>>());
+        let close = expected
+            .iter()
+            .zip(&cached.rgba)
+            .all(|(a, b)| a.abs_diff(*b) <= 1);
+        assert!(close, "the overlay is the ground truth of DESIGN 4.2");
     }
 }
