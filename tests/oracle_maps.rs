@@ -7,9 +7,10 @@ use std::path::{Path, PathBuf};
 use ndarray::{Array1, Array2};
 use ndarray_npy::read_npy;
 use serde_json::Value;
+use stemmark::dataset::{FrameAnnotation, ImageSize, Plant};
 use stemmark::detection::{extract_seps, otsu_threshold};
 use stemmark::geometry::Point;
-use stemmark::ground_truth::render;
+use stemmark::ground_truth::{render, render_downsampled};
 
 const TOLERANCE: f64 = 1e-6;
 
@@ -43,27 +44,81 @@ fn points(value: &Value) -> Vec<Point> {
     pairs.into_iter().map(Point::from).collect()
 }
 
+/// The largest absolute difference between two maps of the same shape.
+fn worst_error(map: &Array2<f32>, expected: &Array2<f32>) -> f64 {
+    map.iter()
+        .zip(expected.iter())
+        .map(|(&a, &b)| (f64::from(a) - f64::from(b)).abs())
+        .fold(0.0, f64::max)
+}
+
+/// A frame annotation with the case's certain and uncertain SEPs as plants, uncertain ones
+/// first (so that a renderer taking any prefix of the plants would be caught).
+fn annotation_of(
+    width: usize,
+    height: usize,
+    certain: &[Point],
+    uncertain: &[Point],
+) -> FrameAnnotation {
+    let mut ann = FrameAnnotation::new(ImageSize {
+        width: width as u32,
+        height: height as u32,
+    });
+    for (flag, seps) in [(true, uncertain), (false, certain)] {
+        for &sep in seps {
+            let mut plant = Plant::point(ann.next_plant_id(), "sugar_beet", sep);
+            plant.uncertain = flag;
+            ann.plants.push(plant);
+        }
+    }
+    ann
+}
+
 #[test]
 fn ground_truth_oracle_cases() {
     let all = cases("gt", ".json");
     assert!(all.len() >= 6, "{all:?}");
+    let mut with_uncertain = 0;
     for (name, dir) in all {
         let case = read_json(&dir.join(format!("{name}.json")));
         let width = case["width"].as_u64().unwrap() as usize;
         let height = case["height"].as_u64().unwrap() as usize;
         let sigma = case["sigma"].as_f64().unwrap();
-        // The caller passes the certain SEPs only (DESIGN §4.2).
-        let seps = points(&case["seps"]);
+        let certain = points(&case["seps"]);
+        let uncertain = points(&case["uncertain"]);
         let expected: Array2<f32> = read_npy(dir.join(format!("{name}.expected.npy"))).unwrap();
-        let map = render(width, height, &seps, sigma).unwrap();
-        assert_eq!(map.dim(), expected.dim(), "{name}");
-        let worst = map
-            .iter()
-            .zip(expected.iter())
-            .map(|(&a, &b)| (f64::from(a) - f64::from(b)).abs())
-            .fold(0.0, f64::max);
-        assert!(worst <= TOLERANCE, "{name}: max abs error {worst:e}");
+        // The frame's plants, uncertain ones included, through the selection every caller uses
+        // (DESIGN §4.2: only SEPs that are not uncertain shape the map).
+        let ann = annotation_of(width, height, &certain, &uncertain);
+        let seps = ann.certain_seps();
+        assert_eq!(seps.len(), certain.len(), "{name}");
+        for (map, how) in [
+            (render(width, height, &seps, sigma).unwrap(), "render"),
+            (
+                render_downsampled(width as u32, height as u32, &seps, sigma, 1).unwrap(),
+                "render_downsampled",
+            ),
+        ] {
+            assert_eq!(map.dim(), expected.dim(), "{name} {how}");
+            let worst = worst_error(&map, &expected);
+            assert!(worst <= TOLERANCE, "{name} {how}: max abs error {worst:e}");
+        }
+        if !uncertain.is_empty() {
+            // The case can tell: a map that kept the uncertain SEPs differs from the oracle's.
+            let all_seps: Vec<Point> = ann.plants.iter().map(Plant::sep_point).collect();
+            let wrong = render(width, height, &all_seps, sigma).unwrap();
+            let worst = worst_error(&wrong, &expected);
+            assert!(
+                worst > 0.1,
+                "{name}: its uncertain SEPs barely change the map ({worst:e})"
+            );
+            with_uncertain += 1;
+        }
     }
+    assert!(
+        with_uncertain >= 2,
+        "only {with_uncertain} case(s) with uncertain SEPs"
+    );
 }
 
 #[test]
