@@ -3,7 +3,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may unwrap.
 
-use std::path::Path;
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
 
 use image::{ImageBuffer, Luma, Rgb};
 use stemmark::dataset::{
@@ -276,25 +277,148 @@ fn unknown_class_and_cvat_box_are_refused() {
     assert!(err.to_string().contains("maize"), "{err}");
 }
 
-#[test]
-fn bad_inputs_corpus_gives_clear_errors_and_writes_nothing() {
+/// Every file under `dir` with its bytes.
+fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut files = BTreeMap::new();
+    let mut pending = vec![dir.to_owned()];
+    while let Some(folder) = pending.pop() {
+        for entry in std::fs::read_dir(&folder).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                pending.push(path);
+            } else {
+                files.insert(path.clone(), std::fs::read(&path).unwrap());
+            }
+        }
+    }
+    files
+}
+
+/// The cases of `tests/bad/export/`: folder, format (from the name's prefix), the one input file
+/// and the lines of its `expect.txt`.
+fn bad_import_cases() -> Vec<(PathBuf, InteropFormat, PathBuf, Vec<String>)> {
     let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/export");
-    let dir = tempfile::tempdir().unwrap();
-    let target = dataset(&dir.path().join("dst"), false);
-    let cases = std::fs::read_dir(&corpus)
+    let mut cases: Vec<PathBuf> = std::fs::read_dir(&corpus)
         .unwrap()
         .map(|e| e.unwrap().path())
         .filter(|p| p.is_dir())
-        .map(|p| p.file_name().unwrap().to_string_lossy().into_owned());
-    for case in cases {
-        let input = corpus.join(&case);
-        let expect = std::fs::read_to_string(input.join("expect.txt")).unwrap();
-        let err = read_annotations(InteropFormat::Labelme, &input, None, &target.meta)
-            .and_then(|read| import_into(&target, &read, false, &input))
+        .collect();
+    cases.sort();
+    cases
+        .into_iter()
+        .map(|case| {
+            let name = case.file_name().unwrap().to_string_lossy().into_owned();
+            let format = match name.split('_').next().unwrap() {
+                "labelme" => InteropFormat::Labelme,
+                "coco" => InteropFormat::Coco,
+                "cvat" => InteropFormat::Cvat,
+                other => panic!("{name}: no format {other:?} (name cases <format>_<what>)"),
+            };
+            let inputs: Vec<PathBuf> = snapshot(&case)
+                .into_keys()
+                .filter(|p| p.file_name().unwrap() != "expect.txt")
+                .collect();
+            assert_eq!(
+                inputs.len(),
+                1,
+                "{name}: one input file per case: {inputs:?}"
+            );
+            let expect: Vec<String> = std::fs::read_to_string(case.join("expect.txt"))
+                .unwrap()
+                .lines()
+                .map(str::trim)
+                .filter(|l| !l.is_empty() && !l.starts_with('#'))
+                .map(str::to_owned)
+                .collect();
+            assert!(!expect.is_empty(), "{name}: empty expect.txt");
+            (case, format, inputs[0].clone(), expect)
+        })
+        .collect()
+}
+
+#[test]
+fn bad_inputs_corpus_gives_clear_errors_and_writes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let target = dataset(&dir.path().join("dst"), false);
+    let cases = bad_import_cases();
+    let before = snapshot(&target.root);
+    let mut per_format: HashMap<String, usize> = HashMap::new();
+    for (case, format, input, expect) in &cases {
+        let name = case.file_name().unwrap().to_string_lossy();
+        let corpus_before = snapshot(case);
+        // Read and import in one go, as `convert --from` and the import dialog do.
+        let err = read_annotations(*format, case, None, &target.meta)
+            .and_then(|read| import_into(&target, &read, true, case))
             .unwrap_err();
-        let msg = err.to_string();
-        assert!(msg.contains(expect.trim()), "{case}: {msg}");
-        assert!(msg.contains("0001.json"), "{case}: {msg}");
-        assert!(!target.sequences[0].frames[0].annotation.exists());
+        let msg = err.to_string().replace('\\', "/");
+        for e in expect {
+            assert!(msg.contains(e.as_str()), "{name}: {e:?} not in: {msg}");
+        }
+        // The message names the broken file itself (not only its folder, not our annotation).
+        let file = input.strip_prefix(case.parent().unwrap()).unwrap();
+        let file = file.to_string_lossy().replace('\\', "/");
+        assert!(msg.contains(&file), "{name}: {file} not named in: {msg}");
+        assert_eq!(
+            snapshot(&target.root),
+            before,
+            "{name}: the dataset changed"
+        );
+        assert_eq!(snapshot(case), corpus_before, "{name}: the input changed");
+        *per_format
+            .entry(name.split('_').next().unwrap().to_owned())
+            .or_default() += 1;
+    }
+    assert_eq!(cases.len(), 21, "{cases:?}");
+    for format in ["labelme", "coco", "cvat"] {
+        assert!(
+            per_format.get(format).copied().unwrap_or(0) >= 5,
+            "{per_format:?}"
+        );
+    }
+}
+
+#[test]
+fn the_good_twins_of_the_bad_imports_are_accepted() {
+    // The corpus files are the shapes those tools write: mended, they import.
+    let dir = tempfile::tempdir().unwrap();
+    let target = dataset(&dir.path().join("dst"), false);
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/export");
+    let size = [("1296", "64"), ("966", "48")];
+    let cases: [(&str, InteropFormat, &[(&str, &str)], usize); 5] = [
+        ("labelme_size_mismatch", InteropFormat::Labelme, &size, 2),
+        ("coco_size_mismatch", InteropFormat::Coco, &size, 1),
+        ("cvat_size_mismatch", InteropFormat::Cvat, &size, 1),
+        (
+            "cvat_nan_points",
+            InteropFormat::Cvat,
+            &[("nan,", "10.5,")],
+            1,
+        ),
+        (
+            "coco_missing_category_id",
+            InteropFormat::Coco,
+            &[("\"category_id\": 9", "\"category_id\": 1")],
+            1,
+        ),
+    ];
+    for (case, format, edits, plants) in cases {
+        let src = corpus.join(case);
+        let copy = dir.path().join(case);
+        for (path, bytes) in snapshot(&src) {
+            if path.file_name().unwrap() == "expect.txt" {
+                continue;
+            }
+            let mut text = String::from_utf8(bytes).unwrap();
+            for (from, to) in edits {
+                assert!(text.contains(from), "{case}: no {from:?}");
+                text = text.replace(from, to);
+            }
+            let out = copy.join(path.strip_prefix(&src).unwrap());
+            std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+            std::fs::write(out, text).unwrap();
+        }
+        let read = read_annotations(format, &copy, None, &target.meta).unwrap();
+        let summary = import_into(&target, &read, true, &copy).unwrap();
+        assert_eq!(summary.plants, plants, "{case}");
     }
 }

@@ -160,6 +160,7 @@ pub fn from_json(
                 frame,
                 image_file,
                 annotation,
+                source: path.to_owned(),
             },
         ));
     }

@@ -204,6 +204,7 @@ pub fn from_xml(
                             frame,
                             image_file,
                             annotation,
+                            source: path.to_owned(),
                         });
                     }
                     "points" | "polygon" if in_image => {
@@ -279,7 +280,16 @@ pub fn from_xml(
                 finish(&name, &mut shape, &mut attribute, &mut frames, meta, path)?;
                 text_buf.clear();
             }
-            Event::Eof => break,
+            Event::Eof => {
+                if let Some(open) = stack.last() {
+                    return Err(parse_error(
+                        FORMAT,
+                        path,
+                        format!("the file ends inside <{open}>: it is cut short"),
+                    ));
+                }
+                break;
+            }
             _ => {}
         }
     }

@@ -196,5 +196,6 @@ pub fn from_json(text: &str, path: &Path, meta: &DatasetMeta) -> Result<FrameEnt
         frame,
         image_file,
         annotation: ann,
+        source: path.to_owned(),
     })
 }

@@ -49,6 +49,9 @@ pub struct FrameEntry {
     /// The image's file name, e.g. `0001.png`.
     pub image_file: String,
     pub annotation: FrameAnnotation,
+    /// The file the frame was read from, named in import errors (for an export, the frame's
+    /// annotation file).
+    pub source: PathBuf,
 }
 
 /// The frames of one sequence.
@@ -95,8 +98,11 @@ pub enum InteropError {
         known: String,
         path: PathBuf,
     },
-    #[error("{}: {}", violations.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "), path.display())]
+    #[error("frame {frame}: {}: {}", violations.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "), path.display())]
     Invalid {
+        /// `<sequence>/<frame>`.
+        frame: String,
+        /// The imported file the frame came from.
         path: PathBuf,
         violations: Vec<Violation>,
     },
@@ -197,6 +203,7 @@ pub fn collect_with(
                 frame: frame.name.clone(),
                 image_file,
                 annotation,
+                source: frame.annotation.clone(),
             });
         }
         out.push(SequenceAnnotations {
@@ -415,7 +422,8 @@ pub fn prepare_import(
             let violations = check_annotation(&mut ann, Some(&dataset.meta), Some(image));
             if !violations.is_empty() {
                 return Err(InteropError::Invalid {
-                    path: frame.annotation.clone(),
+                    frame: format!("{}/{}", seq.id(), frame.name),
+                    path: entry.source.clone(),
                     violations,
                 });
             }
