@@ -8,7 +8,7 @@ use serde::Serialize;
 /// Writes `bytes` to `path` atomically: a temporary file in the same folder, flushed to disk,
 /// then renamed over the old file. On any error the old file is left as it was.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    write_atomic_with(path, bytes, true)
+    write_atomic_with(path, true, |file| file.write_all(bytes))
 }
 
 /// [`write_atomic`] without flushing to disk: every reader sees the old file or the whole new
@@ -16,10 +16,15 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 /// short. For outputs that are checked when reused and can be written again (export samples,
 /// whose byte sizes the manifest records); the fsyncs would otherwise bound an export's speed.
 pub fn write_atomic_unsynced(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    write_atomic_with(path, bytes, false)
+    write_atomic_with(path, false, |file| file.write_all(bytes))
 }
 
-fn write_atomic_with(path: &Path, bytes: &[u8], sync: bool) -> std::io::Result<()> {
+/// The atomic write, with the new content written by `fill` (tests make it fail half-way).
+fn write_atomic_with(
+    path: &Path,
+    sync: bool,
+    fill: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
+) -> std::io::Result<()> {
     let dir = match path.parent() {
         Some(dir) if !dir.as_os_str().is_empty() => dir,
         _ => Path::new("."),
@@ -28,7 +33,7 @@ fn write_atomic_with(path: &Path, bytes: &[u8], sync: bool) -> std::io::Result<(
         .prefix(".stemmark-")
         .suffix(".tmp")
         .tempfile_in(dir)?;
-    tmp.write_all(bytes)?;
+    fill(tmp.as_file_mut())?;
     // A temporary file is created owner-only; give the new file the old file's permissions, or
     // rw-r--r-- for a new file.
     #[cfg(unix)]
@@ -85,15 +90,45 @@ mod tests {
         assert_eq!(entries.len(), 1);
     }
 
+    /// The names in `dir`, sorted.
+    fn names(dir: &Path) -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(dir)
+            .expect("ls")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        names
+    }
+
     #[test]
     fn failed_write_keeps_old_file() {
         let dir = tempfile::tempdir().expect("tempdir");
         let path = dir.path().join("a.json");
-        write_atomic(&path, b"old").expect("write");
-        // A folder in the way of the rename target makes persist fail.
-        let blocked = dir.path().join("sub");
-        std::fs::create_dir(&blocked).expect("mkdir");
-        assert!(write_atomic(&blocked, b"new").is_err());
-        assert_eq!(std::fs::read(&path).expect("read"), b"old");
+        write_atomic(&path, b"old content").expect("write");
+        // The disk fills up half-way through the new content.
+        let result = write_atomic_with(&path, true, |file| {
+            file.write_all(b"new")?;
+            Err(std::io::Error::other("no space left on device"))
+        });
+        let err = result.expect_err("the failed write is reported");
+        assert!(err.to_string().contains("no space left"), "{err}");
+        assert_eq!(std::fs::read(&path).expect("read"), b"old content");
+        // The temporary file is gone too.
+        assert_eq!(names(dir.path()), ["a.json"]);
+    }
+
+    #[test]
+    fn failed_rename_keeps_old_content() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        // A non-empty folder at the target: the rename over it fails.
+        let target = dir.path().join("a.json");
+        std::fs::create_dir(&target).expect("mkdir");
+        std::fs::write(target.join("kept"), b"old").expect("write");
+        assert!(write_atomic(&target, b"new").is_err());
+        assert!(write_atomic_unsynced(&target, b"new").is_err());
+        assert!(target.is_dir());
+        assert_eq!(std::fs::read(target.join("kept")).expect("read"), b"old");
+        assert_eq!(names(&target), ["kept"]);
+        assert_eq!(names(dir.path()), ["a.json"]);
     }
 }
