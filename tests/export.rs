@@ -192,13 +192,146 @@ fn tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     files
 }
 
-fn invert(m: &[[f64; 3]; 3]) -> [[f64; 3]; 2] {
-    let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
-    let (a, b, c, d) = (m[1][1] / det, -m[0][1] / det, -m[1][0] / det, m[0][0] / det);
-    [
-        [a, b, -(a * m[0][2] + b * m[1][2])],
-        [c, d, -(c * m[0][2] + d * m[1][2])],
-    ]
+/// A sample's placement written out from the augmentation parameters alone (DESIGN §4.5), not
+/// from the implementation's matrices: M = F · R(θ), R turning the content counter-clockwise on
+/// screen (y down), F flipping x when mirrored; a full-resolution point p lands at
+/// s = M (p / k − t) + c, t the window's centre in the downsampled frame, c the sample's centre.
+struct Placement {
+    m: [[f64; 2]; 2],
+    k: f64,
+    t: [f64; 2],
+    c: f64,
+}
+
+impl Placement {
+    fn new(angle_deg: f64, mirrored: bool, k: u32, crop_size: u32, t: [f64; 2]) -> Placement {
+        let theta = angle_deg.to_radians();
+        let f = if mirrored { -1.0 } else { 1.0 };
+        Placement {
+            m: [
+                [f * theta.cos(), f * theta.sin()],
+                [-theta.sin(), theta.cos()],
+            ],
+            k: f64::from(k),
+            t,
+            c: f64::from(crop_size) / 2.0,
+        }
+    }
+
+    /// Asserts that `matrix` is this placement's s = M (p / k − t) + c.
+    fn assert_is(&self, matrix: &[[f64; 3]; 3], what: &str) {
+        let (m, k, c) = (self.m, self.k, self.c);
+        let tx = c - (m[0][0] * self.t[0] + m[0][1] * self.t[1]);
+        let ty = c - (m[1][0] * self.t[0] + m[1][1] * self.t[1]);
+        let expected = [
+            [m[0][0] / k, m[0][1] / k, tx],
+            [m[1][0] / k, m[1][1] / k, ty],
+            [0.0, 0.0, 1.0],
+        ];
+        for (got, want) in matrix.iter().flatten().zip(expected.iter().flatten()) {
+            assert!(
+                (got - want).abs() < 1e-9,
+                "{what}: transform {matrix:?}, expected {expected:?}"
+            );
+        }
+    }
+
+    /// M from the manifest's angle and mirror flag; t from the manifest's translation (the only
+    /// thing random in it), checked to put the window's corner on whole pixels of the
+    /// downsampled frame, inside it; then the whole matrix checked.
+    fn of(line: &ManifestLine, params: &AugmentParams, frame: [u32; 2]) -> Placement {
+        let mut place = Placement::new(
+            line.rotation_deg,
+            line.mirrored,
+            params.downsample,
+            params.crop_size,
+            [0.0, 0.0],
+        );
+        // c − M t = translation, and M is orthogonal: t = Mᵀ (c − translation).
+        let (m, c) = (place.m, place.c);
+        let (dx, dy) = (c - line.transform[0][2], c - line.transform[1][2]);
+        place.t = [m[0][0] * dx + m[1][0] * dy, m[0][1] * dx + m[1][1] * dy];
+        for (axis, full) in frame.iter().enumerate() {
+            let corner = place.t[axis] - c;
+            let room = f64::from(full / params.downsample) - f64::from(params.crop_size);
+            assert!(room >= 0.0, "the test's frames are larger than its crops");
+            assert!(
+                (corner - corner.round()).abs() < 1e-9 && (0.0..=room).contains(&corner.round()),
+                "{}: window corner {corner} on axis {axis}",
+                line.id
+            );
+        }
+        place.assert_is(&line.transform, &line.id);
+        place
+    }
+
+    /// Full-resolution source point → sample point.
+    fn forward(&self, p: Point) -> Point {
+        let (x, y) = (p.x / self.k - self.t[0], p.y / self.k - self.t[1]);
+        Point::new(
+            self.m[0][0] * x + self.m[0][1] * y + self.c,
+            self.m[1][0] * x + self.m[1][1] * y + self.c,
+        )
+    }
+
+    /// Sample point → downsampled-frame point (Mᵀ, M being orthogonal).
+    fn back(&self, s: Point) -> Point {
+        let (x, y) = (s.x - self.c, s.y - self.c);
+        Point::new(
+            self.m[0][0] * x + self.m[1][0] * y + self.t[0],
+            self.m[0][1] * x + self.m[1][1] * y + self.t[1],
+        )
+    }
+}
+
+/// A frame's four channels read from its PNG files and area-averaged by `k` (values in [0, 1]),
+/// written out here rather than taken from the exporter: `[channel][row][col]`.
+fn downsampled_channels(frame: &stemmark::dataset::Frame, k: u32) -> Vec<Vec<Vec<f64>>> {
+    let rgb = image::open(&frame.rgb).unwrap().to_rgb8();
+    let nir = image::open(&frame.nir).unwrap().to_luma8();
+    let (w, h) = (rgb.width() / k, rgb.height() / k);
+    (0..4)
+        .map(|channel| {
+            (0..h)
+                .map(|row| {
+                    (0..w)
+                        .map(|col| {
+                            let mut sum = 0.0;
+                            for y in row * k..(row + 1) * k {
+                                for x in col * k..(col + 1) * k {
+                                    sum += f64::from(match channel {
+                                        3 => nir.get_pixel(x, y)[0],
+                                        c => rgb.get_pixel(x, y)[c],
+                                    });
+                                }
+                            }
+                            sum / f64::from(k * k) / 255.0
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// Bilinear value of `plane` at a downsampled-frame point, border pixels repeated: the point
+/// is clamped to the span of the pixel centres, then weighted by a tent over the centres.
+fn bilinear(plane: &[Vec<f64>], d: Point) -> f64 {
+    let (h, w) = (plane.len(), plane[0].len());
+    let u = (d.x - 0.5).clamp(0.0, (w - 1) as f64);
+    let v = (d.y - 0.5).clamp(0.0, (h - 1) as f64);
+    let tent = |z: f64| (1.0 - z.abs()).max(0.0);
+    let mut value = 0.0;
+    for (row, line) in plane.iter().enumerate() {
+        let wy = tent(v - row as f64);
+        if wy == 0.0 {
+            continue;
+        }
+        for (col, &p) in line.iter().enumerate() {
+            value += wy * tent(u - col as f64) * p;
+        }
+    }
+    value
 }
 
 fn exact_gt(size: usize, seps: &[Point], sigma: f64) -> Array2<f64> {
@@ -320,12 +453,25 @@ fn export_samples_transform_exactly_and_ground_truth_matches_listed_seps() {
     }
     let mut splits_of_sequence: HashMap<String, HashSet<Split>> = HashMap::new();
     let mut bytes = 0;
+    let mut frames: HashMap<(String, String), Vec<Vec<Vec<f64>>>> = HashMap::new();
+    let (mut seen_inside, mut checked_pixels) = (0, 0);
     for line in &lines {
         splits_of_sequence
             .entry(line.sequence.clone())
             .or_default()
             .insert(line.split);
-        let inv = invert(&line.transform);
+        let place = Placement::of(line, &params(), [W, H]);
+        assert_eq!(
+            line.id,
+            format!(
+                "{}_{}_r{}_m{}_c{}",
+                line.sequence,
+                line.frame,
+                (line.rotation_deg * f64::from(params().rotations) / 360.0).round(),
+                u8::from(line.mirrored),
+                line.crop
+            )
+        );
         let lists = [
             &line.seps,
             &line.context_seps,
@@ -334,18 +480,29 @@ fn export_samples_transform_exactly_and_ground_truth_matches_listed_seps() {
         ];
         for sep in lists.into_iter().flatten() {
             let plant = &source[&(line.sequence.clone(), line.frame.clone(), sep.plant_id)];
-            let back = Point::new(
-                inv[0][0] * sep.x + inv[0][1] * sep.y + inv[0][2],
-                inv[1][0] * sep.x + inv[1][1] * sep.y + inv[1][2],
-            );
+            let expected = place.forward(plant.sep_point());
             assert!(
-                back.distance(plant.sep_point()) < 1e-6,
-                "{}: plant {} at {back:?}, source {:?}",
+                expected.distance(Point::new(sep.x, sep.y)) < 1e-6,
+                "{}: plant {} listed at ({}, {}), lands at {expected:?}",
                 line.id,
                 sep.plant_id,
-                plant.sep
+                sep.x,
+                sep.y
             );
             assert_eq!(sep.class, plant.class);
+        }
+        // Every certain plant that lands inside the sample is listed in `seps`.
+        for ((seq, frame, id), plant) in &source {
+            let s = place.forward(plant.sep_point());
+            let inside = (0.0..=32.0).contains(&s.x) && (0.0..=32.0).contains(&s.y);
+            if *seq == line.sequence && *frame == line.frame && inside && !plant.uncertain {
+                assert!(
+                    line.seps.iter().any(|sep| sep.plant_id == *id),
+                    "{}: plant {id} at {s:?} is not listed",
+                    line.id
+                );
+                seen_inside += 1;
+            }
         }
         for sep in &line.uncertain_seps {
             assert!(source[&(line.sequence.clone(), line.frame.clone(), sep.plant_id)].uncertain);
@@ -395,11 +552,57 @@ fn export_samples_transform_exactly_and_ground_truth_matches_listed_seps() {
                 assert!((0..4).all(|c| input[[c, k / 32, k % 32]] == 0));
             }
         }
+        // Every pixel against the source frame resampled here, from the PNG files.
+        let channels = frames
+            .entry((line.sequence.clone(), line.frame.clone()))
+            .or_insert_with(|| {
+                let seq = ds.sequence(&line.sequence).unwrap();
+                downsampled_channels(seq.frame(&line.frame).unwrap(), 2)
+            });
+        let (dw, dh) = (f64::from(W / 2), f64::from(H / 2));
+        for ((i, j), &m) in mask.indexed_iter() {
+            let d = place.back(Point::new(j as f64 + 0.5, i as f64 + 0.5));
+            let on_border = [d.x, d.y, d.x - dw, d.y - dh]
+                .iter()
+                .any(|v| v.abs() < 1e-9);
+            if on_border {
+                continue;
+            }
+            let inside = (0.0..=dw).contains(&d.x) && (0.0..=dh).contains(&d.y);
+            assert_eq!(
+                m == 1,
+                inside,
+                "{} mask at ({i}, {j}), source {d:?}",
+                line.id
+            );
+            if !inside {
+                continue;
+            }
+            for (c, plane) in channels.iter().enumerate() {
+                let expected = (bilinear(plane, d) * 255.0).round();
+                let got = f64::from(input[[c, i, j]]);
+                assert!(
+                    (got - expected).abs() <= 1.0,
+                    "{} channel {c} at ({i}, {j}): {got}, the source frame at {d:?} gives {expected}",
+                    line.id
+                );
+                checked_pixels += 1;
+            }
+        }
         for f in line.files.values() {
             bytes += std::fs::metadata(out.join(f)).unwrap().len();
         }
     }
     assert_eq!(bytes, p.bytes_per_sample() * lines.len() as u64);
+    // The checks above saw plants and pixels (a 45° sample keeps about 80 % of its pixels).
+    assert!(
+        seen_inside >= lines.len(),
+        "{seen_inside} plants inside samples"
+    );
+    assert!(
+        checked_pixels >= lines.len() * 4 * 800,
+        "{checked_pixels} pixels"
+    );
     // No sequence in two splits.
     assert!(splits_of_sequence.values().all(|s| s.len() == 1));
     assert_eq!(splits_of_sequence["A-W4"], HashSet::from([Split::Train]));
@@ -623,11 +826,24 @@ proptest! {
             nir: (0..n).map(|v| (v * 3 % 256) as u16).collect(),
         };
         let stacked = downsample_stack(&image, downsample);
+        let planes: Vec<Vec<Vec<f64>>> = (0..4)
+            .map(|c| {
+                stacked
+                    .pixels
+                    .chunks(stacked.width.max(1))
+                    .map(|row| row.iter().map(|p| f64::from(p[c])).collect())
+                    .collect()
+            })
+            .collect();
+        let half = f64::from(crop_size) / 2.0;
         for spec in sample_specs(&params, "A-W4", "0001", width, height) {
-            let inv = spec.transform.inverse().unwrap();
+            // The placement from the spec's angle, mirror and window corner alone.
+            let origin = spec.window_origin.map(|o| o as f64 + half);
+            let place = Placement::new(spec.angle_deg, spec.mirrored, downsample, crop_size, origin);
+            place.assert_is(&spec.transform.matrix, "sample spec");
             let moved: Vec<Point> = seps.iter().map(|&p| spec.transform.apply(p)).collect();
             for (p, q) in seps.iter().zip(&moved) {
-                prop_assert!(inv.apply(*q).distance(*p) < 1e-6);
+                prop_assert!(place.forward(*p).distance(*q) < 1e-6);
             }
             let sample = render_sample(&stacked, &spec, &seps, &params).unwrap();
             let exact = exact_gt(crop_size as usize, &moved, sigma);
@@ -635,22 +851,24 @@ proptest! {
                 prop_assert!((f64::from(v) - exact[[i, j]]).abs() <= 1e-6);
             }
             prop_assert!(sample.mask.iter().all(|&m| m <= 1));
-            // Valid pixels are those whose centre maps inside the downsampled frame; at 0° with
-            // no mirror they are copies of its pixels.
+            // Valid pixels are those whose centre maps inside the downsampled frame; each is the
+            // bilinear value there, whatever the angle.
             let side = crop_size as usize;
+            let plane = side * side;
             for i in 0..side {
                 for j in 0..side {
-                    let d = inv.apply(Point::new(j as f64 + 0.5, i as f64 + 0.5)).downsampled(f64::from(downsample));
+                    let d = place.back(Point::new(j as f64 + 0.5, i as f64 + 0.5));
                     let inside = d.x >= 0.0 && d.y >= 0.0 && d.x <= stacked.width as f64 && d.y <= stacked.height as f64;
                     let valid = sample.mask[i * side + j] == 1;
                     // Rounding may move a centre exactly on the border either way.
                     let on_border = [d.x, d.y, d.x - stacked.width as f64, d.y - stacked.height as f64].iter().any(|v| v.abs() < 1e-9);
                     prop_assert!(valid == inside || on_border);
-                    if spec.rotation == 0 && !spec.mirrored && valid && !on_border {
-                        let (x, y) = ((d.x - 0.5).round() as usize, (d.y - 0.5).round() as usize);
-                        let x = x.min(stacked.width - 1);
-                        let y = y.min(stacked.height - 1);
-                        prop_assert_eq!(sample.input[i * side + j], stacked.pixels[y * stacked.width + x][0]);
+                    if valid && !on_border {
+                        for (c, source) in planes.iter().enumerate() {
+                            let got = f64::from(sample.input[c * plane + i * side + j]);
+                            let want = bilinear(source, d);
+                            prop_assert!((got - want).abs() < 1e-5, "{:?} ({}, {}) c{}: {} vs {}", spec, i, j, c, got, want);
+                        }
                     }
                 }
             }
