@@ -36,6 +36,7 @@ class ExportLoadsWithNumpy(unittest.TestCase):
             self.assertEqual(len(lines), meta["samples"])
             self.assertEqual(len(lines), 2 * 4 * 2)
             sigma = meta["augment"]["sigma_px"]
+            seen_plants = 0
             for m in lines:
                 x = np.load(out / m["files"]["input"])
                 gt = np.load(out / m["files"]["gt"])
@@ -51,11 +52,41 @@ class ExportLoadsWithNumpy(unittest.TestCase):
                     exact = np.maximum(exact, np.exp(-((xx - s["x"]) ** 2 + (yy - s["y"]) ** 2) / (2 * sigma**2)))
                 self.assertLess(np.abs(gt - exact).max(), 1e-6)
                 T = np.array(m["transform"])
+                # The linear part from the manifest's rotation and mirror alone: F R(theta) / k
+                # (R turns the content counter-clockwise on screen, y down; F flips x).
+                k = meta["augment"]["downsample"]
+                t = np.deg2rad(m["rotation_deg"])
+                f = -1.0 if m["mirrored"] else 1.0
+                M = np.array([[f * np.cos(t), f * np.sin(t)], [-np.sin(t), np.cos(t)]]) / k
+                np.testing.assert_allclose(T[:2, :2], M, atol=1e-12)
+                np.testing.assert_array_equal(T[2], [0.0, 0.0, 1.0])
+                # Every listed SEP maps back to its plant in the source annotation, and every
+                # certain plant that lands inside the sample is listed.
+                plants = source_plants(tmp / "ds", m["sequence"], m["frame"])
+                listed = {s["plant_id"] for s in m["seps"]}
+                for s in seps + m["uncertain_seps"]:
+                    src = np.linalg.solve(T, [s["x"], s["y"], 1.0])
+                    plant = plants[s["plant_id"]]
+                    self.assertLess(np.hypot(*(src[:2] - plant["sep"])), 1e-6, (m["id"], s))
+                    self.assertEqual(s["class"], plant["class"])
                 for s in m["seps"]:
                     self.assertTrue(0 <= s["x"] <= 128 and 0 <= s["y"] <= 128)
-                    src = np.linalg.solve(T, [s["x"], s["y"], 1.0])
-                    self.assertAlmostEqual(src[2], 1.0)
+                for s in m["uncertain_seps"]:
+                    self.assertTrue(plants[s["plant_id"]].get("uncertain", False))
+                for pid, plant in plants.items():
+                    x, y, _ = T @ [*plant["sep"], 1.0]
+                    inside = 0 <= x <= 128 and 0 <= y <= 128
+                    if inside and not plant.get("uncertain", False):
+                        self.assertIn(pid, listed, (m["id"], plant))
+                seen_plants += len(m["seps"])
             self.assertEqual({m["split"] for m in lines if m["sequence"] == "A-W4"}, {"train"})
+            self.assertGreater(seen_plants, 0, "no sample lists a plant: the checks above saw nothing")
+
+
+def source_plants(dataset, sequence, frame):
+    """The plants of a frame's annotation file, by id."""
+    path = Path(dataset) / "sequences" / sequence / "annotations" / f"{frame}.json"
+    return {p["id"]: p for p in json.loads(path.read_text())["plants"]}
 
 
 if __name__ == "__main__":
