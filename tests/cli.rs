@@ -7,7 +7,15 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use assert_cmd::Command;
+use ndarray::Array2;
+use ndarray_npy::ReadNpyExt;
 use predicates::prelude::*;
+use stemmark::dataset::{
+    Dataset, FrameAnnotation, FrameStatus, ImageSize, Plant, save_annotation_file,
+};
+use stemmark::geometry::Point;
+
+mod support;
 
 fn stemmark() -> Command {
     Command::cargo_bin("stemmark").unwrap()
@@ -203,4 +211,561 @@ fn validate_reports_every_case_of_the_bad_input_corpus() {
         cases += 1;
     }
     assert!(cases >= 12, "only {cases} bad-input cases");
+}
+
+/// A synthetic dataset of `sequences`, one frame each, made by the real binary.
+fn synth(out: &Path, sequences: &str) {
+    stemmark()
+        .args([
+            "-q",
+            "synth",
+            "--frames",
+            "1",
+            "--seed",
+            "3",
+            "--sequences",
+            sequences,
+            "--out",
+        ])
+        .arg(out)
+        .assert()
+        .success();
+}
+
+/// `src` without its annotation files: the same frames, nothing annotated.
+fn copy_without_annotations(src: &Path, dst: &Path) {
+    for (path, bytes) in snapshot(src) {
+        let rel = path.strip_prefix(src).unwrap();
+        if rel.components().any(|c| c.as_os_str() == "annotations") {
+            continue;
+        }
+        let out = dst.join(rel);
+        std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+        std::fs::write(out, bytes).unwrap();
+    }
+}
+
+fn all_plants(root: &Path) -> Vec<(String, String, Vec<Plant>)> {
+    let ds = Dataset::open(root).unwrap();
+    let mut out = Vec::new();
+    for seq in &ds.sequences {
+        for frame in &seq.frames {
+            let ann = ds.load_annotation(seq, frame).unwrap();
+            out.push((seq.id().to_owned(), frame.name.clone(), ann.plants));
+        }
+    }
+    out
+}
+
+#[test]
+fn convert_exports_and_imports_each_format_and_refuses_overwriting() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    synth(&data, "A-W4,B-W5");
+    // Whatever the generator drew: an uncertain grass weed with a polygon and a note too.
+    let ds = Dataset::open(&data).unwrap();
+    let (seq, frame) = (&ds.sequences[0], &ds.sequences[0].frames[0]);
+    let mut ann = ds.load_annotation(seq, frame).unwrap();
+    let mut grass = Plant::point(ann.next_plant_id(), "grass_weed", Point::new(0.0, 0.0));
+    grass.polygon = Some(vec![
+        [100.5, 200.25],
+        [140.0, 205.0],
+        [131.75, 240.5],
+        [98.0, 236.0],
+    ]);
+    grass.uncertain = true;
+    grass.note = Some("half under a leaf".to_owned());
+    ann.plants.push(grass);
+    save_annotation_file(&frame.annotation, &ann, Some(&ds.meta), Some(ann.image)).unwrap();
+    let original = all_plants(&data);
+    let plants: usize = original.iter().map(|(_, _, p)| p.len()).sum();
+    assert!(plants >= 4, "{original:?}");
+    assert!(
+        original
+            .iter()
+            .flat_map(|(_, _, p)| p)
+            .any(|p| p.polygon.is_some())
+    );
+    for (format, files) in [("labelme", 2), ("coco", 2), ("cvat", 2)] {
+        let out = tmp.path().join(format!("{format}-out"));
+        stemmark()
+            .arg("convert")
+            .arg(&data)
+            .args(["--to", format, "--out"])
+            .arg(&out)
+            .assert()
+            .success()
+            .stdout(predicate::str::contains(format!("wrote {files} file(s)")));
+        let target = tmp.path().join(format!("{format}-dst"));
+        copy_without_annotations(&data, &target);
+        stemmark()
+            .arg("convert")
+            .arg(&out)
+            .args(["--from", format, "--into"])
+            .arg(&target)
+            .assert()
+            .success()
+            .stdout(predicate::str::contains(format!(
+                "imported {plants} plants in 2 frames"
+            )));
+        let back = all_plants(&target);
+        assert_eq!(back.len(), original.len());
+        for ((seq, frame, a), (_, _, b)) in original.iter().zip(&back) {
+            assert_eq!(a.len(), b.len(), "{format} {seq} {frame}");
+            for (p, q) in a.iter().zip(b) {
+                assert_eq!((p.id, &p.class, p.uncertain), (q.id, &q.class, q.uncertain));
+                assert!(
+                    p.sep_point().distance(q.sep_point()) < 1e-9,
+                    "{format}: {p:?} {q:?}"
+                );
+                assert_eq!(p.polygon, q.polygon, "{format}");
+            }
+        }
+        // Again: refused without --overwrite, and nothing changes; with it, the same content.
+        let before = snapshot(&target);
+        stemmark()
+            .arg("convert")
+            .arg(&out)
+            .args(["--from", format, "--into"])
+            .arg(&target)
+            .assert()
+            .code(2)
+            .stderr(predicate::str::contains("already have annotations"));
+        assert_eq!(before, snapshot(&target));
+        stemmark()
+            .arg("convert")
+            .arg(&out)
+            .args(["--from", format, "--overwrite", "--into"])
+            .arg(&target)
+            .assert()
+            .success();
+        assert_eq!(all_plants(&target), back);
+        // An export into a folder that is not empty is refused and leaves it alone.
+        let before = snapshot(&out);
+        stemmark()
+            .arg("convert")
+            .arg(&data)
+            .args(["--to", format, "--out"])
+            .arg(&out)
+            .assert()
+            .code(2)
+            .stderr(predicate::str::contains("not empty"));
+        assert_eq!(before, snapshot(&out));
+    }
+    // Neither direction given, or both: a usage error.
+    stemmark()
+        .arg("convert")
+        .arg(&data)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("--to FORMAT --out DIR"));
+    stemmark()
+        .arg("convert")
+        .arg(&data)
+        .args([
+            "--to", "coco", "--from", "cvat", "--out", "x", "--into", "y",
+        ])
+        .assert()
+        .code(2);
+}
+
+#[test]
+fn convert_refuses_every_bad_import_without_writing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let target = tmp.path().join("dst");
+    support::blank_dataset(&target, "bad imports", &["0001", "0002"], 64, 48);
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/export");
+    let before = snapshot(&target);
+    let mut cases = 0;
+    for entry in std::fs::read_dir(&corpus).unwrap() {
+        let case = entry.unwrap().path();
+        if !case.is_dir() {
+            continue;
+        }
+        let name = case.file_name().unwrap().to_string_lossy().into_owned();
+        let format = name.split('_').next().unwrap().to_owned();
+        let output = stemmark()
+            .arg("convert")
+            .arg(&case)
+            .args(["--from", &format, "--into"])
+            .arg(&target)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert_eq!(output.status.code(), Some(2), "{name}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{name}: {stderr}");
+        for line in std::fs::read_to_string(case.join("expect.txt"))
+            .unwrap()
+            .lines()
+        {
+            let line = line.trim();
+            if !line.is_empty() && !line.starts_with('#') {
+                assert!(stderr.contains(line), "{name}: {line:?} not in {stderr}");
+            }
+        }
+        assert!(
+            stderr.contains(&name),
+            "{name}: the file is not named: {stderr}"
+        );
+        assert_eq!(before, snapshot(&target), "{name}: the dataset changed");
+        cases += 1;
+    }
+    assert_eq!(cases, 21);
+}
+
+#[test]
+fn demo_runs_every_step_and_reuses_its_dataset() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("demo");
+    stemmark()
+        .args(["demo", "--frames", "1", "--out"])
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("no problems"))
+        .stdout(predicate::str::contains("evaluated 5 frames"));
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("report/report.json")).unwrap()).unwrap();
+    // Detections from the ground truth itself: every plant found.
+    let table = &report["overall"]["table"];
+    assert_eq!(table["ap"].as_f64(), Some(1.0), "{table}");
+    let sequences = ["A-W4", "B-W5", "C-W6", "D-W8", "E-W5"];
+    for seq in sequences {
+        assert!(
+            out.join("gt").join(seq).join("000000.npy").is_file(),
+            "{seq}"
+        );
+        assert!(
+            out.join("pred").join(seq).join("000000.json").is_file(),
+            "{seq}"
+        );
+    }
+    stemmark()
+        .arg("validate")
+        .arg(out.join("dataset"))
+        .assert()
+        .success();
+    // A second run uses the dataset it made, without rewriting it.
+    let dataset = snapshot(&out.join("dataset"));
+    stemmark()
+        .args(["demo", "--frames", "1", "--out"])
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("using the demo dataset"));
+    assert_eq!(dataset, snapshot(&out.join("dataset")));
+}
+
+/// The dataset of the `gt` test: one sequence of 40×30 frames; `0001` done with a certain plant
+/// at (10.25, 7.75) and an uncertain one at (30.5, 20.5), `0002` in progress with one plant.
+fn gt_dataset(root: &Path) {
+    let ds = support::blank_dataset(root, "gt options", &["0001", "0002"], 40, 30);
+    let seq = &ds.sequences[0];
+    let size = ImageSize {
+        width: 40,
+        height: 30,
+    };
+    let mut done = FrameAnnotation::new(size);
+    done.status = FrameStatus::Done;
+    let mut uncertain = Plant::point(1, "sugar_beet", Point::new(30.5, 20.5));
+    uncertain.uncertain = true;
+    done.plants = vec![
+        uncertain,
+        Plant::point(2, "sugar_beet", Point::new(10.25, 7.75)),
+    ];
+    let mut open = FrameAnnotation::new(size);
+    open.status = FrameStatus::InProgress;
+    open.plants = vec![Plant::point(1, "dicot_weed", Point::new(20.0, 15.0))];
+    for (frame, ann) in seq.frames.iter().zip([done, open]) {
+        save_annotation_file(&frame.annotation, &ann, Some(&ds.meta), Some(size)).unwrap();
+    }
+}
+
+fn read_map(path: &Path) -> Array2<f32> {
+    Array2::<f32>::read_npy(std::fs::File::open(path).unwrap()).unwrap()
+}
+
+/// The largest difference between `map` and the formula over `seps` (in map pixels).
+fn worst_against_formula(map: &Array2<f32>, seps: &[Point], sigma: f64) -> f64 {
+    map.indexed_iter()
+        .map(|((i, j), &v)| {
+            let c = Point::new(j as f64 + 0.5, i as f64 + 0.5);
+            let exact = seps
+                .iter()
+                .map(|p| (-c.distance_squared(*p) / (2.0 * sigma * sigma)).exp())
+                .fold(0.0, f64::max);
+            (f64::from(v) - exact).abs()
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn gt_options_and_uncertain_plants_left_out() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    gt_dataset(&data);
+    let meta = Dataset::open(&data).unwrap().meta;
+
+    // Defaults: the dataset's sigma and downsampling, done frames only.
+    let gt = tmp.path().join("gt");
+    stemmark()
+        .arg("gt")
+        .arg(&data)
+        .arg("--out")
+        .arg(&gt)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains("skipped 1 frames not done"));
+    let k = meta.network_downsample;
+    let map = read_map(&gt.join("A-W4/0001.npy"));
+    assert_eq!(map.dim(), (30 / k as usize, 40 / k as usize));
+    assert!(!gt.join("A-W4/0002.npy").exists());
+    assert!(!gt.join("A-W4/0001.png").exists());
+    let marker: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(gt.join("gt.json")).unwrap()).unwrap();
+    assert_eq!(marker["sigma_px"].as_f64(), Some(meta.default_sigma_px));
+    assert_eq!(marker["downsample"].as_u64(), Some(u64::from(k)));
+
+    // Given options, the sequence named the folder way.
+    let gt = tmp.path().join("gt2");
+    stemmark()
+        .arg("gt")
+        .arg(&data)
+        .args([
+            "--sigma",
+            "2.5",
+            "--downsample",
+            "1",
+            "--sequence",
+            "A_W4",
+            "--preview",
+            "--out",
+        ])
+        .arg(&gt)
+        .assert()
+        .success();
+    let map = read_map(&gt.join("A-W4/0001.npy"));
+    assert_eq!(map.dim(), (30, 40));
+    assert!(gt.join("A-W4/0001.png").is_file());
+    let certain = [Point::new(10.25, 7.75)];
+    let worst = worst_against_formula(&map, &certain, 2.5);
+    assert!(worst <= 1e-6, "max error {worst:e}");
+    // Near the uncertain plant (30.5, 20.5) the map is empty: it shapes nothing.
+    for (row, col) in [(20, 30), (19, 30), (20, 29), (21, 31)] {
+        assert!(
+            map[[row, col]] < 1e-7,
+            "({row}, {col}): {}",
+            map[[row, col]]
+        );
+    }
+    assert!(map[[7, 10]] > 0.9);
+
+    // At half resolution the SEP is mapped to p / 2 and sigma is in map pixels.
+    let gt = tmp.path().join("gt3");
+    stemmark()
+        .arg("gt")
+        .arg(&data)
+        .args([
+            "--sigma",
+            "1.5",
+            "--downsample",
+            "2",
+            "--all-frames",
+            "--out",
+        ])
+        .arg(&gt)
+        .assert()
+        .success();
+    let map = read_map(&gt.join("A-W4/0001.npy"));
+    assert_eq!(map.dim(), (15, 20));
+    let worst = worst_against_formula(&map, &[Point::new(5.125, 3.875)], 1.5);
+    assert!(worst <= 1e-6, "max error {worst:e}");
+    assert!(map[[10, 15]] < 1e-7);
+    // --all-frames renders the frame in progress too.
+    let open = read_map(&gt.join("A-W4/0002.npy"));
+    let worst = worst_against_formula(&open, &[Point::new(10.0, 7.5)], 1.5);
+    assert!(worst <= 1e-6, "max error {worst:e}");
+
+    // Refusals: nothing written.
+    for (args, message) in [
+        (&["--sigma", "0"][..], "--sigma must be a positive number"),
+        (&["--sigma", "nan"][..], "--sigma must be a positive number"),
+        (
+            &["--downsample", "0"][..],
+            "--downsample must be at least 1",
+        ),
+        (&["--sequence", "Z-W9"][..], "Z-W9"),
+    ] {
+        let out = tmp.path().join("refused");
+        stemmark()
+            .arg("gt")
+            .arg(&data)
+            .args(args)
+            .arg("--out")
+            .arg(&out)
+            .assert()
+            .code(2)
+            .stderr(predicate::str::contains(message));
+        assert!(!out.exists(), "{args:?}");
+    }
+    // Only unfinished frames: a hint at --all-frames.
+    let open_only = tmp.path().join("open-only");
+    support::blank_dataset(&open_only, "open", &["0001"], 40, 30);
+    let out = tmp.path().join("refused");
+    stemmark()
+        .arg("gt")
+        .arg(&open_only)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("--all-frames"));
+    assert!(!out.exists());
+}
+
+/// Every file under `dir`, by path relative to it.
+fn relative_tree(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    snapshot(dir)
+        .into_iter()
+        .map(|(p, b)| (p.strip_prefix(dir).unwrap().to_owned(), b))
+        .collect()
+}
+
+fn export_cmd(data: &Path, out: &Path) -> Command {
+    let mut cmd = stemmark();
+    cmd.arg("export")
+        .arg(data)
+        .args([
+            "--from-splits",
+            "--rotations",
+            "2",
+            "--mirrors",
+            "1",
+            "--crops",
+            "2",
+            "--crop-size",
+            "32",
+            "--include-unfinished",
+            "--out",
+        ])
+        .arg(out);
+    cmd
+}
+
+#[test]
+fn export_from_splits_refuses_bad_splits_and_resumes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    synth(&data, "A-W4,B-W5,C-W6");
+    let out = tmp.path().join("out");
+
+    // No splits file yet.
+    export_cmd(&data, &out)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("splits.json"));
+    assert!(!out.exists());
+    let splits = data.join("splits.json");
+    for (text, message) in [
+        (r#"{"train": "A-W4"}"#, "splits.json"),
+        (r#"{"train": ["A-W4", "Z-W9"], "test": ["B-W5"]}"#, "Z-W9"),
+        (
+            r#"{"train": ["A-W4"], "test": ["A_W4"]}"#,
+            "sequence-disjoint",
+        ),
+        (r#"{"train": ["A-W4"], "test": []}"#, "test split is empty"),
+    ] {
+        std::fs::write(&splits, text).unwrap();
+        export_cmd(&data, &out)
+            .assert()
+            .code(2)
+            .stderr(predicate::str::contains(message));
+        assert!(!out.exists(), "{text}");
+    }
+    // --from-splits with sequences named on the command line: a usage error.
+    export_cmd(&data, &out)
+        .args(["--train", "A-W4"])
+        .assert()
+        .code(2);
+
+    std::fs::write(&splits, r#"{"train": ["A_W4", "C-W6"], "test": ["B-W5"]}"#).unwrap();
+    let reference = tmp.path().join("reference");
+    export_cmd(&data, &reference)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains(
+            "train: A-W4, C-W6 (2 frames, 8 samples",
+        ))
+        .stdout(predicate::str::contains("test: B-W5 (1 frames, 4 samples"))
+        .stdout(predicate::str::contains(
+            "wrote 12 samples (0 already there)",
+        ));
+    let lines: Vec<serde_json::Value> = std::fs::read_to_string(reference.join("manifest.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 12);
+    for line in &lines {
+        let expected = if line["sequence"] == "B-W5" {
+            "test"
+        } else {
+            "train"
+        };
+        assert_eq!(line["split"], expected, "{line}");
+    }
+
+    // An interrupted run, as one leaves it: the last samples missing from the manifest (and one
+    // of their files written), a torn last line, a sample whose file did not reach the disk.
+    std::fs::create_dir_all(&out).unwrap();
+    for (rel, bytes) in relative_tree(&reference) {
+        let path = out.join(&rel);
+        std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+        std::fs::write(path, bytes).unwrap();
+    }
+    let text = std::fs::read_to_string(out.join("manifest.jsonl")).unwrap();
+    let kept: Vec<&str> = text.lines().take(9).collect();
+    let mut torn = kept.join("\n");
+    torn.push_str("\n{\"id\": \"C-W6_000000_r1");
+    std::fs::write(out.join("manifest.jsonl"), torn).unwrap();
+    for line in &lines[10..] {
+        for file in line["files"].as_object().unwrap().values() {
+            std::fs::remove_file(out.join(file.as_str().unwrap())).unwrap();
+        }
+    }
+    std::fs::write(out.join(lines[0]["files"]["gt"].as_str().unwrap()), b"").unwrap();
+    let mut description: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("export.json")).unwrap()).unwrap();
+    description["complete"] = false.into();
+    std::fs::write(out.join("export.json"), description.to_string()).unwrap();
+
+    export_cmd(&data, &out)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains(
+            "wrote 4 samples (8 already there)",
+        ));
+    assert_eq!(relative_tree(&out), relative_tree(&reference));
+    // Complete: a rerun writes nothing; other parameters into it are refused.
+    export_cmd(&data, &out)
+        .assert()
+        .success()
+        .stdout(predicate::str::contains(
+            "wrote 0 samples (12 already there)",
+        ));
+    export_cmd(&data, &out)
+        .args(["--seed", "9"])
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("other parameters"));
+    assert_eq!(relative_tree(&out), relative_tree(&reference));
+    // A foreign folder is refused and left alone.
+    let foreign = tmp.path().join("foreign");
+    std::fs::create_dir(&foreign).unwrap();
+    std::fs::write(foreign.join("thesis.tex"), "precious").unwrap();
+    export_cmd(&data, &foreign)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("thesis.tex"));
+    assert_eq!(relative_tree(&foreign).len(), 1);
 }
