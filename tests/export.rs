@@ -321,14 +321,12 @@ fn bilinear(plane: &[Vec<f64>], d: Point) -> f64 {
     let u = (d.x - 0.5).clamp(0.0, (w - 1) as f64);
     let v = (d.y - 0.5).clamp(0.0, (h - 1) as f64);
     let tent = |z: f64| (1.0 - z.abs()).max(0.0);
+    // Only the centres within one pixel have a weight.
+    let near = |z: f64, n: usize| (z.floor() as usize)..((z.floor() as usize + 2).min(n));
     let mut value = 0.0;
-    for (row, line) in plane.iter().enumerate() {
-        let wy = tent(v - row as f64);
-        if wy == 0.0 {
-            continue;
-        }
-        for (col, &p) in line.iter().enumerate() {
-            value += wy * tent(u - col as f64) * p;
+    for row in near(v, h) {
+        for col in near(u, w) {
+            value += tent(v - row as f64) * tent(u - col as f64) * plane[row][col];
         }
     }
     value

@@ -294,9 +294,17 @@ fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
     files
 }
 
-/// The cases of `tests/bad/export/`: folder, format (from the name's prefix), the one input file
-/// and the lines of its `expect.txt`.
-fn bad_import_cases() -> Vec<(PathBuf, InteropFormat, PathBuf, Vec<String>)> {
+/// A case of `tests/bad/export/`: its folder, its format (from the name's prefix), its one input
+/// file and the lines of its `expect.txt`.
+#[derive(Debug)]
+struct BadImport {
+    case: PathBuf,
+    format: InteropFormat,
+    input: PathBuf,
+    expect: Vec<String>,
+}
+
+fn bad_import_cases() -> Vec<BadImport> {
     let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/export");
     let mut cases: Vec<PathBuf> = std::fs::read_dir(&corpus)
         .unwrap()
@@ -331,7 +339,12 @@ fn bad_import_cases() -> Vec<(PathBuf, InteropFormat, PathBuf, Vec<String>)> {
                 .map(str::to_owned)
                 .collect();
             assert!(!expect.is_empty(), "{name}: empty expect.txt");
-            (case, format, inputs[0].clone(), expect)
+            BadImport {
+                input: inputs[0].clone(),
+                case,
+                format,
+                expect,
+            }
         })
         .collect()
 }
@@ -343,7 +356,13 @@ fn bad_inputs_corpus_gives_clear_errors_and_writes_nothing() {
     let cases = bad_import_cases();
     let before = snapshot(&target.root);
     let mut per_format: HashMap<String, usize> = HashMap::new();
-    for (case, format, input, expect) in &cases {
+    for BadImport {
+        case,
+        format,
+        input,
+        expect,
+    } in &cases
+    {
         let name = case.file_name().unwrap().to_string_lossy();
         let corpus_before = snapshot(case);
         // Read and import in one go, as `convert --from` and the import dialog do.
@@ -377,6 +396,9 @@ fn bad_inputs_corpus_gives_clear_errors_and_writes_nothing() {
     }
 }
 
+/// Text replacements, `(from, to)`.
+type Edits<'a> = &'a [(&'a str, &'a str)];
+
 #[test]
 fn the_good_twins_of_the_bad_imports_are_accepted() {
     // The corpus files are the shapes those tools write: mended, they import.
@@ -384,7 +406,7 @@ fn the_good_twins_of_the_bad_imports_are_accepted() {
     let target = dataset(&dir.path().join("dst"), false);
     let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/export");
     let size = [("1296", "64"), ("966", "48")];
-    let cases: [(&str, InteropFormat, &[(&str, &str)], usize); 5] = [
+    let cases: [(&str, InteropFormat, Edits, usize); 5] = [
         ("labelme_size_mismatch", InteropFormat::Labelme, &size, 2),
         ("coco_size_mismatch", InteropFormat::Coco, &size, 1),
         ("cvat_size_mismatch", InteropFormat::Cvat, &size, 1),
