@@ -1,7 +1,9 @@
 //! stemmark: locating plants by their stem emerging points (SEPs) in RGB + NIR field images.
 //!
 //! The library core, in layers (none of them imports a GUI toolkit):
-//! - [`annotate`]: the editing core of the annotation workbench (edits, undo, autosave, lock).
+//! - [`annotate`]: the editing service ([`annotate::Document`]: every change to an annotation, undo,
+//!   autosave hand-off, unsaved and conflict state, read-only datasets) and its parts (edits,
+//!   history, autosave, lock, change detection, proposals from the previous frame).
 //! - [`geometry`]: points and polygons in image space; the polygon SEP.
 //! - [`dataset`]: the dataset model and format, atomic saves, validation, the plantcentroids layout.
 //! - [`ground_truth`]: Gaussian likelihood maps from SEPs.
@@ -16,7 +18,9 @@
 //! - [`export`]: sequence-disjoint training and test splits with the paper's augmentation.
 //! - [`interop`]: annotations to and from LabelMe, COCO and CVAT 1.1.
 //! - [`synthetic`]: the seeded field generator behind the demo dataset, the fixtures and benches.
-//! - `gui` (feature `gui`): the egui annotation workbench, the only module that imports egui.
+//! - `gui` (feature `gui`): the egui annotation workbench, the only module that imports egui;
+//!   panels push actions applied once per frame, edits go to the editing service, file work runs
+//!   in named background jobs.
 //! - [`cli`]: the command-line interface, a thin adapter over the above.
 //!
 //! Conventions (DESIGN §2): x is the column and y the row, in pixels of the full-resolution image;

@@ -4,7 +4,8 @@
 #![cfg(feature = "gui")]
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::Path;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use egui::{Event, Modifiers, PointerButton, Pos2};
@@ -262,6 +263,21 @@ fn second_instance_opens_read_only_and_refuses_edits() {
             .contains("another stemmark")
     );
     assert!(h2.state().title().contains("read-only"));
+    // The annotation file as it is on disk, and the first instance's lock.
+    let key = h2.state().current_key().unwrap();
+    let path = h2
+        .state()
+        .document()
+        .unwrap()
+        .annotation_path(&key)
+        .unwrap();
+    let before = std::fs::read(&path).ok();
+    let lock = root.join(stemmark::annotate::LOCK_FILE_NAME);
+    let lock_before = std::fs::read(&lock).unwrap();
+    assert!(
+        String::from_utf8_lossy(&lock_before).contains(&std::process::id().to_string()),
+        "the lock names the process holding it"
+    );
     click_image(&mut h2, 40.0, 40.0);
     assert!(annotation(&h2).plants.is_empty());
     assert!(
@@ -269,6 +285,87 @@ fn second_instance_opens_read_only_and_refuses_edits() {
             .canvas_message()
             .unwrap_or_default()
             .contains("read-only")
+    );
+    // Longer than the autosave's debounce: nothing is written, the lock stays the first's.
+    for _ in 0..20 {
+        h2.step();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(
+        std::fs::read(&path).ok(),
+        before,
+        "the read-only instance wrote"
+    );
+    drop(h2);
+    assert_eq!(std::fs::read(&lock).unwrap(), lock_before);
+    drop(h1);
+    assert!(!lock.exists(), "the first instance releases its lock");
+}
+
+/// Writes `plants` into the annotation file of `key` as another program would.
+fn edit_on_disk(h: &Harness<'_, Workbench>, key: &FrameKey, plants: serde_json::Value) {
+    let path = h.state().document().unwrap().annotation_path(key).unwrap();
+    let mut json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    json["plants"] = plants;
+    std::fs::write(&path, serde_json::to_vec_pretty(&json).unwrap()).unwrap();
+}
+
+#[test]
+fn a_file_changed_on_disk_is_a_conflict_the_user_resolves() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    dataset(&root);
+    let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
+    wait(&mut h, "the dataset", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
+    let key = h.state().current_key().unwrap();
+    click_image(&mut h, 40.0, 40.0);
+    let mine = annotation(&h);
+    wait_on_disk(&mut h, &root, &key, &mine);
+
+    // Another program empties the file; the next edit is not written over it.
+    let conflict = |h: &mut Harness<'_, Workbench>, x: f64| {
+        edit_on_disk(h, &key, serde_json::json!([]));
+        click_image(h, x, 60.0);
+        wait(h, "the conflict", |a| {
+            a.document().is_some_and(|d| !d.conflicts().is_empty())
+        });
+    };
+    conflict(&mut h, 60.0);
+    assert!(h.query_by_label("Keep mine").is_some());
+    let path = h.state().document().unwrap().annotation_path(&key).unwrap();
+    let theirs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(
+        theirs["plants"],
+        serde_json::json!([]),
+        "not overwritten yet"
+    );
+
+    // Keep mine: the file gets the version in memory.
+    let mine = annotation(&h);
+    assert_eq!(mine.plants.len(), 2);
+    h.get_by_label("Keep mine").click();
+    h.step();
+    wait_on_disk(&mut h, &root, &key, &mine);
+    assert!(h.state().document().unwrap().conflicts().is_empty());
+
+    // Reload from disk: the memory gets the file's version, and its history goes.
+    conflict(&mut h, 80.0);
+    h.get_by_label("Reload from disk").click();
+    h.step();
+    wait(&mut h, "the reload", |a| {
+        a.current_annotation()
+            .is_some_and(|ann| ann.plants.is_empty())
+    });
+    assert!(h.state().all_saved());
+    h.get_by_label("Undo").click();
+    h.step();
+    assert!(
+        annotation(&h).plants.is_empty(),
+        "nothing to undo after a reload"
     );
 }
 
@@ -394,7 +491,8 @@ fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
     h.step();
     h.get_by_label("Export").click();
     h.step();
-    assert!(h.state().split_dialog().is_running() || out.join("manifest.jsonl").exists());
+    // The job started in that frame; its result is collected in a later one.
+    assert!(h.state().split_dialog().is_running());
     let outcome = wait_export(&mut h);
     assert!(outcome.contains("Exported 36 samples"), "{outcome}");
     let lines = manifest_lines(&out);
@@ -469,8 +567,15 @@ fn a_cancelled_export_resumes_when_run_again() {
     h.get_by_label("Export").click();
     h.step();
     let outcome = wait_export(&mut h);
+    // The rerun keeps what the cancelled run wrote: it resumes, it does not start over.
     assert!(
-        outcome.contains(&format!("Exported {total} samples")),
+        outcome.contains(&format!(
+            "Exported {total} samples into {} in",
+            out.display()
+        )) && outcome.contains(&format!(
+            "({} written now, {partial} already there)",
+            total - partial
+        )),
         "{outcome}"
     );
     assert_eq!(manifest_lines(&out).len(), total);
@@ -612,6 +717,22 @@ fn a_plantcentroids_dataset_opens_read_only_and_save_as_converts_it() {
             .save(seq.join(format!("label_sparse/{name}.png")))
             .unwrap();
     }
+    let files_of = |root: &Path| -> BTreeMap<PathBuf, Vec<u8>> {
+        let mut files = BTreeMap::new();
+        let mut todo = vec![root.to_path_buf()];
+        while let Some(dir) = todo.pop() {
+            for entry in std::fs::read_dir(&dir).unwrap() {
+                let path = entry.unwrap().path();
+                if path.is_dir() {
+                    todo.push(path);
+                } else {
+                    files.insert(path.clone(), std::fs::read(&path).unwrap());
+                }
+            }
+        }
+        files
+    };
+    let source_files = files_of(&source);
     let mut h = harness(Workbench::new(Source::Path(source.clone())).unwrap());
     wait(&mut h, "the plantcentroids dataset", |a| {
         !a.is_opening() && a.frame_on_screen()
@@ -647,7 +768,6 @@ fn a_plantcentroids_dataset_opens_read_only_and_save_as_converts_it() {
     let edited = annotation(&h);
     assert_eq!(edited.plants.len(), 3);
     wait_on_disk(&mut h, &target, &key, &edited);
-    // The source is untouched.
-    assert!(!seq.frames[0].annotation.starts_with(&source));
-    assert_eq!(std::fs::read_dir(source.join("A_W4")).unwrap().count(), 3);
+    // The source is untouched: the same files with the same bytes, no lock, no state file.
+    assert_eq!(files_of(&source), source_files);
 }
