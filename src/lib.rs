@@ -36,6 +36,7 @@ pub mod ground_truth;
 #[cfg(feature = "gui")]
 pub mod gui;
 pub mod interop;
+pub mod landmarks;
 pub mod map_io;
 pub mod network;
 pub mod predictions;

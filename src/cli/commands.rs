@@ -100,8 +100,18 @@ pub fn validate(args: &ValidateArgs, ui: &Ui) -> Result<ExitCode> {
     for problem in &report.problems {
         println!("{problem}");
     }
+    for warning in &report.warnings {
+        eprintln!("warning: {warning}");
+    }
     if report.problems.is_empty() {
-        ui.say(format!("{}: no problems found", args.dataset.display()));
+        let warned = match report.warnings.len() {
+            0 => String::new(),
+            n => format!(" ({n} warning{})", if n == 1 { "" } else { "s" }),
+        };
+        ui.say(format!(
+            "{}: no problems found{warned}",
+            args.dataset.display()
+        ));
         Ok(ExitCode::SUCCESS)
     } else {
         eprintln!(

@@ -13,6 +13,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 mod commands;
 pub mod convert;
 pub mod export;
+pub mod landmarks;
 pub mod predict;
 
 pub use commands::{DetectArgs, EvalArgs, GtArgs};
@@ -57,6 +58,10 @@ pub enum Command {
     Export(export::ExportArgs),
     /// Convert annotations to or from LabelMe, COCO and CVAT 1.1
     Convert(convert::ConvertArgs),
+    /// Build a metric landmark map of a sequence from its SEPs and camera poses
+    Landmarks(landmarks::LandmarksArgs),
+    /// Compare two landmark maps: matches, outliers, precision, recall, errors, plots
+    CompareMaps(landmarks::CompareMapsArgs),
 }
 
 #[derive(Debug, Args)]
@@ -131,6 +136,12 @@ pub fn main() -> ExitCode {
         Some(Command::Demo(args)) => commands::demo(&args, &ui).map(|()| ExitCode::SUCCESS),
         Some(Command::Export(args)) => export::run(&args, &ui).map(|()| ExitCode::SUCCESS),
         Some(Command::Convert(args)) => convert::run(&args, &ui).map(|()| ExitCode::SUCCESS),
+        Some(Command::Landmarks(args)) => {
+            landmarks::landmarks(&args, &ui).map(|()| ExitCode::SUCCESS)
+        }
+        Some(Command::CompareMaps(args)) => {
+            landmarks::compare(&args, &ui).map(|()| ExitCode::SUCCESS)
+        }
     };
     match outcome {
         Ok(code) => code,

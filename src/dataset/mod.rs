@@ -13,6 +13,7 @@ pub mod io;
 pub mod load;
 pub mod model;
 pub mod names;
+pub mod poses;
 mod scan;
 pub mod schema;
 pub mod validate;
@@ -25,4 +26,5 @@ pub use load::{
 };
 pub use model::*;
 pub use names::{canonical_sequence_id, parse_weeks, sequence_ids_match};
+pub use poses::{FramePose, POSES_FILE, PoseError, PoseTable, read_poses};
 pub use validate::{Problem, ValidationReport, check_annotation, validate_dataset};

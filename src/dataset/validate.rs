@@ -8,8 +8,9 @@ use rayon::prelude::*;
 
 use crate::dataset::error::{DatasetError, Size, Violation, Violations};
 use crate::dataset::frame_image::{nir_values, nonzero_pixel_centres, read_png, rgb_values};
-use crate::dataset::load::{Dataset, Frame, Layout, load_predictions, size_of};
+use crate::dataset::load::{Dataset, Frame, Layout, Sequence, load_predictions, size_of};
 use crate::dataset::model::{DatasetMeta, FrameAnnotation, GeometryKind, ImageSize};
+use crate::dataset::poses::{POSES_FILE, read_poses};
 use crate::dataset::scan::{self, Issue};
 use crate::dataset::schema::{self, FileKind};
 use crate::geometry::polygon_sep_of;
@@ -40,8 +41,12 @@ pub struct ValidationReport {
     pub layout: Option<Layout>,
     pub sequences: usize,
     pub frames: usize,
-    /// In a stable order: dataset and sequence files first, then frame by frame, then predictions.
+    /// In a stable order: dataset and sequence files first, then frame by frame, then poses,
+    /// then predictions.
     pub problems: Vec<Problem>,
+    /// What does not stop the dataset from being used but is worth knowing (frames without a
+    /// pose, poses without a camera), counted in one line per file.
+    pub warnings: Vec<Problem>,
 }
 
 impl ValidationReport {
@@ -55,6 +60,9 @@ impl fmt::Display for ValidationReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         for problem in &self.problems {
             writeln!(f, "{problem}")?;
+        }
+        for warning in &self.warnings {
+            writeln!(f, "warning: {warning}")?;
         }
         let n = self.problems.len();
         write!(
@@ -94,6 +102,7 @@ pub fn validate_dataset(path: &Path) -> ValidationReport {
                 sequences: 0,
                 frames: 0,
                 problems: problems_of(&error, path),
+                warnings: Vec::new(),
             };
         }
     };
@@ -117,6 +126,12 @@ pub fn validate_dataset(path: &Path) -> ValidationReport {
         .flat_map_iter(|frame| check_frame(dataset, meta, frame))
         .collect();
     problems.extend(frame_problems);
+    let mut warnings = Vec::new();
+    if dataset.layout == Layout::Native {
+        for sequence in &dataset.sequences {
+            check_poses(dataset, meta, sequence, &mut problems, &mut warnings);
+        }
+    }
     problems.extend(check_predictions_folder(&dataset.root.join("predictions")));
     ValidationReport {
         root: dataset.root.clone(),
@@ -124,6 +139,7 @@ pub fn validate_dataset(path: &Path) -> ValidationReport {
         sequences: dataset.sequences.len(),
         frames: frames.len(),
         problems,
+        warnings,
     }
 }
 
@@ -238,6 +254,80 @@ fn check_frame(dataset: &Dataset, meta: Option<&DatasetMeta>, frame: &Frame) -> 
         },
     }
     problems
+}
+
+/// The names of up to `n` items, then how many more.
+fn first_few<'a>(names: impl ExactSizeIterator<Item = &'a str>, n: usize) -> String {
+    let total = names.len();
+    let shown: Vec<&str> = names.take(n).collect();
+    if total > n {
+        format!("{}, and {} more", shown.join(", "), total - n)
+    } else {
+        shown.join(", ")
+    }
+}
+
+/// A sequence's `poses.csv`, if it has one: the file reads (a bad row is a problem naming its
+/// line); every pose names a frame of the sequence (a problem); frames without a pose are one
+/// counted warning; poses without a camera block in `dataset.json` are a warning (no map can be
+/// built from them).
+fn check_poses(
+    dataset: &Dataset,
+    meta: Option<&DatasetMeta>,
+    sequence: &Sequence,
+    problems: &mut Vec<Problem>,
+    warnings: &mut Vec<Problem>,
+) {
+    let path = sequence.dir.join(POSES_FILE);
+    if !path.is_file() {
+        return;
+    }
+    let table = match read_poses(&path) {
+        Ok(table) => table,
+        Err(error) => {
+            problems.push(Problem {
+                path: error.path().to_owned(),
+                pointer: error.line().map(|line| format!("line {line}")),
+                message: error.message(),
+            });
+            return;
+        }
+    };
+    let coverage = table.coverage(sequence.frames.iter().map(|f| f.name.as_str()));
+    for (frame, line) in &coverage.unknown_frames {
+        problems.push(Problem {
+            path: path.clone(),
+            pointer: Some(format!("line {line}")),
+            message: format!(
+                "a pose for frame {frame:?}, which sequence {} does not have",
+                sequence.id()
+            ),
+        });
+    }
+    if !coverage.frames_without_pose.is_empty() {
+        let missing = &coverage.frames_without_pose;
+        warnings.push(Problem {
+            path: path.clone(),
+            pointer: None,
+            message: format!(
+                "{} of {} frames have no pose and are left out of landmark maps: {}",
+                missing.len(),
+                sequence.frames.len(),
+                first_few(missing.iter().map(String::as_str), 5)
+            ),
+        });
+    }
+    if meta.is_some_and(|m| m.camera.is_none()) {
+        warnings.push(Problem {
+            path: dataset.root.join("dataset.json"),
+            pointer: Some("/camera".to_owned()),
+            message: format!(
+                "sequence {} has poses but the dataset has no camera block (height_m, fx_px, \
+                 fy_px, cx_px, cy_px): no landmark map can be built",
+                sequence.id()
+            ),
+        });
+    }
 }
 
 fn check_predictions_folder(dir: &Path) -> Vec<Problem> {
