@@ -202,7 +202,7 @@ pub fn cdf_plot(label: &str, c: &Comparison) -> Result<Drawn, String> {
         c.matches.len()
     );
     render(
-        (640, 480),
+        (900, 540),
         &CdfPicture {
             cdf,
             radius_mm,

@@ -1,0 +1,476 @@
+//! Landmark maps through the real binary: two runs of one synthetic field mapped from their
+//! annotations recover the generator's pose noise; refusals and the bad-input corpus
+//! `tests/bad/landmarks/`.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may unwrap.
+
+mod support;
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use assert_cmd::Command;
+use rand::SeedableRng;
+use serde_json::Value;
+use stemmark::landmarks::LandmarkMap;
+use stemmark::synthetic::{SynthConfig, generate_dataset, sample_pose_error};
+
+fn stemmark() -> Command {
+    Command::cargo_bin("stemmark").unwrap()
+}
+
+fn corpus() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/landmarks")
+}
+
+fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut out = BTreeMap::new();
+    let mut pending = vec![dir.to_owned()];
+    while let Some(d) = pending.pop() {
+        for entry in std::fs::read_dir(&d).unwrap() {
+            let p = entry.unwrap().path();
+            if p.is_dir() {
+                pending.push(p);
+            } else {
+                out.insert(p.clone(), std::fs::read(&p).unwrap());
+            }
+        }
+    }
+    out
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_slice(&std::fs::read(path).unwrap()).unwrap()
+}
+
+/// Field A at weeks 4, 5 and 8 (three runs), full-size frames.
+fn three_runs(out: &Path, frames: usize) {
+    let config = SynthConfig {
+        seed: 2017,
+        sequences: ["A-W4", "E-W5", "H-W8"].map(String::from).to_vec(),
+        frames,
+        fields: [("E-W5", "A"), ("H-W8", "A")]
+            .map(|(s, f)| (s.to_owned(), f.to_owned()))
+            .into(),
+        ..SynthConfig::default()
+    };
+    generate_dataset(&config, out, &|_, _| {}).unwrap();
+}
+
+fn build(data: &Path, sequence: &str, out: &Path) -> LandmarkMap {
+    stemmark()
+        .args([
+            "landmarks",
+            data.to_str().unwrap(),
+            "--sequence",
+            sequence,
+            "--annotations",
+        ])
+        .arg("--out")
+        .arg(out)
+        .assert()
+        .success();
+    for file in ["map.json", "map.csv", "map.geojson"] {
+        assert!(out.join(file).is_file(), "{file}");
+    }
+    serde_json::from_value(read_json(&out.join("map.json"))).unwrap()
+}
+
+fn compare(a: &Path, b: &Path, out: &Path) -> Value {
+    stemmark()
+        .arg("compare-maps")
+        .arg(a)
+        .arg(b)
+        .arg("--out")
+        .arg(out)
+        .assert()
+        .success();
+    for file in [
+        "report.json",
+        "report.csv",
+        "maps.png",
+        "maps.svg",
+        "error_cdf.png",
+        "error_cdf.svg",
+    ] {
+        assert!(out.join(file).is_file(), "{file}");
+    }
+    read_json(&out.join("report.json"))
+}
+
+fn true_landmarks(path: &Path) -> HashMap<u64, [f64; 2]> {
+    let mut reader = csv::Reader::from_path(path).unwrap();
+    reader
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            (
+                r[0].parse().unwrap(),
+                [r[2].parse().unwrap(), r[3].parse().unwrap()],
+            )
+        })
+        .collect()
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len()) - 1]
+}
+
+/// The generator's noise model: the distance between the means of `ka` and `kb` independent
+/// pose errors, averaged over many draws (metres).
+fn expected_distance(pairs: &[(usize, usize)]) -> f64 {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let draws = 400;
+    let mut total = 0.0;
+    for _ in 0..draws {
+        for &(ka, kb) in pairs {
+            let mut mean = |k: usize| {
+                let (mut x, mut y) = (0.0, 0.0);
+                for _ in 0..k {
+                    let (dx, dy) = sample_pose_error(&mut rng);
+                    x += dx;
+                    y += dy;
+                }
+                (x / k as f64, y / k as f64)
+            };
+            let (a, b) = (mean(ka.max(1)), mean(kb.max(1)));
+            total += (a.0 - b.0).hypot(a.1 - b.1);
+        }
+    }
+    total / (draws * pairs.len()) as f64
+}
+
+#[test]
+fn two_runs_of_one_field_recover_the_pose_noise() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    three_runs(&data, 20);
+    stemmark().arg("validate").arg(&data).assert().success();
+
+    // Each SEP's own ground point against the plant's true position: the recorded pose's error
+    // (plus a fraction of a millimetre of heading error), so its quantiles are the paper's.
+    let mut residuals_mm = Vec::new();
+    let mut maps = BTreeMap::new();
+    for seq in ["A-W4", "E-W5", "H-W8"] {
+        let map = build(&data, seq, &tmp.path().join(format!("map_{seq}")));
+        assert_eq!(map.frames.used, 20);
+        assert!(map.landmarks.len() > 15, "{}", map.landmarks.len());
+        let truth = true_landmarks(&data.join("sequences").join(seq).join("landmarks_true.csv"));
+        for l in &map.landmarks {
+            assert!(l.frames_visible >= l.frames_seen && l.frames_seen >= 1);
+            for s in l.sources.iter().filter(|s| !s.uncertain) {
+                let t = truth[&s.plant_id.unwrap()];
+                residuals_mm.push((s.x_m - t[0]).hypot(s.y_m - t[1]) * 1e3);
+            }
+        }
+        maps.insert(seq, map);
+    }
+    residuals_mm.sort_by(f64::total_cmp);
+    let (median, p95) = (quantile(&residuals_mm, 0.5), quantile(&residuals_mm, 0.95));
+    println!(
+        "per-SEP ground error over {} SEPs: median {median:.2} mm (paper 3.1), 95 % {p95:.2} mm (paper 7.9)",
+        residuals_mm.len()
+    );
+    assert!(residuals_mm.len() > 200);
+    assert!((2.5..3.8).contains(&median), "median {median}");
+    assert!((6.3..9.8).contains(&p95), "p95 {p95}");
+
+    // Map against map: the match distances are those the noise model predicts for landmarks
+    // averaged over the frames that saw them, with no bias.
+    for (b, label) in [("E-W5", "4 and 5 weeks"), ("H-W8", "4 and 8 weeks")] {
+        let report = compare(
+            &tmp.path().join("map_A-W4"),
+            &tmp.path().join(format!("map_{b}")),
+            &tmp.path().join(format!("cmp_{b}")),
+        );
+        let (a_map, b_map) = (&maps["A-W4"], &maps[b]);
+        let seen =
+            |m: &LandmarkMap, id: u64| m.landmarks.iter().find(|l| l.id == id).unwrap().frames_seen;
+        let matches = report["matches"].as_array().unwrap();
+        let pairs: Vec<(usize, usize)> = matches
+            .iter()
+            .map(|m| {
+                (
+                    seen(a_map, m["a_id"].as_u64().unwrap()),
+                    seen(b_map, m["b_id"].as_u64().unwrap()),
+                )
+            })
+            .collect();
+        let expected_mm = expected_distance(&pairs) * 1e3;
+        let e = &report["error_mm"];
+        let mean = e["distance_mm"]["mean"].as_f64().unwrap();
+        println!(
+            "{label}: {} matches, recall {:.3}, precision {:.3}, mean distance {mean:.2} mm \
+             (noise model {expected_mm:.2} mm), x {:.2} ± {:.2}, y {:.2} ± {:.2} mm",
+            matches.len(),
+            report["recall"],
+            report["precision"],
+            e["x_mm"]["mean"].as_f64().unwrap(),
+            e["x_mm"]["std"].as_f64().unwrap(),
+            e["y_mm"]["mean"].as_f64().unwrap(),
+            e["y_mm"]["std"].as_f64().unwrap(),
+        );
+        assert!(matches.len() >= 15);
+        assert!(
+            (mean / expected_mm - 1.0).abs() < 0.35,
+            "{mean} vs {expected_mm}"
+        );
+        for axis in ["x_mm", "y_mm"] {
+            assert!(e[axis]["mean"].as_f64().unwrap().abs() < 2.0, "{axis} bias");
+        }
+        assert!(report["recall"].as_f64().unwrap() > 0.75);
+        assert!(report["precision"].as_f64().unwrap() > 0.75);
+    }
+
+    // The generator's true landmarks as map A score a map's accuracy.
+    let truth = compare(
+        &data.join("sequences/A-W4/landmarks_true.csv"),
+        &tmp.path().join("map_A-W4"),
+        &tmp.path().join("cmp_truth"),
+    );
+    assert!(
+        truth["recall"].as_f64().unwrap() > 0.9,
+        "{}",
+        truth["recall"]
+    );
+    assert!(truth["error_mm"]["distance_mm"]["mean"].as_f64().unwrap() < 4.0);
+
+    // GeoJSON: one point feature per landmark, in metres.
+    let geo = read_json(&tmp.path().join("map_A-W4/map.geojson"));
+    assert_eq!(geo["type"], "FeatureCollection");
+    assert_eq!(
+        geo["features"].as_array().unwrap().len(),
+        maps["A-W4"].landmarks.len()
+    );
+    assert_eq!(geo["features"][0]["geometry"]["type"], "Point");
+}
+
+#[test]
+fn frames_without_pose_are_skipped_and_counted() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let config = SynthConfig {
+        sequences: vec!["A-W4".into()],
+        frames: 3,
+        width: 400,
+        height: 300,
+        fields: Default::default(),
+        ..SynthConfig::default()
+    };
+    generate_dataset(&config, &data, &|_, _| {}).unwrap();
+    let poses = data.join("sequences/A-W4/poses.csv");
+    let text = std::fs::read_to_string(&poses).unwrap();
+    let kept: Vec<&str> = text.lines().filter(|l| !l.starts_with("000001")).collect();
+    std::fs::write(&poses, kept.join("\n") + "\n").unwrap();
+    stemmark()
+        .arg("validate")
+        .arg(&data)
+        .assert()
+        .success()
+        .stderr(predicates::str::contains("1 of 3 frames have no pose"));
+    let out = tmp.path().join("map");
+    stemmark()
+        .args([
+            "landmarks",
+            data.to_str().unwrap(),
+            "--sequence",
+            "A_W4",
+            "--annotations",
+        ])
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(predicates::str::contains("1 frames without a pose"));
+    let map = read_json(&out.join("map.json"));
+    assert_eq!(map["frames"]["without_pose"], 1);
+    assert_eq!(map["frames"]["without_pose_names"][0], "000001");
+    assert_eq!(map["schema_version"], 1);
+}
+
+#[test]
+fn refusals() {
+    let tmp = tempfile::tempdir().unwrap();
+    // The plantcentroids layout has no poses.
+    let pc = tmp.path().join("pc/A_W4");
+    for dir in ["rgb_undistorted", "nir", "label_sparse"] {
+        std::fs::create_dir_all(pc.join(dir)).unwrap();
+    }
+    image::RgbImage::new(8, 6)
+        .save(pc.join("rgb_undistorted/0001.png"))
+        .unwrap();
+    image::GrayImage::new(8, 6)
+        .save(pc.join("nir/0001.png"))
+        .unwrap();
+    image::GrayImage::new(8, 6)
+        .save(pc.join("label_sparse/0001.png"))
+        .unwrap();
+    stemmark()
+        .args([
+            "landmarks",
+            tmp.path().join("pc").to_str().unwrap(),
+            "--sequence",
+            "A-W4",
+            "--annotations",
+            "--out",
+        ])
+        .arg(tmp.path().join("m1"))
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains(
+            "plantcentroids layout has no camera poses",
+        ));
+    // A dataset without a camera block, and one without poses.
+    let data = tmp.path().join("blank");
+    support::blank_dataset(&data, "blank", &["f1"], 8, 6);
+    stemmark()
+        .args([
+            "landmarks",
+            data.to_str().unwrap(),
+            "--sequence",
+            "A-W4",
+            "--annotations",
+            "--out",
+        ])
+        .arg(tmp.path().join("m2"))
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("no camera block"));
+    // Neither --pred nor --annotations.
+    stemmark()
+        .args([
+            "landmarks",
+            data.to_str().unwrap(),
+            "--sequence",
+            "A-W4",
+            "--out",
+            "x",
+        ])
+        .assert()
+        .code(2);
+}
+
+/// A blank 8×6 dataset with frames f1 and f2, a camera, and `poses` as its poses.csv.
+fn posed_dataset(root: &Path, poses: &Path) {
+    support::blank_dataset(root, "posed", &["f1", "f2"], 8, 6);
+    let meta_path = root.join("dataset.json");
+    let mut meta = read_json(&meta_path);
+    meta["camera"] = serde_json::json!({"height_m": 0.9, "fx_px": 3000.0, "fy_px": 3000.0, "cx_px": 4.0, "cy_px": 3.0});
+    std::fs::write(&meta_path, serde_json::to_vec_pretty(&meta).unwrap()).unwrap();
+    std::fs::copy(poses, root.join("sequences/A-W4/poses.csv")).unwrap();
+}
+
+#[test]
+fn bad_pose_files_name_the_file_and_line() {
+    let mut cases: Vec<PathBuf> = std::fs::read_dir(corpus().join("poses"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "csv"))
+        .collect();
+    cases.sort();
+    assert!(cases.len() >= 6);
+    for case in cases {
+        let expect = std::fs::read_to_string(case.with_extension("expect")).unwrap();
+        let expect = expect.trim();
+        let tmp = tempfile::tempdir().unwrap();
+        let root = tmp.path().join("d");
+        posed_dataset(&root, &case);
+        let before = snapshot(&root);
+        let out = stemmark()
+            .arg("validate")
+            .arg(&root)
+            .assert()
+            .code(1)
+            .get_output()
+            .stdout
+            .clone();
+        let out = String::from_utf8(out).unwrap();
+        assert!(
+            out.contains("poses.csv: ") && out.contains(expect),
+            "{}: {out}",
+            case.display()
+        );
+        if !case.ends_with("unknown_frame.csv") {
+            let err = stemmark()
+                .args([
+                    "landmarks",
+                    root.to_str().unwrap(),
+                    "--sequence",
+                    "A-W4",
+                    "--annotations",
+                    "--out",
+                ])
+                .arg(tmp.path().join("map"))
+                .assert()
+                .code(2)
+                .get_output()
+                .stderr
+                .clone();
+            let err = String::from_utf8(err).unwrap();
+            assert!(
+                err.contains(expect) && err.contains("poses.csv"),
+                "{}: {err}",
+                case.display()
+            );
+            assert!(!tmp.path().join("map").exists());
+        }
+        assert_eq!(before, snapshot(&root), "{}", case.display());
+    }
+    // A camera of height 0 is refused by validation.
+    let tmp = tempfile::tempdir().unwrap();
+    let root = tmp.path().join("d");
+    posed_dataset(&root, &corpus().join("poses/unknown_frame.csv"));
+    let mut meta = read_json(&root.join("dataset.json"));
+    meta["camera"]["height_m"] = serde_json::json!(0.0);
+    std::fs::write(
+        root.join("dataset.json"),
+        serde_json::to_vec(&meta).unwrap(),
+    )
+    .unwrap();
+    stemmark()
+        .arg("validate")
+        .arg(&root)
+        .assert()
+        .code(1)
+        .stdout(predicates::str::contains("/camera/height_m"));
+}
+
+#[test]
+fn bad_maps_are_refused_and_an_empty_map_gives_zeros() {
+    let maps = corpus().join("maps");
+    let empty = maps.join("empty.json");
+    let tmp = tempfile::tempdir().unwrap();
+    let before = snapshot(&maps);
+    let mut cases: Vec<PathBuf> = std::fs::read_dir(&maps)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| {
+            p.with_extension("expect").is_file() && p.extension().is_some_and(|e| e != "expect")
+        })
+        .collect();
+    cases.sort();
+    assert!(cases.len() >= 6);
+    for case in cases {
+        let expect = std::fs::read_to_string(case.with_extension("expect")).unwrap();
+        let out = tmp.path().join(case.file_name().unwrap());
+        stemmark()
+            .arg("compare-maps")
+            .arg(&empty)
+            .arg(&case)
+            .arg("--out")
+            .arg(&out)
+            .assert()
+            .code(2)
+            .stderr(predicates::str::contains(expect.trim()))
+            .stderr(predicates::str::contains(
+                case.file_name().unwrap().to_str().unwrap(),
+            ));
+        assert!(!out.exists());
+    }
+    let out = tmp.path().join("zeros");
+    let report = compare(&empty, &empty, &out);
+    assert_eq!(report["precision"], 0.0);
+    assert_eq!(report["recall"], 0.0);
+    assert_eq!(report["error_mm"]["distance_mm"]["mean"], 0.0);
+    assert_eq!(before, snapshot(&maps));
+}
