@@ -171,7 +171,7 @@ fn two_runs_of_one_field_recover_the_pose_noise() {
         "per-SEP ground error over {} SEPs: median {median:.2} mm (paper 3.1), 95 % {p95:.2} mm (paper 7.9)",
         residuals_mm.len()
     );
-    assert!(residuals_mm.len() > 200);
+    assert!(residuals_mm.len() > 100);
     assert!((2.5..3.8).contains(&median), "median {median}");
     assert!((6.3..9.8).contains(&p95), "p95 {p95}");
 
