@@ -87,7 +87,7 @@ mod tests {
         // x = 1 + 0.03·√3/2 + 0.06/2 = 1.055980762…, y = 2 + 0.03/2 − 0.06·√3/2 = 1.963038476…
         let pose = FramePose::new(1.0, 2.0, std::f64::consts::FRAC_PI_6);
         let [x, y] = ground_from_image(&pose, &cam, 748.0, 383.0);
-        assert!((x - 1.055_980_762_113_533_2).abs() < 1e-12, "{x}");
+        assert!((x - 1.055_980_762_113_533).abs() < 1e-12, "{x}");
         assert!((y - 1.963_038_475_772_933_7).abs() < 1e-12, "{y}");
         // The principal point is the pose's position.
         assert_eq!(ground_from_image(&pose, &cam, 648.0, 483.0), [1.0, 2.0]);

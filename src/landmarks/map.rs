@@ -338,10 +338,10 @@ fn count_visible(
             let i = near.data;
             let Some(l) = landmarks.get(i) else { continue };
             let saw = l.sources.iter().any(|s| s.frame == frame.name);
-            if saw || frame_sees(pose, camera, w, h, [l.x_m, l.y_m]) {
-                if let Some(v) = visible.get_mut(i) {
-                    *v += 1;
-                }
+            if (saw || frame_sees(pose, camera, w, h, [l.x_m, l.y_m]))
+                && let Some(v) = visible.get_mut(i)
+            {
+                *v += 1;
             }
         }
     }
