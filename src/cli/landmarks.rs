@@ -85,6 +85,14 @@ pub fn landmarks(args: &LandmarksArgs, ui: &Ui) -> Result<()> {
             dataset.root.join("dataset.json").display()
         );
     };
+    let camera_problems = crate::dataset::check_camera(&camera);
+    if !camera_problems.is_empty() {
+        return Err(crate::dataset::DatasetError::Invalid {
+            path: dataset.root.join("dataset.json"),
+            violations: crate::dataset::error::Violations(camera_problems),
+        })
+        .context("the camera block cannot georeference");
+    }
     let Some(sequence) = dataset.sequence(&args.sequence) else {
         bail!(
             "the dataset has no sequence {} (it has {})",

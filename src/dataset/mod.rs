@@ -27,4 +27,4 @@ pub use load::{
 pub use model::*;
 pub use names::{canonical_sequence_id, parse_weeks, sequence_ids_match};
 pub use poses::{FramePose, POSES_FILE, PoseError, PoseTable, read_poses};
-pub use validate::{Problem, ValidationReport, check_annotation, validate_dataset};
+pub use validate::{Problem, ValidationReport, check_annotation, check_camera, validate_dataset};

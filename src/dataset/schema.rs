@@ -20,8 +20,8 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
-use jsonschema::Validator;
 use jsonschema::error::ValidationErrorKind;
+use jsonschema::{ValidationError, Validator};
 use schemars::JsonSchema;
 use serde::de::DeserializeOwned;
 use serde_json::Value;
@@ -152,39 +152,79 @@ fn validator(kind: FileKind) -> Result<&'static Validator, DatasetError> {
 
 /// Checks `value` against the committed v1 schema of `kind` and lists every violation, each with
 /// its JSON pointer and the keyword broken: `/plants/2/sep/0: "abc" is not of type "number" (type)`.
+///
+/// An optional field's schema is `anyOf: [<its type>, null]`; where such a field is present but
+/// wrong, the violations of its own type are listed (`/camera/height_m: 0.0 is less than or equal
+/// to the minimum of 0`) instead of one "not valid under any of the schemas" at the field.
 pub fn check(kind: FileKind, value: &Value) -> Result<Vec<Violation>, DatasetError> {
     let validator = validator(kind)?;
-    Ok(validator
-        .iter_errors(value)
-        .map(|error| {
-            let pointer = error.instance_path().to_string();
-            let keyword = error.kind().keyword();
-            let mut message = match error.kind() {
-                // The crate's own message names only the first few options.
-                ValidationErrorKind::Enum { options } => {
-                    let listed = options.as_array().map(|o| {
-                        o.iter()
-                            .map(Value::to_string)
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    });
-                    format!(
-                        "{} is not one of {} ({keyword})",
-                        error.instance(),
-                        listed.unwrap_or_else(|| options.to_string())
-                    )
-                }
-                _ => format!("{error} ({keyword})"),
-            };
-            if let Some(hint) = non_finite_hint(error.instance()) {
-                message.push_str(hint);
-            }
-            if keyword == "minItems" && pointer.ends_with("/polygon") {
-                message.push_str(": a polygon needs at least 3 vertices");
-            }
-            Violation::new(pointer, message)
-        })
-        .collect())
+    let mut violations = Vec::new();
+    for error in validator.iter_errors(value) {
+        push_violations(&error, &mut violations);
+    }
+    Ok(violations)
+}
+
+/// The violations `error` stands for: those of the one branch that applies where `error` is an
+/// optional field's `anyOf` (see [`check`]), else the error itself.
+fn push_violations(error: &ValidationError<'_>, out: &mut Vec<Violation>) {
+    if let Some(errors) = optional_field_errors(error) {
+        for inner in errors {
+            push_violations(inner, out);
+        }
+        return;
+    }
+    let pointer = error.instance_path().to_string();
+    let keyword = error.kind().keyword();
+    let mut message = match error.kind() {
+        // The crate's own message names only the first few options.
+        ValidationErrorKind::Enum { options } => {
+            let listed = options.as_array().map(|o| {
+                o.iter()
+                    .map(Value::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            });
+            format!(
+                "{} is not one of {} ({keyword})",
+                error.instance(),
+                listed.unwrap_or_else(|| options.to_string())
+            )
+        }
+        _ => format!("{error} ({keyword})"),
+    };
+    if let Some(hint) = non_finite_hint(error.instance()) {
+        message.push_str(hint);
+    }
+    if keyword == "minItems" && pointer.ends_with("/polygon") {
+        message.push_str(": a polygon needs at least 3 vertices");
+    }
+    out.push(Violation::new(pointer, message));
+}
+
+/// Where `error` is an `anyOf` over a value that is not null and every branch but one failed
+/// only on its type (the `null` branch of an optional field), that one branch's errors.
+fn optional_field_errors<'e>(
+    error: &'e ValidationError<'_>,
+) -> Option<&'e [ValidationError<'static>]> {
+    let ValidationErrorKind::AnyOf { context } = error.kind() else {
+        return None;
+    };
+    if error.instance().is_null() {
+        return None;
+    }
+    let at = error.instance_path();
+    let type_only = |branch: &[ValidationError<'static>]| {
+        !branch.is_empty()
+            && branch
+                .iter()
+                .all(|e| e.kind().keyword() == "type" && e.instance_path() == at)
+    };
+    let mut others = context.iter().filter(|branch| !type_only(branch));
+    match (others.next(), others.next()) {
+        (Some(branch), None) if !branch.is_empty() && context.len() > 1 => Some(branch),
+        _ => None,
+    }
 }
 
 /// JSON has no NaN or infinity; files written by other tools sometimes spell them as strings.
@@ -303,5 +343,53 @@ pub fn to_checked_value<T: serde::Serialize>(
             path: path.to_owned(),
             violations: Violations(violations),
         })
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    fn dataset_with_camera(camera: Value) -> Value {
+        let mut value = serde_json::to_value(DatasetMeta::new("d")).unwrap();
+        value["camera"] = camera;
+        value
+    }
+
+    #[test]
+    fn a_wrong_optional_block_names_its_field() {
+        let value = dataset_with_camera(serde_json::json!(
+            {"height_m": 0.0, "fx_px": 3000.0, "fy_px": 3000.0, "cx_px": 4.0, "cy_px": 3.0}
+        ));
+        let violations = check(FileKind::Dataset, &value).unwrap();
+        assert_eq!(violations.len(), 1, "{violations:?}");
+        assert_eq!(violations[0].pointer, "/camera/height_m");
+        assert!(
+            violations[0].message.contains("exclusiveMinimum"),
+            "{violations:?}"
+        );
+        // A missing field and a wrong type: each listed at its own place.
+        let value = dataset_with_camera(serde_json::json!(
+            {"height_m": "high", "fx_px": 3000.0, "fy_px": 3000.0, "cx_px": 4.0}
+        ));
+        let mut pointers: Vec<String> = check(FileKind::Dataset, &value)
+            .unwrap()
+            .into_iter()
+            .map(|v| v.pointer)
+            .collect();
+        pointers.sort();
+        assert_eq!(pointers, ["/camera", "/camera/height_m"]);
+    }
+
+    #[test]
+    fn an_optional_block_may_be_null_but_not_another_type() {
+        let value = dataset_with_camera(Value::Null);
+        assert!(check(FileKind::Dataset, &value).unwrap().is_empty());
+        // A number fails both branches on their type: the anyOf itself is reported.
+        let value = dataset_with_camera(serde_json::json!(3));
+        let violations = check(FileKind::Dataset, &value).unwrap();
+        assert_eq!(violations.len(), 1, "{violations:?}");
+        assert_eq!(violations[0].pointer, "/camera");
     }
 }

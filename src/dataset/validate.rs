@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use crate::dataset::error::{DatasetError, Size, Violation, Violations};
 use crate::dataset::frame_image::{nir_values, nonzero_pixel_centres, read_png, rgb_values};
 use crate::dataset::load::{Dataset, Frame, Layout, Sequence, load_predictions, size_of};
-use crate::dataset::model::{DatasetMeta, FrameAnnotation, GeometryKind, ImageSize};
+use crate::dataset::model::{Camera, DatasetMeta, FrameAnnotation, GeometryKind, ImageSize};
 use crate::dataset::poses::{POSES_FILE, read_poses};
 use crate::dataset::scan::{self, Issue};
 use crate::dataset::schema::{self, FileKind};
@@ -126,6 +126,14 @@ pub fn validate_dataset(path: &Path) -> ValidationReport {
         .flat_map_iter(|frame| check_frame(dataset, meta, frame))
         .collect();
     problems.extend(frame_problems);
+    if let Some(camera) = meta.and_then(|m| m.camera.as_ref()) {
+        let path = dataset.root.join("dataset.json");
+        problems.extend(check_camera(camera).into_iter().map(|v| Problem {
+            path: path.clone(),
+            pointer: Some(v.pointer),
+            message: v.message,
+        }));
+    }
     let mut warnings = Vec::new();
     if dataset.layout == Layout::Native {
         for sequence in &dataset.sequences {
@@ -265,6 +273,55 @@ fn first_few<'a>(names: impl ExactSizeIterator<Item = &'a str>, n: usize) -> Str
     } else {
         shown.join(", ")
     }
+}
+
+/// The camera block's values that georeferencing cannot use (DESIGN §4.6): the height above the
+/// ground and the focal lengths must be finite and above 0, the principal point finite. Pointers
+/// are JSON pointers into `dataset.json` (`/camera/height_m`); messages name the field's meaning
+/// and the value found.
+///
+/// The schema already refuses most of these in a file; this also holds for a camera built in
+/// code, and is what `stemmark landmarks` checks before georeferencing.
+pub fn check_camera(camera: &Camera) -> Vec<Violation> {
+    let positive = [
+        (
+            "height_m",
+            camera.height_m,
+            "the camera's height above the ground, in metres,",
+        ),
+        (
+            "fx_px",
+            camera.fx_px,
+            "the horizontal focal length, in pixels,",
+        ),
+        (
+            "fy_px",
+            camera.fy_px,
+            "the vertical focal length, in pixels,",
+        ),
+    ];
+    let finite = [
+        ("cx_px", camera.cx_px, "the principal point's x, in pixels,"),
+        ("cy_px", camera.cy_px, "the principal point's y, in pixels,"),
+    ];
+    let mut violations = Vec::new();
+    for (field, value, what) in positive {
+        if !(value.is_finite() && value > 0.0) {
+            violations.push(Violation::new(
+                format!("/camera/{field}"),
+                format!("{what} must be a finite number above 0, not {value}"),
+            ));
+        }
+    }
+    for (field, value, what) in finite {
+        if !value.is_finite() {
+            violations.push(Violation::new(
+                format!("/camera/{field}"),
+                format!("{what} must be a finite number, not {value}"),
+            ));
+        }
+    }
+    violations
 }
 
 /// A sequence's `poses.csv`, if it has one: the file reads (a bad row is a problem naming its
@@ -472,4 +529,51 @@ pub fn check_annotation(
         }
     }
     violations
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::model::Extra;
+
+    fn camera(height_m: f64, fx_px: f64, fy_px: f64, cx_px: f64, cy_px: f64) -> Camera {
+        Camera {
+            height_m,
+            fx_px,
+            fy_px,
+            cx_px,
+            cy_px,
+            extra: Extra::new(),
+        }
+    }
+
+    #[test]
+    fn a_usable_camera_passes() {
+        assert!(check_camera(&camera(0.9, 3000.0, 3000.0, 648.0, -2.0)).is_empty());
+    }
+
+    #[test]
+    fn each_unusable_value_is_named() {
+        let pointers = |c: &Camera| -> Vec<String> {
+            check_camera(c).into_iter().map(|v| v.pointer).collect()
+        };
+        assert_eq!(
+            pointers(&camera(0.0, 3000.0, 3000.0, 1.0, 1.0)),
+            ["/camera/height_m"]
+        );
+        assert_eq!(
+            pointers(&camera(f64::INFINITY, -1.0, 0.0, f64::NAN, 1.0)),
+            [
+                "/camera/height_m",
+                "/camera/fx_px",
+                "/camera/fy_px",
+                "/camera/cx_px"
+            ]
+        );
+        let message = &check_camera(&camera(0.9, 3000.0, 3000.0, 1.0, f64::NAN))[0].message;
+        assert!(
+            message.contains("principal point") && message.contains("NaN"),
+            "{message}"
+        );
+    }
 }
