@@ -34,7 +34,15 @@ fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 fn every_subcommand_has_help() {
     stemmark().arg("--help").assert().success();
     for sub in [
-        "validate", "synth", "gt", "detect", "predict", "eval", "demo",
+        "validate",
+        "synth",
+        "gt",
+        "detect",
+        "predict",
+        "eval",
+        "demo",
+        "landmarks",
+        "compare-maps",
     ] {
         stemmark()
             .args([sub, "--help"])
