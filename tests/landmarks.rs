@@ -144,7 +144,10 @@ fn expected_distance(pairs: &[(usize, usize)]) -> f64 {
 fn two_runs_of_one_field_recover_the_pose_noise() {
     let tmp = tempfile::tempdir().unwrap();
     let data = tmp.path().join("data");
-    three_runs(&data, 20);
+    // 40 frames a run: about 290 SEPs and 50 matches per comparison. With 20 the mean match
+    // distance of one seeded pair of runs strays by a third from the noise model (its sampling
+    // spread, from the frames' independent errors, is that wide).
+    three_runs(&data, 40);
     stemmark().arg("validate").arg(&data).assert().success();
 
     // Each SEP's own ground point against the plant's true position: the recorded pose's error
@@ -153,7 +156,7 @@ fn two_runs_of_one_field_recover_the_pose_noise() {
     let mut maps = BTreeMap::new();
     for seq in ["A-W4", "E-W5", "H-W8"] {
         let map = build(&data, seq, &tmp.path().join(format!("map_{seq}")));
-        assert_eq!(map.frames.used, 20);
+        assert_eq!(map.frames.used, 40);
         assert!(map.landmarks.len() > 15, "{}", map.landmarks.len());
         let truth = true_landmarks(&data.join("sequences").join(seq).join("landmarks_true.csv"));
         for l in &map.landmarks {
@@ -171,7 +174,7 @@ fn two_runs_of_one_field_recover_the_pose_noise() {
         "per-SEP ground error over {} SEPs: median {median:.2} mm (paper 3.1), 95 % {p95:.2} mm (paper 7.9)",
         residuals_mm.len()
     );
-    assert!(residuals_mm.len() > 100);
+    assert!(residuals_mm.len() > 200);
     assert!((2.5..3.8).contains(&median), "median {median}");
     assert!((6.3..9.8).contains(&p95), "p95 {p95}");
 
