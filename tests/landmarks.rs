@@ -13,6 +13,7 @@ use assert_cmd::Command;
 use rand::SeedableRng;
 use serde_json::Value;
 use stemmark::landmarks::LandmarkMap;
+use stemmark::landmarks::io::map_schema;
 use stemmark::synthetic::{SynthConfig, generate_dataset, sample_pose_error};
 
 fn stemmark() -> Command {
@@ -248,6 +249,37 @@ fn two_runs_of_one_field_recover_the_pose_noise() {
     assert_eq!(geo["features"][0]["geometry"]["type"], "Point");
 }
 
+fn map_schema_path() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("dataset_schema/v1/map.schema.json")
+}
+
+fn map_validator() -> jsonschema::Validator {
+    jsonschema::draft202012::new(&read_json(&map_schema_path())).unwrap()
+}
+
+/// `dataset_schema/v1/map.schema.json` is generated from the map's types
+/// (`STEMMARK_REGENERATE=1 cargo test --test landmarks map_schema` rewrites it).
+#[test]
+fn the_committed_map_schema_matches_the_types() {
+    let mut generated = serde_json::to_string_pretty(&map_schema()).unwrap();
+    generated.push('\n');
+    let path = map_schema_path();
+    if std::env::var_os("STEMMARK_REGENERATE").is_some_and(|v| v == "1") {
+        std::fs::write(&path, &generated).unwrap();
+    }
+    let committed = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(
+        committed == generated,
+        "{} differs from the types (run with STEMMARK_REGENERATE=1)",
+        path.display()
+    );
+    let value: Value = serde_json::from_str(&committed).unwrap();
+    jsonschema::meta::validate(&value).unwrap();
+    assert_eq!(value["properties"]["schema_version"]["const"], 1);
+    // The corpus's empty map is a valid version 1 map.
+    assert!(map_validator().is_valid(&read_json(&corpus().join("maps/empty.json"))));
+}
+
 #[test]
 fn frames_without_pose_are_skipped_and_counted() {
     let tmp = tempfile::tempdir().unwrap();
@@ -286,6 +318,11 @@ fn frames_without_pose_are_skipped_and_counted() {
         .success()
         .stdout(predicates::str::contains("1 frames without a pose"));
     let map = read_json(&out.join("map.json"));
+    let errors: Vec<String> = map_validator()
+        .iter_errors(&map)
+        .map(|e| format!("{}: {e}", e.instance_path()))
+        .collect();
+    assert!(errors.is_empty(), "map.json against its schema: {errors:?}");
     assert_eq!(map["frames"]["without_pose"], 1);
     assert_eq!(map["frames"]["without_pose_names"][0], "000001");
     assert_eq!(map["schema_version"], 1);
