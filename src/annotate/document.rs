@@ -251,16 +251,6 @@ impl Document {
             })
     }
 
-    /// A frame's annotation as the service holds it (read from its file when it is not held),
-    /// or why there is none.
-    pub fn held_annotation(
-        &self,
-        seq: &Sequence,
-        frame: &Frame,
-    ) -> Result<FrameAnnotation, String> {
-        held(&self.dataset, &self.annotations, seq, frame)
-    }
-
     /// A copy of the dataset and of every annotation as held, for work on another thread
     /// (Save as…, exports) that must write what the user sees.
     pub fn snapshot(&self) -> Snapshot {

@@ -185,3 +185,8 @@ impl DatasetError {
         }
     }
 }
+
+/// An image size as error messages give it.
+pub(crate) fn size_of(size: crate::dataset::model::ImageSize) -> Size {
+    Size(size.width, size.height)
+}

@@ -5,8 +5,8 @@ use std::path::Path;
 use image::{DynamicImage, ImageError, ImageReader};
 
 use crate::dataset::error::{DatasetError, Size};
-use crate::dataset::load::Frame;
 use crate::dataset::model::ImageSize;
+use crate::dataset::tree::Frame;
 
 /// A frame's pixels: interleaved RGB and a NIR plane, row-major, as stored (not rescaled).
 #[derive(Clone, Debug, PartialEq, Eq)]

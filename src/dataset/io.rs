@@ -75,6 +75,21 @@ pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> std::io::Resul
     write_atomic(path, &bytes)
 }
 
+/// Writes `value` as JSON into `path` atomically, creating the folder; the error names the file.
+pub(crate) fn write_json(
+    path: &Path,
+    value: &serde_json::Value,
+) -> Result<(), crate::dataset::DatasetError> {
+    let write_error = |source| crate::dataset::DatasetError::Write {
+        path: path.to_owned(),
+        source,
+    };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(write_error)?;
+    }
+    write_json_atomic(path, value).map_err(write_error)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

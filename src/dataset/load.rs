@@ -11,90 +11,27 @@
 //! plantcentroids layout (read-only): `<root>/A_W4/{rgb_undistorted,nir,label_sparse}/<frame>.png`,
 //! or `<root>` being one such sequence folder.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-use crate::dataset::error::{DatasetError, Violation, Violations};
+use crate::dataset::error::size_of;
+use crate::dataset::error::{DatasetError, Violations};
 use crate::dataset::frame_image::{nonzero_pixel_centres, read_png, read_png_size};
-use crate::dataset::io::write_json_atomic;
+use crate::dataset::io::write_json;
 use crate::dataset::model::{
-    DatasetMeta, FrameAnnotation, FrameStatus, ImageSize, Plant, Predictions, SequenceMeta,
+    DatasetMeta, FrameAnnotation, FrameStatus, ImageSize, Plant, SequenceMeta,
 };
-use crate::dataset::names::{canonical_sequence_id, parse_weeks, sequence_ids_match};
+pub use crate::dataset::prediction_file::{check_predictions, load_predictions, save_predictions};
 use crate::dataset::scan::{self, Issue};
 use crate::dataset::schema::{self, FileKind};
+pub use crate::dataset::tree::{
+    Dataset, Frame, Layout, Sequence, folder_name, plantcentroids_meta,
+    plantcentroids_sequence_meta,
+};
 use crate::dataset::validate::check_annotation;
 use crate::geometry::Point;
 
 /// The class every plantcentroids SEP gets.
 pub const PLANTCENTROIDS_CLASS: &str = "sugar_beet";
-
-/// How a dataset is laid out on disk.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Layout {
-    /// Ours: `dataset.json`, `sequences/<seq>/{sequence.json,rgb,nir,annotations}`.
-    Native,
-    /// The public plantcentroids layout: `<seq>/{rgb_undistorted,nir,label_sparse}`; read-only.
-    PlantCentroids,
-}
-
-/// An opened dataset: its description and where each frame's files are. Nothing is decoded yet.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Dataset {
-    pub root: PathBuf,
-    pub layout: Layout,
-    pub meta: DatasetMeta,
-    /// Sorted by folder name (natural order).
-    pub sequences: Vec<Sequence>,
-}
-
-/// One image sequence.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Sequence {
-    pub meta: SequenceMeta,
-    /// The sequence's folder.
-    pub dir: PathBuf,
-    /// Sorted by name (natural order: `f2` before `f10`).
-    pub frames: Vec<Frame>,
-}
-
-/// One frame: its name and the paths of its files (which need not exist).
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Frame {
-    /// The RGB image's file stem.
-    pub name: String,
-    pub rgb: PathBuf,
-    pub nir: PathBuf,
-    /// Native: `annotations/<name>.json`; plantcentroids: the `label_sparse` PNG.
-    pub annotation: PathBuf,
-}
-
-impl Sequence {
-    /// The sequence id, e.g. `A-W4`.
-    pub fn id(&self) -> &str {
-        &self.meta.id
-    }
-
-    /// Weeks after germination: from `sequence.json`, else parsed from the id (`A-W4` → 4).
-    pub fn weeks(&self) -> Option<u32> {
-        self.meta
-            .weeks_after_germination
-            .or_else(|| parse_weeks(&self.meta.id))
-    }
-
-    pub fn frame(&self, name: &str) -> Option<&Frame> {
-        self.frames.iter().find(|f| f.name == name)
-    }
-
-    /// Whether `id` names this sequence: its id or its folder name, `A_W4` and `A-W4` alike.
-    pub fn is_named(&self, id: &str) -> bool {
-        sequence_ids_match(&self.meta.id, id)
-            || self
-                .dir
-                .file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| sequence_ids_match(n, id))
-    }
-}
 
 impl Dataset {
     /// Opens the dataset at `path`: a folder with `dataset.json` (or that file itself), a
@@ -109,29 +46,6 @@ impl Dataset {
             return Err(error);
         }
         Ok(scanned.dataset)
-    }
-
-    /// The ids of the sequences, `A-W4, B-W5`, for messages.
-    pub fn sequence_ids(&self) -> String {
-        self.sequences
-            .iter()
-            .map(Sequence::id)
-            .collect::<Vec<_>>()
-            .join(", ")
-    }
-
-    /// The sequence called `id`, spelled `A-W4` or `A_W4`.
-    pub fn sequence(&self, id: &str) -> Option<&Sequence> {
-        self.sequences.iter().find(|s| s.is_named(id))
-    }
-
-    /// Plantcentroids datasets cannot be written.
-    pub fn is_read_only(&self) -> bool {
-        self.layout == Layout::PlantCentroids
-    }
-
-    pub fn frame_count(&self) -> usize {
-        self.sequences.iter().map(|s| s.frames.len()).sum()
     }
 
     /// Loads a frame's annotation.
@@ -200,17 +114,6 @@ pub fn save_annotation_file(
     write_json(path, &value)
 }
 
-fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), DatasetError> {
-    let write_error = |source| DatasetError::Write {
-        path: path.to_owned(),
-        source,
-    };
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(write_error)?;
-    }
-    write_json_atomic(path, value).map_err(write_error)
-}
-
 fn load_native_annotation(
     meta: &DatasetMeta,
     frame: &Frame,
@@ -260,44 +163,6 @@ fn load_label_annotation(frame: &Frame) -> Result<FrameAnnotation, DatasetError>
     Ok(ann)
 }
 
-pub(crate) fn size_of(size: ImageSize) -> crate::dataset::error::Size {
-    crate::dataset::error::Size(size.width, size.height)
-}
-
-/// The dataset description a plantcentroids folder stands for: named after the folder, default
-/// classes, no ground sampling distance, σ = 17 px, network downsampling 2.
-pub fn plantcentroids_meta(root: &Path) -> DatasetMeta {
-    DatasetMeta::new(&folder_name(root))
-}
-
-/// The sequence description of a plantcentroids sequence folder: id `A-W4` from `A_W4`, weeks
-/// parsed from it.
-pub fn plantcentroids_sequence_meta(dir: &Path) -> SequenceMeta {
-    let id = canonical_sequence_id(&folder_name(dir));
-    SequenceMeta {
-        schema_version: crate::dataset::model::SCHEMA_VERSION,
-        weeks_after_germination: parse_weeks(&id),
-        id,
-        date: None,
-        field: None,
-        notes: None,
-        extra: Default::default(),
-    }
-}
-
-pub fn folder_name(path: &Path) -> String {
-    let resolved;
-    let path = if path.file_name().is_none() {
-        resolved = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_owned());
-        resolved.as_path()
-    } else {
-        path
-    };
-    path.file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "dataset".to_owned())
-}
-
 /// Writes `<root>/dataset.json` atomically, after checking it against the schema (an invalid
 /// description is refused and nothing is written). Creates `root` if needed.
 pub fn save_dataset_meta(root: &Path, meta: &DatasetMeta) -> Result<(), DatasetError> {
@@ -312,57 +177,4 @@ pub fn save_sequence_meta(dir: &Path, meta: &SequenceMeta) -> Result<(), Dataset
     let path = dir.join("sequence.json");
     let value = schema::to_checked_value(FileKind::Sequence, &path, meta)?;
     write_json(&path, &value)
-}
-
-/// Loads a predictions file: checked against the schema of its version, every number finite.
-pub fn load_predictions(path: &Path) -> Result<Predictions, DatasetError> {
-    let predictions: Predictions = schema::parse_file(FileKind::Predictions, path)?;
-    let violations = check_predictions(&predictions);
-    if violations.is_empty() {
-        Ok(predictions)
-    } else {
-        Err(DatasetError::Invalid {
-            path: path.to_owned(),
-            violations: Violations(violations),
-        })
-    }
-}
-
-/// Saves a predictions file atomically, creating its folder; refuses (writing nothing) when a
-/// number is not finite or the schema is not met.
-pub fn save_predictions(path: &Path, predictions: &Predictions) -> Result<(), DatasetError> {
-    let violations = check_predictions(predictions);
-    if !violations.is_empty() {
-        return Err(DatasetError::Invalid {
-            path: path.to_owned(),
-            violations: Violations(violations),
-        });
-    }
-    let value = schema::to_checked_value(FileKind::Predictions, path, predictions)?;
-    write_json(path, &value)
-}
-
-/// Every number of a predictions file is finite and the downsampling factor is positive.
-pub fn check_predictions(predictions: &Predictions) -> Vec<Violation> {
-    let mut violations = Vec::new();
-    if !(predictions.downsample.is_finite() && predictions.downsample > 0.0) {
-        violations.push(Violation::new(
-            "/downsample",
-            format!(
-                "the downsampling factor must be a finite number above 0, not {}",
-                predictions.downsample
-            ),
-        ));
-    }
-    for (i, sep) in predictions.seps.iter().enumerate() {
-        for (key, v) in [("x", sep.x), ("y", sep.y), ("score", sep.score)] {
-            if !v.is_finite() {
-                violations.push(Violation::new(
-                    format!("/seps/{i}/{key}"),
-                    format!("{v} is not a finite number"),
-                ));
-            }
-        }
-    }
-    violations
 }

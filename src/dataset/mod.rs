@@ -14,8 +14,10 @@ pub mod load;
 pub mod model;
 pub mod names;
 pub mod poses;
+pub mod prediction_file;
 mod scan;
 pub mod schema;
+pub mod tree;
 pub mod validate;
 
 pub use error::{DatasetError, Violation};

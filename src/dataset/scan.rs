@@ -4,13 +4,13 @@ use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use crate::dataset::error::DatasetError;
-use crate::dataset::load::{
-    Dataset, Frame, Layout, Sequence, folder_name, plantcentroids_meta,
-    plantcentroids_sequence_meta,
-};
 use crate::dataset::model::{DatasetMeta, SequenceMeta};
 use crate::dataset::names::{last_number, natural_cmp, sequence_ids_match};
 use crate::dataset::schema::{self, FileKind};
+use crate::dataset::tree::{
+    Dataset, Frame, Layout, Sequence, folder_name, plantcentroids_meta,
+    plantcentroids_sequence_meta,
+};
 
 /// Something found while scanning.
 #[derive(Debug)]

@@ -6,13 +6,15 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
+use crate::dataset::error::size_of;
 use crate::dataset::error::{DatasetError, Size, Violation, Violations};
 use crate::dataset::frame_image::{nir_values, nonzero_pixel_centres, read_png, rgb_values};
-use crate::dataset::load::{Dataset, Frame, Layout, Sequence, load_predictions, size_of};
 use crate::dataset::model::{Camera, DatasetMeta, FrameAnnotation, GeometryKind, ImageSize};
 use crate::dataset::poses::{POSES_FILE, read_poses};
+use crate::dataset::prediction_file::load_predictions;
 use crate::dataset::scan::{self, Issue};
 use crate::dataset::schema::{self, FileKind};
+use crate::dataset::tree::{Dataset, Frame, Layout, Sequence};
 use crate::geometry::polygon_sep_of;
 
 /// One problem: the file, where in it (a JSON pointer, for JSON files), and what is wrong.

@@ -137,12 +137,14 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted.get(rank - 1).copied().unwrap_or(0.0)
 }
 
-type Tree = RTree<GeomWithData<[f64; 2], usize>>;
+/// An R-tree of landmark positions, each with its index in `landmarks` (non-finite ones left
+/// out).
+pub(crate) type Tree = RTree<GeomWithData<[f64; 2], usize>>;
 
-fn tree_of(landmarks: &[&Landmark]) -> Tree {
+pub(crate) fn tree_of<'a>(landmarks: impl IntoIterator<Item = &'a Landmark>) -> Tree {
     RTree::bulk_load(
         landmarks
-            .iter()
+            .into_iter()
             .enumerate()
             .filter(|(_, l)| l.x_m.is_finite() && l.y_m.is_finite())
             .map(|(i, l)| GeomWithData::new([l.x_m, l.y_m], i))
@@ -166,7 +168,7 @@ pub fn compare_maps(a: &[Landmark], b: &[Landmark], match_radius_m: f64) -> Comp
     }
     let (ca, cb) = (certain(a), certain(b));
     let r2 = match_radius_m * match_radius_m;
-    let tree_b = tree_of(&cb);
+    let tree_b = tree_of(cb.iter().copied());
 
     // Candidate pairs (i in ca, j in cb) and their components (union–find over a ∪ b).
     let mut edges: Vec<(usize, usize, f64)> = Vec::new();
@@ -248,7 +250,7 @@ pub fn compare_maps(a: &[Landmark], b: &[Landmark], match_radius_m: f64) -> Comp
 
     // Unmatched: ignored near an uncertain landmark of the other map, else outliers.
     let split = |side: &[&Landmark], matched: &[bool], other_uncertain: &[&Landmark]| {
-        let tree = tree_of(other_uncertain);
+        let tree = tree_of(other_uncertain.iter().copied());
         let mut outliers = Vec::new();
         let mut ignored = Vec::new();
         for (l, &m) in side.iter().zip(matched) {

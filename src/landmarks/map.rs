@@ -2,8 +2,6 @@
 
 use std::collections::BTreeMap;
 
-use rstar::RTree;
-use rstar::primitives::GeomWithData;
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -322,14 +320,7 @@ fn count_visible(
     posed: &[(u32, &FrameInput, FramePose)],
     camera: &Camera,
 ) {
-    let tree = RTree::bulk_load(
-        landmarks
-            .iter()
-            .enumerate()
-            .filter(|(_, l)| l.x_m.is_finite() && l.y_m.is_finite())
-            .map(|(i, l)| GeomWithData::new([l.x_m, l.y_m], i))
-            .collect(),
-    );
+    let tree = super::compare::tree_of(landmarks.iter());
     let mut visible = vec![0usize; landmarks.len()];
     for (_, frame, pose) in posed {
         let Some((w, h)) = frame.size else { continue };

@@ -234,12 +234,14 @@ impl Workbench {
     /// Plans the dialog's export from the annotations in memory.
     pub(in crate::gui) fn plan_split_export(&self) -> Result<ExportPlan, String> {
         let doc = self.doc.as_ref().ok_or("no dataset is open")?;
+        let snapshot = doc.snapshot();
         let load = |seq: &Sequence, frame: &Frame| {
-            doc.held_annotation(seq, frame)
+            snapshot
+                .held_annotation(seq, frame)
                 .map_err(ExportError::InvalidParams)
         };
         plan_with(
-            &doc.dataset,
+            &snapshot.dataset,
             &self.split_dialog.spec(),
             &self.split_dialog.options,
             &load,
