@@ -152,7 +152,7 @@ impl Workbench {
         let repaint = Repaint::default();
         let r1 = repaint.clone();
         let r2 = repaint.clone();
-        let loader = Loader::spawn(DEFAULT_CACHE_BYTES, Box::new(move || r1.request()))?;
+        let loader = Loader::spawn(DEFAULT_CACHE_BYTES, move || r1.request())?;
         let overlay_worker = OverlayWorker::spawn(Box::new(move || r2.request()))?;
         let model = ModelState::new(repaint.clone())?;
         let mut app = Self {
@@ -399,6 +399,9 @@ impl Workbench {
             if !matches!(event, SaveEvent::Saved { .. }) {
                 self.message(Level::Error, event.to_string());
             }
+        }
+        if let Some(message) = self.loader.restart_if_dead() {
+            self.message(Level::Error, message);
         }
         for key in self.loader.poll() {
             if self.current_key().as_ref() == Some(&key) {

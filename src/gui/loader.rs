@@ -119,78 +119,135 @@ impl LoadRequest {
 }
 
 /// The loader: a thread that decodes what the UI wants, the frame on screen first, then its
-/// neighbours. A newer wish replaces the queue, so stepping quickly never piles up work.
+/// neighbours. A newer wish replaces the queue, so stepping quickly never piles up work. A
+/// thread that dies is noticed at the next poll, reported and started again on the same cache.
 pub struct Loader {
     cache: Arc<Mutex<FrameCache>>,
     wishes: Option<Sender<Vec<LoadRequest>>>,
     loaded: Receiver<FrameKey>,
     worker: Option<JoinHandle<()>>,
+    on_loaded: Arc<dyn Fn() + Send + Sync>,
+    /// The last wish, sent again to a restarted thread.
+    last_wish: Vec<LoadRequest>,
+}
+
+/// The channels and the handle of one loader thread.
+type Started = (Sender<Vec<LoadRequest>>, Receiver<FrameKey>, JoinHandle<()>);
+
+/// Starts a loader thread on `cache`.
+fn start(
+    cache: &Arc<Mutex<FrameCache>>,
+    on_loaded: &Arc<dyn Fn() + Send + Sync>,
+) -> std::io::Result<Started> {
+    let (wishes, wish_rx) = mpsc::channel::<Vec<LoadRequest>>();
+    let (loaded_tx, loaded) = mpsc::channel();
+    let cache = Arc::clone(cache);
+    let on_loaded = Arc::clone(on_loaded);
+    let worker = std::thread::Builder::new()
+        .name(THREAD_NAME.to_owned())
+        .spawn(move || {
+            let mut queue: VecDeque<LoadRequest> = VecDeque::new();
+            loop {
+                // Take the newest wish; block only when there is nothing to do.
+                let newest = if queue.is_empty() {
+                    match wish_rx.recv() {
+                        Ok(w) => Some(w),
+                        Err(_) => return,
+                    }
+                } else {
+                    None
+                };
+                let newest = wish_rx.try_iter().last().or(newest);
+                if let Some(wish) = newest {
+                    queue = wish.into();
+                }
+                let Some(request) = queue.pop_front() else {
+                    continue;
+                };
+                if lock(&cache).contains(&request.key) {
+                    continue;
+                }
+                let frame = Frame {
+                    name: request.key.frame.clone(),
+                    rgb: request.rgb.clone(),
+                    nir: request.nir.clone(),
+                    annotation: PathBuf::new(),
+                };
+                let started = std::time::Instant::now();
+                let result = load_frame_image(&frame)
+                    .map(Arc::new)
+                    .map_err(|e| e.to_string());
+                tracing::debug!(
+                    frame = %request.key,
+                    ms = started.elapsed().as_secs_f64() * 1e3,
+                    "frame decoded"
+                );
+                lock(&cache).insert(request.key.clone(), result);
+                if loaded_tx.send(request.key).is_err() {
+                    return;
+                }
+                on_loaded();
+            }
+        })?;
+    Ok((wishes, loaded, worker))
 }
 
 impl Loader {
     /// Starts the thread; `on_loaded` is called after each frame lands in the cache (the GUI
     /// passes a repaint request).
-    pub fn spawn(cache_bytes: usize, on_loaded: Box<dyn Fn() + Send>) -> std::io::Result<Self> {
+    pub fn spawn(
+        cache_bytes: usize,
+        on_loaded: impl Fn() + Send + Sync + 'static,
+    ) -> std::io::Result<Self> {
         let cache = Arc::new(Mutex::new(FrameCache::new(cache_bytes)));
-        let (wishes, wish_rx) = mpsc::channel::<Vec<LoadRequest>>();
-        let (loaded_tx, loaded) = mpsc::channel();
-        let worker_cache = Arc::clone(&cache);
-        let worker = std::thread::Builder::new()
-            .name(THREAD_NAME.to_owned())
-            .spawn(move || {
-                let mut queue: VecDeque<LoadRequest> = VecDeque::new();
-                loop {
-                    // Take the newest wish; block only when there is nothing to do.
-                    let newest = if queue.is_empty() {
-                        match wish_rx.recv() {
-                            Ok(w) => Some(w),
-                            Err(_) => return,
-                        }
-                    } else {
-                        None
-                    };
-                    let newest = wish_rx.try_iter().last().or(newest);
-                    if let Some(wish) = newest {
-                        queue = wish.into();
-                    }
-                    let Some(request) = queue.pop_front() else {
-                        continue;
-                    };
-                    if lock(&worker_cache).contains(&request.key) {
-                        continue;
-                    }
-                    let frame = Frame {
-                        name: request.key.frame.clone(),
-                        rgb: request.rgb.clone(),
-                        nir: request.nir.clone(),
-                        annotation: PathBuf::new(),
-                    };
-                    let started = std::time::Instant::now();
-                    let result = load_frame_image(&frame)
-                        .map(Arc::new)
-                        .map_err(|e| e.to_string());
-                    tracing::debug!(
-                        frame = %request.key,
-                        ms = started.elapsed().as_secs_f64() * 1e3,
-                        "frame decoded"
-                    );
-                    lock(&worker_cache).insert(request.key.clone(), result);
-                    if loaded_tx.send(request.key).is_err() {
-                        return;
-                    }
-                    on_loaded();
-                }
-            })?;
+        let on_loaded: Arc<dyn Fn() + Send + Sync> = Arc::new(on_loaded);
+        let (wishes, loaded, worker) = start(&cache, &on_loaded)?;
         Ok(Self {
             cache,
             wishes: Some(wishes),
             loaded,
             worker: Some(worker),
+            on_loaded,
+            last_wish: Vec::new(),
         })
     }
 
+    /// When the thread has died since the last call: starts a new one (with the last wish) and
+    /// returns the message for the user.
+    pub fn restart_if_dead(&mut self) -> Option<String> {
+        if !self.worker.as_ref().is_some_and(JoinHandle::is_finished) {
+            return None;
+        }
+        let how = match self.worker.take().map(JoinHandle::join) {
+            Some(Err(payload)) => payload
+                .downcast_ref::<&str>()
+                .map(|s| (*s).to_owned())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "it panicked".to_owned()),
+            _ => "it ended".to_owned(),
+        };
+        match start(&self.cache, &self.on_loaded) {
+            Ok((wishes, loaded, worker)) => {
+                self.wishes = Some(wishes);
+                self.loaded = loaded;
+                self.worker = Some(worker);
+                self.want(self.last_wish.clone());
+                Some(format!(
+                    "The frame loader stopped unexpectedly ({how}); it was restarted"
+                ))
+            }
+            Err(e) => {
+                self.wishes = None;
+                Some(format!(
+                    "The frame loader stopped unexpectedly ({how}) and cannot restart: {e}"
+                ))
+            }
+        }
+    }
+
     /// Asks for these frames, most wanted first (replaces the previous wish).
-    pub fn want(&self, requests: Vec<LoadRequest>) {
+    pub fn want(&mut self, requests: Vec<LoadRequest>) {
+        self.last_wish.clone_from(&requests);
         if let Some(wishes) = &self.wishes {
             let _ = wishes.send(requests);
         }
@@ -263,5 +320,45 @@ mod tests {
         // One entry larger than the limit is still kept.
         cache.insert(FrameKey::new("A", "big"), img(100));
         assert_eq!(cache.len(), 1);
+    }
+
+    #[test]
+    fn a_dead_loader_thread_is_reported_and_restarted() {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let first = Arc::new(AtomicBool::new(true));
+        let flag = Arc::clone(&first);
+        let mut loader = Loader::spawn(1 << 20, move || {
+            if flag.swap(false, Ordering::SeqCst) {
+                panic!("decoder on fire");
+            }
+        })
+        .unwrap();
+        let request = |name: &str| LoadRequest {
+            key: FrameKey::new("A", name),
+            rgb: PathBuf::from(format!("/nonexistent/{name}.png")),
+            nir: PathBuf::from(format!("/nonexistent/{name}.png")),
+        };
+        loader.want(vec![request("1")]);
+        let mut message = None;
+        for _ in 0..500 {
+            message = loader.restart_if_dead();
+            if message.is_some() {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        let message = message.unwrap();
+        assert!(message.contains("decoder on fire"), "{message}");
+        assert!(message.contains("restarted"), "{message}");
+        // The new thread serves new wishes.
+        loader.want(vec![request("2")]);
+        for _ in 0..500 {
+            if loader.get(&FrameKey::new("A", "2")).is_some() {
+                break;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        assert!(matches!(loader.get(&FrameKey::new("A", "2")), Some(Err(_))));
+        assert!(loader.restart_if_dead().is_none());
     }
 }
