@@ -184,6 +184,28 @@ fn detect_refuses_bad_maps_without_writing() {
 }
 
 #[test]
+fn output_into_a_closed_pipe_is_not_a_panic() {
+    // `stemmark validate … | head`: the reader is gone before the first line is written.
+    let case = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/nan_coordinates");
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_stemmark"))
+        .arg("validate")
+        .arg(&case)
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(
+        output.status.code(),
+        Some(1),
+        "the problems still decide the exit code"
+    );
+}
+
+#[test]
 fn validate_reports_every_case_of_the_bad_input_corpus() {
     let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad");
     let mut cases = 0;

@@ -98,7 +98,7 @@ struct GtManifest {
 pub fn validate(args: &ValidateArgs, ui: &Ui) -> Result<ExitCode> {
     let report = crate::dataset::validate_dataset(&args.dataset);
     for problem in &report.problems {
-        println!("{problem}");
+        super::print_line(problem);
     }
     for warning in &report.warnings {
         eprintln!("warning: {warning}");

@@ -192,9 +192,16 @@ impl Ui {
     /// A line for the user on stdout, unless `--quiet`.
     pub fn say(&self, line: impl std::fmt::Display) {
         if !self.quiet {
-            println!("{line}");
+            print_line(line);
         }
     }
+}
+
+/// Writes one line to standard output. A reader that went away (`stemmark … | head`) is not an
+/// error worth a panic, as `println!` would make it: the line is dropped and the work goes on.
+pub(crate) fn print_line(line: impl std::fmt::Display) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout().lock(), "{line}");
 }
 
 /// Makes sure `dir` can take a command's output without overwriting anything else: it must not
