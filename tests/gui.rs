@@ -241,6 +241,45 @@ fn annotate_undo_redo_and_find_everything_on_disk() {
 }
 
 #[test]
+fn typing_a_note_is_one_undo_step() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    dataset(&root);
+    let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
+    wait(&mut h, "the dataset", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
+    click_image(&mut h, 40.0, 40.0);
+    let id = annotation(&h).plants.last().unwrap().id;
+    h.get_by_label("Select tool").click();
+    h.step();
+    click_image(&mut h, 40.0, 40.0);
+    assert_eq!(h.state().selection().len(), 1);
+    h.get_by_label("Note").focus();
+    h.step();
+    for key in ["a", "b", "c"] {
+        h.get_by_label("Note").type_text(key);
+        h.step();
+    }
+    let note = |h: &Harness<'_, Workbench>| {
+        annotation(h)
+            .plants
+            .iter()
+            .find(|p| p.id == id)
+            .and_then(|p| p.note.clone())
+    };
+    assert_eq!(note(&h).as_deref(), Some("abc"));
+    h.get_by_label("Undo").click();
+    h.step();
+    h.step();
+    assert_eq!(note(&h), None, "one undo takes the whole note back");
+    assert!(
+        annotation(&h).plants.iter().any(|p| p.id == id),
+        "and only the note: the plant stays"
+    );
+}
+
+#[test]
 fn second_instance_opens_read_only_and_refuses_edits() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("data");

@@ -123,7 +123,13 @@ fn selection_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         }
         // Typing a note is one undo step: an interaction from focus to the loss of it.
         let mut note = plant.note.clone().unwrap_or_default();
-        let response = ui.add(egui::TextEdit::singleline(&mut note).hint_text("note"));
+        let response = ui
+            .horizontal(|ui| {
+                let label = ui.label("Note");
+                ui.add(egui::TextEdit::singleline(&mut note).hint_text("note"))
+                    .labelled_by(label.id)
+            })
+            .inner;
         if response.gained_focus() {
             app.actions.push(Action::Tool(ToolEffect::BeginInteraction));
         }
