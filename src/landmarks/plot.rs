@@ -1,65 +1,19 @@
 //! Plots of a map comparison, as PNG and SVG: both maps with their matches and outliers (laid
 //! out like the paper's Fig. 7) and the cumulative distribution of match distances (its Fig. 8).
 
-use std::sync::OnceLock;
-
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 
 use super::compare::Comparison;
 use super::map::LandmarkMap;
+pub use crate::report::plot::Drawn;
+use crate::report::plot::{FAMILY, Picture, render_both as render};
 
-const FONT: &[u8] = include_bytes!(concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/assets/fonts/DejaVuSans.ttf"
-));
-const FAMILY: &str = "sans-serif";
 // Okabe–Ito: A blue, B orange, matches green, outliers vermilion.
 const A_COLOUR: RGBColor = RGBColor(0, 114, 178);
 const B_COLOUR: RGBColor = RGBColor(230, 159, 0);
 const MATCH_COLOUR: RGBColor = RGBColor(0, 158, 115);
 const OUTLIER_COLOUR: RGBColor = RGBColor(213, 94, 0);
-
-/// An image in both formats.
-pub struct Drawn {
-    pub png: Vec<u8>,
-    pub svg: String,
-}
-
-fn ensure_font() -> Result<(), String> {
-    static REGISTERED: OnceLock<bool> = OnceLock::new();
-    let ok = *REGISTERED
-        .get_or_init(|| plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
-    if ok {
-        Ok(())
-    } else {
-        Err("the bundled font assets/fonts/DejaVuSans.ttf could not be read".into())
-    }
-}
-
-/// Something drawn the same way on any backend.
-trait Picture {
-    fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String>;
-}
-
-fn render(size: (u32, u32), picture: &impl Picture) -> Result<Drawn, String> {
-    ensure_font()?;
-    let mut rgb = vec![255u8; size.0 as usize * size.1 as usize * 3];
-    picture.draw(BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area())?;
-    let mut png = Vec::new();
-    image::ImageEncoder::write_image(
-        image::codecs::png::PngEncoder::new(&mut png),
-        &rgb,
-        size.0,
-        size.1,
-        image::ExtendedColorType::Rgb8,
-    )
-    .map_err(|e| e.to_string())?;
-    let mut svg = String::new();
-    picture.draw(SVGBackend::with_string(&mut svg, size).into_drawing_area())?;
-    Ok(Drawn { png, svg })
-}
 
 /// Both maps over each other: A circles, B crosses, matches joined, outliers ringed.
 pub fn maps_plot(a: &LandmarkMap, b: &LandmarkMap, c: &Comparison) -> Result<Drawn, String> {

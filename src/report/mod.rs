@@ -8,7 +8,7 @@
 //! `table.svg`, like its Table I), each file atomically.
 
 pub mod merge;
-mod plot;
+pub(crate) mod plot;
 mod write;
 
 pub use merge::{MergeKind, MergedPair};

@@ -13,7 +13,8 @@ const FONT: &[u8] = include_bytes!(concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/assets/fonts/DejaVuSans.ttf"
 ));
-const FAMILY: &str = "sans-serif";
+/// The family the bundled font is registered under; every plot (reports, landmark maps) uses it.
+pub(crate) const FAMILY: &str = "sans-serif";
 
 /// One colour per curve threshold, in order (colour-blind-safe, after Okabe and Ito).
 const CURVE_COLOURS: [RGBColor; 6] = [
@@ -31,7 +32,7 @@ const TABLE_ROW_HEIGHT: u32 = 28;
 const TABLE_WIDTH: u32 = 860;
 
 /// An image in both formats.
-pub(super) struct Drawn {
+pub struct Drawn {
     pub png: Vec<u8>,
     pub svg: String,
 }
@@ -71,7 +72,7 @@ fn panels(report: &Report) -> Vec<&SequenceReport> {
 }
 
 /// Something drawn the same way on any backend.
-trait Picture {
+pub(crate) trait Picture {
     fn draw<DB: DrawingBackend>(&self, root: DrawingArea<DB, Shift>) -> Result<(), String>;
 }
 
@@ -103,12 +104,14 @@ fn render(
     what: &'static str,
     picture: &impl Picture,
 ) -> Result<Drawn, ReportError> {
+    render_both(size, picture).map_err(|message| ReportError::Plot { what, message })
+}
+
+/// Draws `picture` as PNG and SVG with the bundled font; the error says what failed.
+pub(crate) fn render_both(size: (u32, u32), picture: &impl Picture) -> Result<Drawn, String> {
     ensure_font()?;
-    let plot_error = |message: String| ReportError::Plot { what, message };
     let mut rgb = vec![255u8; size.0 as usize * size.1 as usize * 3];
-    picture
-        .draw(BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area())
-        .map_err(plot_error)?;
+    picture.draw(BitMapBackend::with_buffer(&mut rgb, size).into_drawing_area())?;
     let mut png = Vec::new();
     image::ImageEncoder::write_image(
         image::codecs::png::PngEncoder::new(&mut png),
@@ -117,25 +120,21 @@ fn render(
         size.1,
         image::ExtendedColorType::Rgb8,
     )
-    .map_err(|e| plot_error(e.to_string()))?;
+    .map_err(|e| e.to_string())?;
     let mut svg = String::new();
-    picture
-        .draw(SVGBackend::with_string(&mut svg, size).into_drawing_area())
-        .map_err(plot_error)?;
+    picture.draw(SVGBackend::with_string(&mut svg, size).into_drawing_area())?;
     Ok(Drawn { png, svg })
 }
 
-fn ensure_font() -> Result<(), ReportError> {
+/// Registers the bundled font once per process.
+fn ensure_font() -> Result<(), String> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let registered = *REGISTERED
         .get_or_init(|| plotters::style::register_font(FAMILY, FontStyle::Normal, FONT).is_ok());
     if registered {
         Ok(())
     } else {
-        Err(ReportError::Plot {
-            what: "the plots",
-            message: "the bundled font assets/fonts/DejaVuSans.ttf could not be read".to_owned(),
-        })
+        Err("the bundled font assets/fonts/DejaVuSans.ttf could not be read".to_owned())
     }
 }
 
