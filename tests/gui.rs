@@ -36,6 +36,17 @@ fn dataset(dir: &Path) {
     }
 }
 
+/// The generated dataset in `dir/data`, opened and on screen.
+fn open_generated(dir: &Path) -> (PathBuf, Harness<'static, Workbench>) {
+    let root = dir.join("data");
+    dataset(&root);
+    let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
+    wait(&mut h, "the dataset", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
+    (root, h)
+}
+
 fn harness(app: Workbench) -> Harness<'static, Workbench> {
     Harness::builder()
         .with_size(egui::Vec2::new(1400.0, 900.0))
@@ -243,12 +254,7 @@ fn annotate_undo_redo_and_find_everything_on_disk() {
 #[test]
 fn typing_a_note_is_one_undo_step() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("data");
-    dataset(&root);
-    let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
-    wait(&mut h, "the dataset", |a| {
-        !a.is_opening() && a.frame_on_screen()
-    });
+    let (_, mut h) = open_generated(dir.path());
     click_image(&mut h, 40.0, 40.0);
     let id = annotation(&h).plants.last().unwrap().id;
     h.get_by_label("Select tool").click();
@@ -353,12 +359,7 @@ fn edit_on_disk(h: &Harness<'_, Workbench>, key: &FrameKey, plants: serde_json::
 #[test]
 fn a_file_changed_on_disk_is_a_conflict_the_user_resolves() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dir.path().join("data");
-    dataset(&root);
-    let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
-    wait(&mut h, "the dataset", |a| {
-        !a.is_opening() && a.frame_on_screen()
-    });
+    let (root, mut h) = open_generated(dir.path());
     let key = h.state().current_key().unwrap();
     click_image(&mut h, 40.0, 40.0);
     let mine = annotation(&h);
