@@ -63,6 +63,8 @@ pub struct Document {
     unsaved: BTreeSet<FrameKey>,
     /// Frames in conflict with a file changed on disk by another program.
     conflicts: Vec<FrameKey>,
+    /// Counts every change to an annotation held ([`Self::revision`]).
+    revision: u64,
 }
 
 impl Document {
@@ -142,6 +144,7 @@ impl Document {
             notices,
             unsaved: BTreeSet::new(),
             conflicts: Vec::new(),
+            revision: 0,
         })
     }
 
@@ -298,6 +301,7 @@ impl Document {
 
     /// Hands a changed frame to the autosave worker and marks it unsaved.
     fn changed(&mut self, key: &FrameKey) {
+        self.revision += 1;
         if let (Some(autosave), Some(Ok(ann))) = (&self.autosave, self.annotations.get(key)) {
             autosave.save(key, ann);
         }
@@ -435,6 +439,13 @@ impl Document {
         self.annotations.insert(key.clone(), ann);
         self.session.forget(key);
         self.unsaved.remove(key);
+        self.revision += 1;
+    }
+
+    /// A number that grows with every change to the annotations held (an edit, undo, redo,
+    /// replace or reload): what is computed from them is current while it stays the same.
+    pub fn revision(&self) -> u64 {
+        self.revision
     }
 
     /// Waits until every edit handed over is written (or failed); `None` when read-only.

@@ -196,7 +196,7 @@ pub(super) fn select_sequences<'a>(
 }
 
 fn counts_as_annotated(status: FrameStatus, all_frames: bool) -> bool {
-    all_frames || matches!(status, FrameStatus::Done | FrameStatus::Reviewed)
+    all_frames || status.is_annotated()
 }
 
 /// Loads every frame's annotation of the given sequences, in parallel, in frame order.

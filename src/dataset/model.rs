@@ -170,6 +170,14 @@ pub enum FrameStatus {
     Reviewed,
 }
 
+impl FrameStatus {
+    /// Whether the frame's annotation is finished (done or reviewed): what `stemmark eval` and
+    /// review mode evaluate unless asked for every frame.
+    pub fn is_annotated(self) -> bool {
+        matches!(self, Self::Done | Self::Reviewed)
+    }
+}
+
 /// One annotated plant.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Plant {

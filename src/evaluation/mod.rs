@@ -30,9 +30,11 @@
 //! when it is evaluated alone or with other sequences; only the curve and AP change.
 
 mod distance;
+mod review;
 
 pub(crate) use distance::valid_gsd;
 pub use distance::{Distance, DistanceError, default_curve_thresholds, default_table_threshold};
+pub use review::{FrameCounts, Review};
 
 use std::cmp::Ordering;
 

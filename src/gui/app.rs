@@ -23,6 +23,7 @@ use super::messages::{Level, Message, Messages};
 use super::opening::{Progress, Source, open_dataset};
 use super::overlay::OverlayWorker;
 use super::predict::{ModelSource, ModelState};
+use super::review::ReviewState;
 use super::tools::{ToolKind, Tools};
 use super::transfer::{InterchangeDialog, PickFor, SplitDialog};
 use super::view::{Adjust, ViewMode};
@@ -118,6 +119,8 @@ pub struct Workbench {
     pub(super) overlay: OverlayState,
     /// The model, its predictions and their overlay.
     pub(super) model: ModelState,
+    /// Review mode: the predictions' errors.
+    pub(super) review: ReviewState,
     /// (sequence index, frame index) on screen.
     pub(super) current: (usize, usize),
     pub(super) tools: Tools,
@@ -172,6 +175,7 @@ impl Workbench {
                 last_ms: None,
             },
             model,
+            review: ReviewState::default(),
             current: (0, 0),
             tools: Tools::new(),
             class_index: 0,
@@ -239,6 +243,11 @@ impl Workbench {
     pub fn current_annotation(&self) -> Option<&FrameAnnotation> {
         let key = self.current_key()?;
         self.doc.as_ref()?.loaded_annotation(&key)
+    }
+
+    /// Zoom and pan of the canvas.
+    pub fn canvas_view(&self) -> CanvasView {
+        self.view
     }
 
     pub fn tool(&self) -> ToolKind {
@@ -317,6 +326,7 @@ impl Workbench {
             self.save_as_job.as_ref().map(Job::summary),
             self.interchange.job.as_ref().map(Job::summary),
             self.split_dialog.job.as_ref().map(|e| e.summary()),
+            self.review.folder_job.as_ref().map(Job::summary),
         ]
         .into_iter()
         .flatten()
@@ -368,6 +378,7 @@ impl Workbench {
         self.update_texture(&ctx);
         self.update_overlay(&ctx);
         self.update_prediction_overlay(&ctx);
+        self.update_review();
         self.update_title(&ctx);
         if !self.running_jobs().is_empty()
             || self.model.is_busy()
@@ -476,6 +487,7 @@ impl Workbench {
         self.texture = None;
         self.proposals = None;
         self.model.forget_dataset();
+        self.review.forget_dataset();
         self.view = CanvasView::default();
         self.message(Level::Info, format!("Opened {name} ({frames} frames)"));
         for notice in notices {
@@ -550,6 +562,10 @@ impl Workbench {
             PickFor::Dataset => self.open(Source::Path(path)),
             PickFor::SplitOutput => self.split_dialog.out = path.display().to_string(),
             PickFor::Interchange => self.interchange.path = path.display().to_string(),
+            PickFor::Predictions => {
+                self.review.folder_input = path.display().to_string();
+                self.open_predictions_folder(path);
+            }
             PickFor::Model => {
                 self.model.path_input = path.display().to_string();
                 self.use_model(ModelSource::File(path));

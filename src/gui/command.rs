@@ -43,6 +43,14 @@ pub enum Command {
     LoadModel,
     UseBuiltinModel,
     TogglePredictions,
+    ToggleReview,
+    OpenPredictions,
+    BestCutOff,
+    NextError,
+    PreviousError,
+    AcceptPrediction,
+    AcceptPredictionsOnFrame,
+    PredictionsAsProposals,
     ZoomFit,
     ZoomOneToOne,
     ZoomIn,
@@ -128,6 +136,14 @@ impl Command {
             Self::LoadModel,
             Self::UseBuiltinModel,
             Self::TogglePredictions,
+            Self::ToggleReview,
+            Self::OpenPredictions,
+            Self::BestCutOff,
+            Self::NextError,
+            Self::PreviousError,
+            Self::AcceptPrediction,
+            Self::AcceptPredictionsOnFrame,
+            Self::PredictionsAsProposals,
             Self::ZoomFit,
             Self::ZoomOneToOne,
             Self::ZoomIn,
@@ -173,6 +189,14 @@ impl Command {
             Self::LoadModel => "Load model…".into(),
             Self::UseBuiltinModel => "Use built-in model".into(),
             Self::TogglePredictions => "Show predictions".into(),
+            Self::ToggleReview => "Review mode".into(),
+            Self::OpenPredictions => "Open predictions…".into(),
+            Self::BestCutOff => "Best F1".into(),
+            Self::NextError => "Next error".into(),
+            Self::PreviousError => "Previous error".into(),
+            Self::AcceptPrediction => "Accept prediction".into(),
+            Self::AcceptPredictionsOnFrame => "Accept all on frame".into(),
+            Self::PredictionsAsProposals => "Predictions as proposals".into(),
             Self::ZoomFit => "Zoom to fit".into(),
             Self::ZoomOneToOne => "Zoom 1:1".into(),
             Self::ZoomIn => "Zoom in".into(),
@@ -245,6 +269,38 @@ impl Command {
             Self::TogglePredictions => {
                 "Show the model's likelihood map and predicted SEPs over the frame".into()
             }
+            Self::ToggleReview => {
+                "Show where the predictions go wrong: true and false positives, false negatives, \
+                 precision-recall curves and Table I"
+                    .into()
+            }
+            Self::OpenPredictions => {
+                "Review a predictions folder written by stemmark predict or detect (the path \
+                 typed in the review panel, else a folder dialog)"
+                    .into()
+            }
+            Self::BestCutOff => {
+                "Set the score cut-off where F1 is highest at the chosen distance".into()
+            }
+            Self::NextError => {
+                "Go to the next false positive (best scored first) or false negative, zoomed on it"
+                    .into()
+            }
+            Self::PreviousError => "Go to the previous error, zoomed on it".into(),
+            Self::AcceptPrediction => {
+                "Add the prediction under the pointer (else the best one left) as an annotated \
+                 SEP, if no annotated SEP is within the distance"
+                    .into()
+            }
+            Self::AcceptPredictionsOnFrame => {
+                "Add every prediction above the cut-off with no annotated SEP within the distance"
+                    .into()
+            }
+            Self::PredictionsAsProposals => {
+                "Propose the predictions above the cut-off that no annotation explains, to accept \
+                 one by one or all"
+                    .into()
+            }
             Self::ZoomFit => "Fit the image into the canvas".into(),
             Self::ZoomOneToOne => "One image pixel per screen pixel".into(),
             Self::ZoomIn => "Zoom in about the canvas centre".into(),
@@ -290,6 +346,14 @@ impl Command {
             Self::LoadModel => cmd(Key::M),
             Self::UseBuiltinModel => cmd_shift(Key::M),
             Self::TogglePredictions => shift(Key::O),
+            Self::ToggleReview => key(Key::E),
+            Self::OpenPredictions => cmd_shift(Key::O),
+            Self::BestCutOff => shift(Key::B),
+            Self::NextError => key(Key::CloseBracket),
+            Self::PreviousError => key(Key::OpenBracket),
+            Self::AcceptPrediction => key(Key::A),
+            Self::AcceptPredictionsOnFrame => cmd_shift(Key::A),
+            Self::PredictionsAsProposals => shift(Key::C),
             Self::ZoomFit => key(Key::F),
             Self::ZoomOneToOne => key(Key::Num0),
             Self::ZoomIn => key(Key::Equals),

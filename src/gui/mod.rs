@@ -26,6 +26,7 @@ pub mod opening;
 pub mod overlay;
 pub mod panels;
 pub mod predict;
+pub mod review;
 pub mod theme;
 pub mod tools;
 pub mod transfer;

@@ -86,7 +86,12 @@ pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                         ui.horizontal(|ui| {
                             let color = status.map_or(theme::ERROR_TEXT, theme::status_color);
                             color_dot(ui, color);
-                            let text = format!("{} {name} · {}", f + 1, status_name(*status));
+                            let mut text = format!("{} {name} · {}", f + 1, status_name(*status));
+                            if s == current.0
+                                && let Some(c) = app.review_counts(f)
+                            {
+                                text.push_str(&format!(" · {} FN {} FP", c.fn_count, c.fp));
+                            }
                             if ui.selectable_label(current == (s, f), text).clicked() {
                                 target = Some((s, f));
                             }

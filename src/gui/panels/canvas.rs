@@ -141,7 +141,11 @@ pub(super) fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     }
 
     paint_plants(app, &painter, &transform);
-    super::super::predict::paint_seps(app, &painter, &transform);
+    if app.review_open() {
+        super::super::review::paint_review(app, &painter, &transform);
+    } else {
+        super::super::predict::paint_seps(app, &painter, &transform);
+    }
     paint_canvas_message(app, &painter, rect);
 }
 

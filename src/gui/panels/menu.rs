@@ -78,6 +78,20 @@ pub(super) fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             ui.separator();
             menu_item(app, ui, Command::TogglePredictions);
         });
+        ui.menu_button("Review", |ui| {
+            for c in [
+                Command::ToggleReview,
+                Command::OpenPredictions,
+                Command::BestCutOff,
+                Command::NextError,
+                Command::PreviousError,
+                Command::AcceptPrediction,
+                Command::AcceptPredictionsOnFrame,
+                Command::PredictionsAsProposals,
+            ] {
+                menu_item(app, ui, c);
+            }
+        });
         ui.menu_button("Help", |ui| menu_item(app, ui, Command::ShowHelp));
         ui.separator();
         ui.add(

@@ -30,6 +30,7 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     egui::Panel::right("inspector")
         .default_size(260.0)
         .show(ui, |ui| side::side_ui(app, ui));
+    super::review::review_panel(app, ui);
     egui::CentralPanel::default()
         .frame(egui::Frame::NONE.fill(theme::CANVAS_BACKGROUND))
         .show(ui, |ui| canvas::canvas_ui(app, ui));

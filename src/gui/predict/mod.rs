@@ -124,6 +124,8 @@ pub struct ModelState {
     /// The (model, frame) the texture shows; `None` when it shows nothing current.
     texture_of: Option<(String, FrameKey)>,
     pub last_inference_ms: Option<f64>,
+    /// Grows with every change to the predictions held ([`Self::revision`]).
+    revision: u64,
 }
 
 impl ModelState {
@@ -144,6 +146,7 @@ impl ModelState {
             texture: None,
             texture_of: None,
             last_inference_ms: None,
+            revision: 0,
         })
     }
 
@@ -170,6 +173,16 @@ impl ModelState {
             .map_or(0, HashMap::len)
     }
 
+    /// Every prediction of the model in use, by frame.
+    pub fn predictions_in_use(&self) -> Option<&HashMap<FrameKey, Arc<Prediction>>> {
+        self.predictions.get(&self.loaded.as_ref()?.origin)
+    }
+
+    /// A number that grows with every change to the predictions held or the model in use.
+    pub fn revision(&self) -> u64 {
+        self.revision
+    }
+
     pub fn is_pending(&self, key: &FrameKey) -> bool {
         self.frames_pending.contains(key)
     }
@@ -178,6 +191,7 @@ impl ModelState {
     /// a sequence run is cancelled.
     pub fn forget_dataset(&mut self) {
         self.epoch += 1;
+        self.revision += 1;
         self.predictions.clear();
         self.frames_pending.clear();
         if let Some(run) = self.run.take() {
@@ -475,6 +489,7 @@ impl Workbench {
         self.model.predictions.clear();
         self.model.texture_of = None;
         self.model.loaded = Some(loaded);
+        self.model.revision += 1;
     }
 
     fn on_frame_predicted(&mut self, key: FrameKey, outcome: FrameOutcome, in_run: bool) {
@@ -503,6 +518,7 @@ impl Workbench {
                     .entry(prediction.origin.clone())
                     .or_default()
                     .insert(key, Arc::new(prediction));
+                self.model.revision += 1;
             }
             FrameOutcome::Failed(e) => {
                 let report = match &mut self.model.run {

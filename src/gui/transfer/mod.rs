@@ -26,6 +26,7 @@ pub enum PickFor {
     SplitOutput,
     Interchange,
     Model,
+    Predictions,
 }
 
 /// The name of a format in the dialog.

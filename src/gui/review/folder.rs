@@ -1,0 +1,58 @@
+//! A predictions folder opened for review: the SEPs of every frame it has, read in a job.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use crate::annotate::FrameKey;
+use crate::dataset::{Dataset, ScoredSep};
+
+/// The predictions of one folder, by frame.
+pub struct PredictionSet {
+    /// What the review's source list shows: the folder's name.
+    pub name: String,
+    pub dir: PathBuf,
+    pub seps: HashMap<FrameKey, Vec<ScoredSep>>,
+}
+
+/// Reads every predictions file of `dir` (the layout `stemmark predict` and `detect` write) for
+/// the frames of `dataset`. Files naming frames the dataset does not have are left out and
+/// counted in the log; a folder with none of the dataset's frames is an error.
+pub fn read(dataset: &Dataset, dir: &Path) -> Result<PredictionSet, String> {
+    let (index, unknown_sequences) =
+        crate::predictions::load_index(dataset, dir).map_err(|e| e.to_string())?;
+    let mut seps = HashMap::new();
+    let mut unknown_frames = 0usize;
+    for ((sequence, frame), predictions) in index {
+        let known = dataset
+            .sequence(&sequence)
+            .is_some_and(|s| s.frame(&frame).is_some());
+        if known {
+            seps.insert(FrameKey::new(&sequence, &frame), predictions.seps);
+        } else {
+            unknown_frames += 1;
+        }
+    }
+    if unknown_sequences + unknown_frames > 0 {
+        tracing::warn!(
+            "{}: {} predictions files name frames this dataset does not have; left out",
+            dir.display(),
+            unknown_sequences + unknown_frames
+        );
+    }
+    if seps.is_empty() {
+        return Err(format!(
+            "no predictions for a frame of {} in {}",
+            dataset.meta.name,
+            dir.display()
+        ));
+    }
+    let name = dir.file_name().map_or_else(
+        || dir.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    Ok(PredictionSet {
+        name,
+        dir: dir.to_owned(),
+        seps,
+    })
+}

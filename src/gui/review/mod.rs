@@ -1,0 +1,815 @@
+//! Review mode: where the model goes wrong, frame by frame (DESIGN §4.4's rule, from
+//! [`crate::evaluation::Review`]), and turning good predictions into annotations.
+//!
+//! The predictions reviewed come from a [`SourceChoice`]: the model in use (what "Run model"
+//! predicted in this session) or a predictions folder written by `stemmark predict` or
+//! `stemmark detect` and opened here. The sequence on screen is ranked once per change of its
+//! annotations or predictions ([`SequenceReview`]); a move of the distance or score slider is one
+//! pass over that ranking ([`Outcomes`]), cheap enough to redo in the frame. The per-sequence
+//! table (the paper's Table I) comes from [`crate::report::build_report`], the code behind
+//! `stemmark eval`, so both give the same numbers.
+
+mod canvas;
+mod folder;
+mod panel;
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+
+use crate::annotate::{Edit, FrameKey};
+use crate::dataset::{GeometryKind, ScoredSep};
+use crate::evaluation::{
+    Distance, Evaluation, FrameCounts, FrameInput, Outcome, Review, default_curve_thresholds,
+    default_table_threshold,
+};
+use crate::geometry::Point;
+use crate::report::{ReportInput, SequenceInput, build_report};
+
+use super::app::{Proposals, Workbench};
+use super::jobs::{Job, take_finished};
+use super::messages::Level;
+
+pub(super) use canvas::paint_review;
+pub(super) use folder::PredictionSet;
+pub(super) use panel::review_panel;
+
+/// Which predictions the review shows.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum SourceChoice {
+    /// The model in use, on the frames it was run on in this session.
+    #[default]
+    Model,
+    /// A predictions folder opened in review mode (index into the opened ones).
+    Folder(usize),
+}
+
+/// Which frames the frame list of the review shows.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum ErrorFilter {
+    #[default]
+    All,
+    FalseNegatives,
+    FalsePositives,
+}
+
+impl ErrorFilter {
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::All => "All frames, most errors first",
+            Self::FalseNegatives => "Only frames with false negatives",
+            Self::FalsePositives => "Only frames with false positives",
+        }
+    }
+
+    fn keeps(self, c: &FrameCounts) -> bool {
+        match self {
+            Self::All => true,
+            Self::FalseNegatives => c.fn_count > 0,
+            Self::FalsePositives => c.fp > 0,
+        }
+    }
+}
+
+/// What identifies the inputs of a ranking: when any of it changes, the sequence is ranked again.
+#[derive(Clone, Debug, PartialEq)]
+struct InputKey {
+    source: SourceChoice,
+    source_revision: u64,
+    sequence: usize,
+    annotations_revision: u64,
+    all_frames: bool,
+}
+
+/// The sequence on screen, ranked.
+pub struct SequenceReview {
+    key: InputKey,
+    pub review: Review,
+    /// For each frame of the review, its index in the sequence.
+    pub frames: Vec<usize>,
+    /// Frames of the sequence.
+    pub n_frames: usize,
+    /// Frames left out because they are not done (without "All frames").
+    pub not_annotated: usize,
+    /// Frames left out because the source has no predictions for them.
+    pub not_predicted: usize,
+}
+
+/// One PR curve of the panel.
+pub struct CurveAt {
+    pub label: String,
+    pub threshold_px: f64,
+    pub evaluation: Evaluation,
+}
+
+/// The review's outcomes at the chosen threshold and cut-off.
+pub struct Outcomes {
+    at: (f64, f64),
+    /// Of the ranking it was computed from.
+    key: InputKey,
+    pub evaluation: Evaluation,
+    /// Per frame of the sequence (by index in the sequence), for the frames in the review.
+    pub counts: HashMap<usize, FrameCounts>,
+    /// The curves of the panel: the default thresholds and the chosen one, without cut-off.
+    pub curves: Vec<CurveAt>,
+}
+
+/// The per-sequence table, like the paper's Table I.
+pub struct TableRow {
+    pub sequence: String,
+    pub n_frames: usize,
+    pub n_gt: usize,
+    pub ap: f64,
+    pub mad_px: Option<f64>,
+    pub mad_mm: Option<f64>,
+}
+
+struct Table {
+    key: (SourceChoice, u64, u64, bool),
+    rows: Result<Vec<TableRow>, String>,
+    threshold: String,
+}
+
+/// An error of the sequence, for walking through them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ErrorRef {
+    /// Index of the frame in the sequence.
+    pub frame: usize,
+    pub at: Point,
+    /// The prediction's score for a false positive; `None` for a false negative.
+    pub score: Option<f64>,
+    /// Distance to the nearest annotated SEP, for a false positive.
+    pub distance_px: Option<f64>,
+}
+
+/// Review mode's state.
+pub struct ReviewState {
+    /// The review panel is shown (and the canvas draws outcomes instead of plain predictions).
+    pub open: bool,
+    pub source: SourceChoice,
+    /// Distance threshold, full-resolution px (inclusive).
+    pub threshold_px: f64,
+    /// Score cut-off: predictions scored below it are left out.
+    pub min_score: f64,
+    /// Evaluate every frame, not only those marked done or reviewed.
+    pub all_frames: bool,
+    pub filter: ErrorFilter,
+    /// The predictions folder typed in the panel.
+    pub folder_input: String,
+    pub folders: Vec<PredictionSet>,
+    pub folder_job: Option<Job<Result<PredictionSet, String>>>,
+    /// The error the walk is at (index into [`Workbench::review_errors`]).
+    pub walk: Option<usize>,
+    /// The defaults were set for this dataset (by its root).
+    defaults_for: Option<PathBuf>,
+    sequence: Option<SequenceReview>,
+    outcomes: Option<Outcomes>,
+    table: Option<Table>,
+}
+
+impl Default for ReviewState {
+    fn default() -> Self {
+        Self {
+            open: false,
+            source: SourceChoice::Model,
+            threshold_px: 40.0,
+            min_score: 0.0,
+            all_frames: false,
+            filter: ErrorFilter::All,
+            folder_input: String::new(),
+            folders: Vec::new(),
+            folder_job: None,
+            walk: None,
+            defaults_for: None,
+            sequence: None,
+            outcomes: None,
+            table: None,
+        }
+    }
+}
+
+impl ReviewState {
+    /// Forgets what belongs to the dataset that was open.
+    pub fn forget_dataset(&mut self) {
+        self.folders.clear();
+        self.source = SourceChoice::Model;
+        self.sequence = None;
+        self.outcomes = None;
+        self.table = None;
+        self.walk = None;
+    }
+}
+
+/// The (x, y) of a scored SEP.
+fn point_of(sep: &ScoredSep) -> Point {
+    Point::new(sep.x, sep.y)
+}
+
+impl Workbench {
+    // ---- Queries (also used by the tests) ----
+
+    /// Whether review mode is on.
+    pub fn review_open(&self) -> bool {
+        self.review.open
+    }
+
+    /// The review of the sequence on screen, as last computed.
+    pub fn sequence_review(&self) -> Option<&SequenceReview> {
+        self.review.sequence.as_ref()
+    }
+
+    /// The outcomes at the chosen threshold and cut-off, as last computed.
+    pub fn review_outcomes(&self) -> Option<&Outcomes> {
+        self.review.outcomes.as_ref()
+    }
+
+    /// The per-sequence table, as last computed.
+    pub fn review_table(&self) -> Option<Result<&[TableRow], &str>> {
+        self.review
+            .table
+            .as_ref()
+            .map(|t| t.rows.as_deref().map_err(String::as_str))
+    }
+
+    /// Sets the distance threshold (px) and the score cut-off, as the sliders do.
+    pub fn set_review_cut(&mut self, threshold_px: f64, min_score: f64) {
+        self.review.threshold_px = threshold_px;
+        self.review.min_score = min_score;
+    }
+
+    /// Chooses the predictions to review.
+    pub fn set_review_source(&mut self, source: SourceChoice) {
+        self.review.source = source;
+    }
+
+    /// Types a predictions folder into the review panel.
+    pub fn set_review_folder(&mut self, path: &str) {
+        path.clone_into(&mut self.review.folder_input);
+    }
+
+    /// The opened predictions folders.
+    pub fn review_folders(&self) -> &[PredictionSet] {
+        &self.review.folders
+    }
+
+    /// Whether a predictions folder is being read.
+    pub fn is_reading_predictions(&self) -> bool {
+        self.review.folder_job.is_some()
+    }
+
+    /// The predicted SEPs of a frame from the review's source.
+    pub fn review_seps(&self, key: &FrameKey) -> Option<Vec<ScoredSep>> {
+        match self.review.source {
+            SourceChoice::Model => self
+                .model
+                .prediction(key)
+                .map(|p| p.seps.iter().map(|d| d.scored_sep()).collect()),
+            SourceChoice::Folder(i) => self.review.folders.get(i)?.seps.get(key).cloned(),
+        }
+    }
+
+    /// The errors of the sequence on screen at the chosen threshold and cut-off: false positives
+    /// by score (highest first), then false negatives in frame order.
+    pub fn review_errors(&self) -> Vec<ErrorRef> {
+        let (Some(seq), Some(out)) = (&self.review.sequence, &self.review.outcomes) else {
+            return Vec::new();
+        };
+        let frames = seq.review.frames();
+        let mut errors: Vec<ErrorRef> = out
+            .evaluation
+            .outcomes
+            .iter()
+            .filter(|o| o.kind == Outcome::FalsePositive)
+            .filter_map(|o| {
+                let det = frames.get(o.frame)?.detections.get(o.detection)?;
+                Some(ErrorRef {
+                    frame: *seq.frames.get(o.frame)?,
+                    at: point_of(det),
+                    score: Some(det.score),
+                    distance_px: o.distance_px,
+                })
+            })
+            .collect();
+        errors.extend(out.evaluation.missed.iter().filter_map(|&(f, i)| {
+            Some(ErrorRef {
+                frame: *seq.frames.get(f)?,
+                at: *frames.get(f)?.gt.get(i)?,
+                score: None,
+                distance_px: None,
+            })
+        }));
+        errors
+    }
+
+    /// The counts of a frame of the sequence on screen, when it is in the review.
+    pub fn review_counts(&self, frame: usize) -> Option<FrameCounts> {
+        self.review.outcomes.as_ref()?.counts.get(&frame).copied()
+    }
+
+    /// The frames of the sequence on screen that the filter keeps, most errors first.
+    pub fn review_frame_list(&self) -> Vec<(usize, FrameCounts)> {
+        let Some(out) = &self.review.outcomes else {
+            return Vec::new();
+        };
+        let mut list: Vec<(usize, FrameCounts)> = out
+            .counts
+            .iter()
+            .filter(|(_, c)| self.review.filter.keeps(c))
+            .map(|(&f, &c)| (f, c))
+            .collect();
+        list.sort_by_key(|&(f, c)| (std::cmp::Reverse(c.errors()), f));
+        list
+    }
+
+    // ---- Keeping the review current ----
+
+    /// Sets the thresholds of a newly opened dataset, and recomputes what is stale. Called once
+    /// per UI frame, after the actions.
+    pub(super) fn update_review(&mut self) {
+        self.poll_review_folder();
+        let Some(doc) = &self.doc else {
+            return;
+        };
+        if self.review.defaults_for.as_ref() != Some(&doc.dataset.root) {
+            let gsd = doc.dataset.meta.gsd_mm_per_px;
+            self.review.threshold_px = default_table_threshold(gsd).to_px(gsd).unwrap_or(40.0);
+            self.review.defaults_for = Some(doc.dataset.root.clone());
+        }
+        if !self.review.open {
+            return;
+        }
+        let key = InputKey {
+            source: self.review.source,
+            source_revision: self.source_revision(),
+            sequence: self.current.0,
+            annotations_revision: doc.revision(),
+            all_frames: self.review.all_frames,
+        };
+        if self.review.sequence.as_ref().is_none_or(|s| s.key != key) {
+            self.review.sequence = self.rank_sequence(key.clone());
+            self.review.walk = None;
+        }
+        let at = (self.review.threshold_px, self.review.min_score);
+        let stale = self
+            .review
+            .outcomes
+            .as_ref()
+            .is_none_or(|o| o.at != at || o.key != key);
+        if stale {
+            self.review.outcomes = self.review.sequence.as_ref().and_then(|seq| {
+                let gsd = self.doc.as_ref()?.dataset.meta.gsd_mm_per_px;
+                outcomes_of(seq, at, gsd)
+            });
+        }
+        let table_key = (
+            key.source,
+            key.source_revision,
+            key.annotations_revision,
+            key.all_frames,
+        );
+        if self
+            .review
+            .table
+            .as_ref()
+            .is_none_or(|t| t.key != table_key)
+        {
+            self.review.table = Some(self.table(table_key));
+        }
+    }
+
+    fn source_revision(&self) -> u64 {
+        match self.review.source {
+            SourceChoice::Model => self.model.revision(),
+            SourceChoice::Folder(i) => i as u64,
+        }
+    }
+
+    /// The frames of a sequence that count (annotated, unless all frames; predicted by the
+    /// source), ranked.
+    fn rank_sequence(&self, key: InputKey) -> Option<SequenceReview> {
+        let doc = self.doc.as_ref()?;
+        let sequence = doc.dataset.sequences.get(key.sequence)?;
+        let mut inputs = Vec::new();
+        let mut frames = Vec::new();
+        let (mut not_annotated, mut not_predicted) = (0, 0);
+        for (i, frame) in sequence.frames.iter().enumerate() {
+            let fk = FrameKey::new(sequence.id(), &frame.name);
+            let Some(annotation) = doc.loaded_annotation(&fk) else {
+                not_annotated += 1;
+                continue;
+            };
+            if !(key.all_frames || annotation.status.is_annotated()) {
+                not_annotated += 1;
+                continue;
+            }
+            let Some(seps) = self.review_seps(&fk) else {
+                not_predicted += 1;
+                continue;
+            };
+            inputs.push(FrameInput::from_annotation(annotation, seps));
+            frames.push(i);
+        }
+        let review = Review::new(inputs)
+            .map_err(|e| tracing::warn!("review of {}: {e}", sequence.id()))
+            .ok()?;
+        Some(SequenceReview {
+            key,
+            review,
+            frames,
+            n_frames: sequence.frames.len(),
+            not_annotated,
+            not_predicted,
+        })
+    }
+
+    /// Table I over every sequence with predicted, counted frames, by `stemmark eval`'s code.
+    fn table(&self, key: (SourceChoice, u64, u64, bool)) -> Table {
+        let Some(doc) = &self.doc else {
+            return Table {
+                key,
+                rows: Ok(Vec::new()),
+                threshold: String::new(),
+            };
+        };
+        let gsd = doc.dataset.meta.gsd_mm_per_px;
+        let mut sequences = Vec::new();
+        for sequence in &doc.dataset.sequences {
+            let mut input = SequenceInput {
+                id: sequence.id().to_owned(),
+                ..SequenceInput::default()
+            };
+            for frame in &sequence.frames {
+                let fk = FrameKey::new(sequence.id(), &frame.name);
+                let Some(annotation) = doc.loaded_annotation(&fk) else {
+                    continue;
+                };
+                if !(key.3 || annotation.status.is_annotated()) {
+                    continue;
+                }
+                let Some(seps) = self.review_seps(&fk) else {
+                    continue;
+                };
+                input.frame_names.push(frame.name.clone());
+                input
+                    .frames
+                    .push(FrameInput::from_annotation(annotation, seps));
+            }
+            if !input.frames.is_empty() {
+                sequences.push(input);
+            }
+        }
+        let table_threshold = default_table_threshold(gsd);
+        let threshold = table_threshold.to_string();
+        if sequences.is_empty() {
+            return Table {
+                key,
+                rows: Ok(Vec::new()),
+                threshold,
+            };
+        }
+        let input = ReportInput {
+            dataset_name: doc.name().to_owned(),
+            gsd_mm_per_px: gsd,
+            sequences,
+            curve_thresholds: Vec::new(),
+            table_threshold,
+        };
+        let rows = build_report(&input)
+            .map_err(|e| e.to_string())
+            .map(|report| {
+                report
+                    .sequences
+                    .iter()
+                    .chain(std::iter::once(&report.overall))
+                    .map(|s| TableRow {
+                        sequence: s.sequence.clone(),
+                        n_frames: s.n_frames,
+                        n_gt: s.n_gt,
+                        ap: s.table.ap,
+                        mad_px: s.table.mad_px,
+                        mad_mm: s.table.mad_mm,
+                    })
+                    .collect()
+            });
+        Table {
+            key,
+            rows,
+            threshold,
+        }
+    }
+
+    // ---- Commands ----
+
+    /// "Open predictions…": the folder typed in the review panel, else a folder dialog.
+    pub(super) fn open_predictions(&mut self) {
+        self.review.open = true;
+        let typed = self.review.folder_input.trim();
+        if typed.is_empty() {
+            self.pick_path(
+                super::transfer::PickFor::Predictions,
+                true,
+                "A predictions folder",
+            );
+        } else {
+            let dir = PathBuf::from(typed);
+            self.open_predictions_folder(dir);
+        }
+    }
+
+    /// Turns review mode on or off.
+    pub(super) fn toggle_review(&mut self) {
+        self.review.open = !self.review.open;
+    }
+
+    /// The score cut-off with the highest F1 at the chosen threshold (ties: the highest
+    /// cut-off), from the curve without cut-off.
+    pub(super) fn best_f1_cut_off(&mut self) {
+        let Some(out) = &self.review.outcomes else {
+            return;
+        };
+        let Some(curve) = out
+            .curves
+            .iter()
+            .find(|c| c.threshold_px == self.review.threshold_px)
+        else {
+            return;
+        };
+        let f1 = |p: &crate::evaluation::PrPoint| {
+            let s = p.precision + p.recall;
+            if s > 0.0 {
+                2.0 * p.precision * p.recall / s
+            } else {
+                0.0
+            }
+        };
+        if let Some(best) = curve
+            .evaluation
+            .curve
+            .iter()
+            .max_by(|a, b| f1(a).total_cmp(&f1(b)).then(a.score.total_cmp(&b.score)))
+        {
+            self.review.min_score = best.score;
+        }
+    }
+
+    /// The class accepted predictions get: the current class when it is a point class, else
+    /// the first point class.
+    fn accepted_class(&self) -> Option<String> {
+        let classes = self.classes();
+        classes
+            .get(self.class_index)
+            .filter(|c| c.geometry == GeometryKind::Point)
+            .or_else(|| classes.iter().find(|c| c.geometry == GeometryKind::Point))
+            .map(|c| c.name.clone())
+    }
+
+    /// Predictions of the frame on screen above the cut-off that no annotated SEP within the
+    /// threshold explains: candidates for missed annotations, best first.
+    fn unexplained_predictions(&self) -> Vec<ScoredSep> {
+        let (Some(key), Some(annotation)) = (self.current_key(), self.current_annotation()) else {
+            return Vec::new();
+        };
+        let Some(mut seps) = self.review_seps(&key) else {
+            return Vec::new();
+        };
+        let annotated: Vec<Point> = annotation
+            .plants
+            .iter()
+            .map(crate::dataset::Plant::sep_point)
+            .collect();
+        let t = self.review.threshold_px;
+        seps.retain(|s| {
+            s.score >= self.review.min_score
+                && annotated
+                    .iter()
+                    .all(|a| a.distance_squared(point_of(s)) > t * t)
+        });
+        seps.sort_by(|a, b| b.score.total_cmp(&a.score));
+        seps
+    }
+
+    /// Adds `seps` to the frame on screen as point plants, one undo step each.
+    fn accept_seps(&mut self, seps: &[ScoredSep]) {
+        let Some(key) = self.current_key() else {
+            return;
+        };
+        let Some(class) = self.accepted_class() else {
+            self.message(
+                Level::Error,
+                "The dataset declares no point class to accept predictions as".into(),
+            );
+            return;
+        };
+        let mut added = 0usize;
+        for sep in seps {
+            let edit = Edit::AddPoint {
+                class: class.clone(),
+                sep: point_of(sep),
+            };
+            if !self.apply_review_edit(&key, &edit) {
+                break;
+            }
+            added += 1;
+        }
+        if added > 0 {
+            let s = if added == 1 { "" } else { "s" };
+            self.message(
+                Level::Info,
+                format!("Accepted {added} prediction{s} as {class} on {key} (Ctrl+Z undoes)"),
+            );
+        }
+    }
+
+    fn apply_review_edit(&mut self, key: &FrameKey, edit: &Edit) -> bool {
+        let Some(doc) = &mut self.doc else {
+            return false;
+        };
+        match doc.apply(key, edit) {
+            Ok(_) => true,
+            Err(e) => {
+                self.canvas_error(format!("Not accepted: {e}"));
+                false
+            }
+        }
+    }
+
+    /// "Accept prediction": the unexplained prediction nearest the pointer (within 15 px on
+    /// screen), else the best one of the frame.
+    pub(super) fn accept_prediction(&mut self) {
+        let candidates = self.unexplained_predictions();
+        let near_pointer = self.pointer_in_image.and_then(|p| {
+            let reach = self.transform.map_or(15.0, |t| t.image_len(15.0));
+            candidates
+                .iter()
+                .filter(|s| point_of(s).distance_squared(p) <= reach * reach)
+                .min_by(|a, b| {
+                    point_of(a)
+                        .distance_squared(p)
+                        .total_cmp(&point_of(b).distance_squared(p))
+                })
+                .copied()
+        });
+        match near_pointer.or_else(|| candidates.first().copied()) {
+            Some(sep) => self.accept_seps(&[sep]),
+            None => self.canvas_error(
+                "No prediction above the cut-off is left without an annotated SEP nearby".into(),
+            ),
+        }
+    }
+
+    /// "Accept predictions on frame": every unexplained prediction above the cut-off.
+    pub(super) fn accept_predictions_on_frame(&mut self) {
+        let candidates = self.unexplained_predictions();
+        if candidates.is_empty() {
+            self.canvas_error(
+                "No prediction above the cut-off is left without an annotated SEP nearby".into(),
+            );
+            return;
+        }
+        self.accept_seps(&candidates);
+    }
+
+    /// "Predictions as proposals": the unexplained predictions become proposals, accepted one by
+    /// one or all, as with Copy from previous frame.
+    pub(super) fn predictions_as_proposals(&mut self) {
+        let Some(key) = self.current_key() else {
+            return;
+        };
+        let Some(class) = self.accepted_class() else {
+            return;
+        };
+        let plants: Vec<crate::dataset::Plant> = self
+            .unexplained_predictions()
+            .iter()
+            .enumerate()
+            .map(|(i, s)| crate::dataset::Plant::point(i as u64 + 1, &class, point_of(s)))
+            .collect();
+        if plants.is_empty() {
+            self.canvas_error("No prediction above the cut-off to propose".into());
+            return;
+        }
+        let n = plants.len();
+        self.proposals = Some(Proposals {
+            key,
+            plants,
+            shift: crate::registration::Shift::default(),
+        });
+        self.message(
+            Level::Info,
+            format!("{n} predictions proposed (Shift+A accepts all; click one to accept it)"),
+        );
+    }
+
+    /// Goes to the next (or previous) error of the sequence, zoomed on it.
+    pub(super) fn walk_errors(&mut self, forward: bool) {
+        let errors = self.review_errors();
+        if errors.is_empty() {
+            self.canvas_error("No errors at this threshold and cut-off".into());
+            return;
+        }
+        let n = errors.len();
+        let next = match self.review.walk {
+            None => {
+                if forward {
+                    0
+                } else {
+                    n - 1
+                }
+            }
+            Some(i) if forward => (i + 1) % n,
+            Some(i) => (i + n - 1) % n,
+        };
+        self.go_to_error(next);
+    }
+
+    /// Shows error `index` of [`Self::review_errors`], zoomed on it.
+    pub(super) fn go_to_error(&mut self, index: usize) {
+        let Some(error) = self.review_errors().get(index).copied() else {
+            return;
+        };
+        self.review.walk = Some(index);
+        let seq = self.current.0;
+        if self.current.1 != error.frame {
+            self.go_to(seq, error.frame);
+        }
+        self.view.fit = false;
+        self.view.zoom = self.view.zoom.max(2.0);
+        self.view.center_in_image = egui::pos2(error.at.x as f32, error.at.y as f32);
+    }
+}
+
+/// The outcomes of a ranked sequence at (threshold, cut-off), and its curves.
+fn outcomes_of(seq: &SequenceReview, at: (f64, f64), gsd: Option<f64>) -> Option<Outcomes> {
+    let (threshold_px, min_score) = at;
+    let evaluation = seq.review.at(threshold_px, min_score).ok()?;
+    let counts = seq
+        .review
+        .frame_counts(&evaluation)
+        .into_iter()
+        .zip(&seq.frames)
+        .map(|(c, &f)| (f, c))
+        .collect();
+    let mut curves: Vec<CurveAt> = default_curve_thresholds(gsd)
+        .into_iter()
+        .filter_map(|d: Distance| {
+            let px = d.to_px(gsd).ok()?;
+            Some(CurveAt {
+                label: d.to_string(),
+                threshold_px: px,
+                evaluation: seq.review.at(px, f64::NEG_INFINITY).ok()?,
+            })
+        })
+        .collect();
+    if !curves.iter().any(|c| c.threshold_px == threshold_px) {
+        let label = match gsd.filter(|g| g.is_finite() && *g > 0.0) {
+            Some(g) => format!("{:.1}mm (chosen)", threshold_px * g),
+            None => format!("{threshold_px:.0}px (chosen)"),
+        };
+        curves.push(CurveAt {
+            label,
+            threshold_px,
+            evaluation: seq.review.at(threshold_px, f64::NEG_INFINITY).ok()?,
+        });
+    }
+    Some(Outcomes {
+        at,
+        key: seq.key.clone(),
+        evaluation,
+        counts,
+        curves,
+    })
+}
+
+impl Workbench {
+    /// Opens the predictions folder typed in the panel (or picked) in a job.
+    pub(super) fn open_predictions_folder(&mut self, dir: PathBuf) {
+        let Some(doc) = &self.doc else {
+            self.message(Level::Info, "Open a dataset first".into());
+            return;
+        };
+        let dataset = doc.dataset.clone();
+        match Job::spawn("Reading predictions", &self.repaint, move |_| {
+            folder::read(&dataset, &dir)
+        }) {
+            Ok(job) => self.review.folder_job = Some(job),
+            Err(e) => self.message(Level::Error, e),
+        }
+    }
+
+    fn poll_review_folder(&mut self) {
+        match take_finished(&mut self.review.folder_job) {
+            Some(Ok(Ok(set))) => {
+                let text = format!(
+                    "Read {} predictions files from {}",
+                    set.seps.len(),
+                    set.dir.display()
+                );
+                self.review.folders.push(set);
+                self.review.source = SourceChoice::Folder(self.review.folders.len() - 1);
+                self.review.open = true;
+                self.message(Level::Info, text);
+            }
+            Some(Ok(Err(e)) | Err(e)) => self.message(Level::Error, e),
+            None => {}
+        }
+    }
+}

@@ -1,0 +1,355 @@
+//! The review panel at the bottom of the window: the predictions reviewed, the distance and score
+//! sliders, the counts, the frames by errors, the precision-recall curves and Table I.
+
+use egui::RichText;
+use egui_plot::{Legend, Line, MarkerShape, Plot, PlotPoints, Points};
+
+use super::super::actions::Action;
+use super::super::app::Workbench;
+use super::super::command::Command;
+use super::super::panels::command_button;
+use super::super::theme;
+use super::{ErrorFilter, Outcomes, SourceChoice};
+use crate::evaluation::PrPoint;
+
+/// Points of a curve drawn at most (a curve has one point per prediction).
+const CURVE_POINTS_DRAWN: usize = 2000;
+
+/// Frames listed at most in the frame list of the panel.
+const FRAMES_LISTED: usize = 500;
+
+/// The review panel, when review mode is on.
+pub(in crate::gui) fn review_panel(app: &mut Workbench, ui: &mut egui::Ui) {
+    if !app.review.open || app.document().is_none() {
+        return;
+    }
+    egui::Panel::bottom("review")
+        .resizable(true)
+        .default_size(290.0)
+        .min_size(180.0)
+        .show(ui, |ui| {
+            header_ui(app, ui);
+            ui.separator();
+            egui::Panel::left("review_controls")
+                .resizable(true)
+                .default_size(330.0)
+                .show(ui, |ui| {
+                    egui::ScrollArea::vertical()
+                        .id_salt("review_controls_scroll")
+                        .show(ui, |ui| controls_ui(app, ui));
+                });
+            egui::Panel::right("review_table")
+                .resizable(true)
+                .default_size(330.0)
+                .show(ui, |ui| {
+                    egui::ScrollArea::vertical()
+                        .id_salt("review_table_scroll")
+                        .show(ui, |ui| table_ui(app, ui));
+                });
+            egui::CentralPanel::default().show(ui, |ui| curves_ui(app, ui));
+        });
+}
+
+fn header_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    ui.horizontal_wrapped(|ui| {
+        ui.heading("Review");
+        let label = |app: &Workbench, s: SourceChoice| match s {
+            SourceChoice::Model => match app.model() {
+                Some(m) => format!("Model in use: {}", m.origin),
+                None => "Model in use (not run yet)".to_owned(),
+            },
+            SourceChoice::Folder(i) => app
+                .review
+                .folders
+                .get(i)
+                .map_or_else(|| "?".to_owned(), |f| format!("Folder: {}", f.name)),
+        };
+        let mut source = app.review.source;
+        let choices: Vec<SourceChoice> = std::iter::once(SourceChoice::Model)
+            .chain((0..app.review.folders.len()).map(SourceChoice::Folder))
+            .collect();
+        let names: Vec<String> = choices.iter().map(|&c| label(app, c)).collect();
+        let shown = label(app, source);
+        let text = ui.label("Predictions");
+        egui::ComboBox::from_id_salt("review_source")
+            .selected_text(shown)
+            .width(260.0)
+            .show_ui(ui, |ui| {
+                for (c, name) in choices.iter().zip(&names) {
+                    ui.selectable_value(&mut source, *c, name);
+                }
+            })
+            .response
+            .labelled_by(text.id);
+        app.review.source = source;
+        let label = ui.label("Predictions folder");
+        ui.add(
+            egui::TextEdit::singleline(&mut app.review.folder_input)
+                .hint_text("written by stemmark predict or detect")
+                .desired_width(220.0),
+        )
+        .labelled_by(label.id);
+        command_button(app, ui, Command::OpenPredictions);
+        if app.review.folder_job.is_some() {
+            ui.spinner();
+        }
+        command_button(app, ui, Command::ToggleReview);
+    });
+}
+
+fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    let gsd = app
+        .document()
+        .and_then(|d| d.dataset.meta.gsd_mm_per_px)
+        .filter(|g| g.is_finite() && *g > 0.0);
+    let mut t = app.review.threshold_px;
+    let slider = egui::Slider::new(&mut t, 1.0..=200.0)
+        .logarithmic(true)
+        .text("Distance (px)")
+        .max_decimals(1);
+    ui.add(slider)
+        .on_hover_text("A prediction within this distance of its nearest annotated SEP finds it");
+    if let Some(g) = gsd {
+        ui.label(RichText::new(format!("= {:.1} mm on the ground", t * g)).weak());
+    }
+    app.review.threshold_px = t;
+    ui.horizontal(|ui| {
+        ui.add(
+            egui::Slider::new(&mut app.review.min_score, 0.0..=1.0)
+                .text("Score cut-off")
+                .max_decimals(3),
+        )
+        .on_hover_text("Predictions scored below this are left out");
+        command_button(app, ui, Command::BestCutOff);
+    });
+    ui.checkbox(&mut app.review.all_frames, "All frames")
+        .on_hover_text("Also frames not marked done or reviewed (stemmark eval --all-frames)");
+
+    let Some(seq) = app.sequence_review() else {
+        ui.label("No predictions for this sequence yet: run the model on it (Shift+R) or open a predictions folder");
+        return;
+    };
+    let in_review = seq.frames.len();
+    let mut coverage = format!("{in_review} of {} frames in the review", seq.n_frames);
+    if seq.not_predicted > 0 {
+        coverage.push_str(&format!("; {} without predictions", seq.not_predicted));
+    }
+    if seq.not_annotated > 0 {
+        coverage.push_str(&format!("; {} not done", seq.not_annotated));
+    }
+    ui.label(coverage);
+    if let Some(out) = app.review_outcomes() {
+        let e = &out.evaluation;
+        ui.horizontal_wrapped(|ui| {
+            count(ui, "TP", e.tp, theme::REVIEW_TP);
+            count(ui, "FP", e.fp, theme::REVIEW_FP);
+            count(ui, "FN", e.fn_count, theme::REVIEW_FN);
+            count(ui, "ignored", e.ignored, theme::REVIEW_IGNORED);
+        });
+        let kept = e.tp + e.fp;
+        let precision = if kept > 0 {
+            format!("{:.1} %", 100.0 * e.tp as f64 / kept as f64)
+        } else {
+            "–".to_owned()
+        };
+        let recall = if e.n_gt > 0 {
+            format!("{:.1} %", 100.0 * e.tp as f64 / e.n_gt as f64)
+        } else {
+            "–".to_owned()
+        };
+        ui.label(format!("Precision {precision} · recall {recall}"));
+    }
+    if let Some(counts) = app.review_counts(app.current.1) {
+        ui.label(format!(
+            "This frame: {} TP, {} FP, {} FN",
+            counts.tp, counts.fp, counts.fn_count
+        ));
+    } else {
+        ui.label(RichText::new("This frame is not in the review").weak());
+    }
+    ui.horizontal_wrapped(|ui| {
+        command_button(app, ui, Command::PreviousError);
+        command_button(app, ui, Command::NextError);
+    });
+    ui.horizontal_wrapped(|ui| {
+        command_button(app, ui, Command::AcceptPrediction);
+        command_button(app, ui, Command::AcceptPredictionsOnFrame);
+        command_button(app, ui, Command::PredictionsAsProposals);
+    });
+    ui.separator();
+    let mut filter = app.review.filter;
+    egui::ComboBox::from_id_salt("review_filter")
+        .selected_text(filter.label())
+        .show_ui(ui, |ui| {
+            for f in [
+                ErrorFilter::All,
+                ErrorFilter::FalseNegatives,
+                ErrorFilter::FalsePositives,
+            ] {
+                ui.selectable_value(&mut filter, f, f.label());
+            }
+        });
+    app.review.filter = filter;
+    let list = app.review_frame_list();
+    let names: Vec<String> = app
+        .document()
+        .and_then(|d| d.dataset.sequences.get(app.current.0))
+        .map(|s| s.frames.iter().map(|f| f.name.clone()).collect())
+        .unwrap_or_default();
+    let seq = app.current.0;
+    for (f, c) in list.iter().take(FRAMES_LISTED) {
+        let name = names.get(*f).map_or("", String::as_str);
+        let text = format!(
+            "{} {name} · {} FN · {} FP · {} TP",
+            f + 1,
+            c.fn_count,
+            c.fp,
+            c.tp
+        );
+        if ui.selectable_label(app.current.1 == *f, text).clicked() {
+            app.actions.push(Action::GoTo { seq, frame: *f });
+        }
+    }
+    if list.len() > FRAMES_LISTED {
+        ui.label(format!("… and {} more", list.len() - FRAMES_LISTED));
+    }
+}
+
+fn count(ui: &mut egui::Ui, name: &str, n: usize, color: egui::Color32) {
+    ui.label(RichText::new(format!("{n} {name}")).color(color).strong());
+}
+
+/// The PR curves of the sequence; a click on the chosen threshold's curve sets the cut-off.
+fn curves_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    let Some(out) = app.review_outcomes() else {
+        ui.label("No curves: nothing to review in this sequence");
+        return;
+    };
+    let chosen = app.review.threshold_px;
+    let min_score = app.review.min_score;
+    let palette = [
+        theme::rgb(0, 114, 178),
+        theme::rgb(230, 159, 0),
+        theme::rgb(0, 158, 115),
+        theme::rgb(204, 121, 167),
+    ];
+    let clicked_at = Plot::new("review_pr")
+        .legend(Legend::default())
+        .x_axis_label("Recall")
+        .y_axis_label("Precision")
+        .include_x(0.0)
+        .include_x(1.0)
+        .include_y(0.0)
+        .include_y(1.0)
+        .allow_drag(false)
+        .allow_zoom(false)
+        .allow_scroll(false)
+        .allow_boxed_zoom(false)
+        .show(ui, |plot| {
+            for (i, c) in out.curves.iter().enumerate() {
+                let color = palette.get(i % palette.len()).copied().unwrap_or_default();
+                let name = format!("{} · AP {:.3}", c.label, c.evaluation.ap);
+                let width = if c.threshold_px == chosen { 3.0 } else { 1.5 };
+                plot.line(
+                    Line::new(name, PlotPoints::from(decimated(&c.evaluation.curve)))
+                        .color(color)
+                        .width(width),
+                );
+                if let Some(p) = at_cut_off(&c.evaluation.curve, min_score) {
+                    plot.points(
+                        Points::new(format!("{} cut-off", c.label), [p.recall, p.precision])
+                            .shape(MarkerShape::Circle)
+                            .radius(5.0)
+                            .filled(true)
+                            .color(color),
+                    );
+                }
+            }
+            plot.pointer_coordinate()
+        });
+    if clicked_at.response.clicked()
+        && let Some(at) = clicked_at.inner
+        && let Some(score) = nearest_score(out, chosen, at.x, at.y)
+    {
+        app.review.min_score = score;
+    }
+}
+
+/// At most [`CURVE_POINTS_DRAWN`] points of a curve, its first and last included.
+fn decimated(curve: &[PrPoint]) -> Vec<[f64; 2]> {
+    let step = curve.len().div_ceil(CURVE_POINTS_DRAWN).max(1);
+    let mut points: Vec<[f64; 2]> = curve
+        .iter()
+        .step_by(step)
+        .map(|p| [p.recall, p.precision])
+        .collect();
+    if let Some(last) = curve.last()
+        && !(curve.len() - 1).is_multiple_of(step)
+    {
+        points.push([last.recall, last.precision]);
+    }
+    points
+}
+
+/// The point of a curve where the cut-off stops: the last one scored at or above it.
+fn at_cut_off(curve: &[PrPoint], min_score: f64) -> Option<&PrPoint> {
+    curve.iter().take_while(|p| p.score >= min_score).last()
+}
+
+/// The score of the point of the chosen curve nearest (recall, precision).
+fn nearest_score(out: &Outcomes, chosen: f64, recall: f64, precision: f64) -> Option<f64> {
+    let curve = out.curves.iter().find(|c| c.threshold_px == chosen)?;
+    curve
+        .evaluation
+        .curve
+        .iter()
+        .min_by(|a, b| {
+            let da = (a.recall - recall).powi(2) + (a.precision - precision).powi(2);
+            let db = (b.recall - recall).powi(2) + (b.precision - precision).powi(2);
+            da.total_cmp(&db)
+        })
+        .map(|p| p.score)
+}
+
+/// Table I: AP and MAD per sequence at the table threshold, as `stemmark eval` reports them.
+fn table_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    let threshold = app
+        .review
+        .table
+        .as_ref()
+        .map_or_else(String::new, |t| t.threshold.clone());
+    ui.label(RichText::new(format!("Table I at {threshold} (as stemmark eval)")).strong());
+    match app.review_table() {
+        None => {}
+        Some(Err(e)) => {
+            ui.label(RichText::new(e).color(theme::ERROR_TEXT));
+        }
+        Some(Ok([])) => {
+            ui.label("No sequence has predictions for its done frames");
+        }
+        Some(Ok(rows)) => {
+            egui::Grid::new("review_table_grid")
+                .striped(true)
+                .num_columns(5)
+                .show(ui, |ui| {
+                    for h in ["Sequence", "Frames", "SEPs", "AP", "MAD"] {
+                        ui.label(RichText::new(h).strong());
+                    }
+                    ui.end_row();
+                    for row in rows {
+                        ui.label(&row.sequence);
+                        ui.label(row.n_frames.to_string());
+                        ui.label(row.n_gt.to_string());
+                        ui.label(format!("{:.3}", row.ap));
+                        let mad = match (row.mad_mm, row.mad_px) {
+                            (Some(mm), _) => format!("{mm:.2} mm"),
+                            (None, Some(px)) => format!("{px:.1} px"),
+                            (None, None) => "–".to_owned(),
+                        };
+                        ui.label(mad);
+                        ui.end_row();
+                    }
+                });
+        }
+    }
+}
