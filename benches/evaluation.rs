@@ -1,4 +1,5 @@
-//! Speed of the evaluation: 300 frames × 50 SEPs × 60 detections at 4 thresholds (seeded data).
+//! Speed of the evaluation: 300 frames × 50 SEPs × 60 detections at 4 thresholds (seeded data),
+//! and review mode's recomputation after a slider moves.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
@@ -6,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use std::hint::black_box;
 use stemmark::dataset::model::ScoredSep;
-use stemmark::evaluation::{FrameInput, evaluate, evaluate_thresholds};
+use stemmark::evaluation::{FrameInput, Review, evaluate, evaluate_thresholds};
 use stemmark::geometry::Point;
 
 const FRAMES: usize = 300;
@@ -67,6 +68,18 @@ fn bench(c: &mut Criterion) {
     });
     c.bench_function("evaluate 300x50x60 at 1 threshold", |b| {
         b.iter(|| evaluate(black_box(&data), black_box(40.0)))
+    });
+    // Review mode: ranking once when the annotations or predictions change, then what one move
+    // of the distance or score slider recomputes (the outcomes at the cut-off, per-frame counts,
+    // the curves at the three default thresholds and the chosen one). Target: 16 ms.
+    c.bench_function("review rank 300x50x60", |b| {
+        b.iter(|| Review::new(black_box(data.clone())))
+    });
+    let Ok(review) = Review::new(data.clone()) else {
+        unreachable!("finite bench data")
+    };
+    c.bench_function("review slider move 300x50x60", |b| {
+        b.iter(|| review.slide(black_box(40.0), black_box(0.3), black_box(&thresholds)))
     });
 }
 

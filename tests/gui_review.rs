@@ -247,3 +247,46 @@ fn an_accepted_prediction_is_an_annotation_on_disk_and_undo_takes_it_back() {
         .unwrap();
     assert_eq!(on_disk.plants.len(), before);
 }
+
+#[test]
+fn the_gallery_has_a_crop_per_error_and_a_click_opens_a_false_negative_zoomed() {
+    use egui_kittest::kittest::Queryable;
+    let dir = tempfile::tempdir().unwrap();
+    let (root, pred) = predicted_dataset(dir.path(), 2);
+    let mut h = open_with_predictions(&root, &pred);
+    h.state_mut().set_review_cut(12.0, 0.3);
+    h.state_mut().queue(Command::ToggleGallery);
+    h.step();
+    wait(&mut h, "the crops", |a| {
+        let (open, _, complete) = a.gallery_state();
+        open && complete
+    });
+    let errors = h.state().review_errors();
+    let (_, crops, _) = h.state().gallery_state();
+    let distinct: std::collections::HashSet<(usize, i64, i64)> = errors
+        .iter()
+        .map(|e| (e.frame, e.at.x.round() as i64, e.at.y.round() as i64))
+        .collect();
+    assert_eq!(crops, distinct.len());
+    let (index, fnr) = errors
+        .iter()
+        .enumerate()
+        .find(|(_, e)| e.score.is_none())
+        .map(|(i, e)| (i, *e))
+        .expect("a false negative at cut-off 0.3");
+    // The gallery lists the false positives first.
+    assert!(errors[..index].iter().all(|e| e.score.is_some()));
+    h.get_by_label(&stemmark::gui::review::gallery_label(&fnr))
+        .click();
+    h.step();
+    h.step();
+    assert_eq!(h.state().walked_error(), Some(index));
+    let dataset = Dataset::open(&root).unwrap();
+    let name = &dataset.sequence("A-W4").unwrap().frames[fnr.frame].name;
+    assert_eq!(
+        h.state().current_key().unwrap(),
+        FrameKey::new("A-W4", name)
+    );
+    let view = h.state().canvas_view();
+    assert!((f64::from(view.center_in_image.x) - fnr.at.x).abs() < 1e-3);
+}

@@ -34,7 +34,7 @@ mod review;
 
 pub(crate) use distance::valid_gsd;
 pub use distance::{Distance, DistanceError, default_curve_thresholds, default_table_threshold};
-pub use review::{FrameCounts, Review};
+pub use review::{FrameCounts, Review, Slid};
 
 use std::cmp::Ordering;
 

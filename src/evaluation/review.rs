@@ -21,6 +21,17 @@ pub struct Review {
     ranked: Vec<Ranked>,
 }
 
+/// What a move of review mode's sliders recomputes ([`Review::slide`]).
+#[derive(Clone, Debug)]
+pub struct Slid {
+    /// At the chosen threshold and cut-off.
+    pub evaluation: Evaluation,
+    /// Per frame of the review, in frame order.
+    pub counts: Vec<FrameCounts>,
+    /// The whole curve (no cut-off) at each curve threshold, in the order given.
+    pub curves: Vec<Evaluation>,
+}
+
 /// What one frame counts at a threshold and cut-off.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct FrameCounts {
@@ -65,6 +76,27 @@ impl Review {
         let kept = self.ranked.partition_point(|r| r.score >= min_score);
         let kept = self.ranked.get(..kept).unwrap_or_default();
         Ok(score(&self.frames, kept, threshold_px))
+    }
+
+    /// Everything review mode shows after a slider moved: the outcomes and per-frame counts at
+    /// (`threshold_px`, `min_score`) and the whole PR curve at each of `curve_thresholds_px`.
+    pub fn slide(
+        &self,
+        threshold_px: f64,
+        min_score: f64,
+        curve_thresholds_px: &[f64],
+    ) -> Result<Slid, EvaluationError> {
+        let evaluation = self.at(threshold_px, min_score)?;
+        let counts = self.frame_counts(&evaluation);
+        let curves = curve_thresholds_px
+            .iter()
+            .map(|&t| self.at(t, f64::NEG_INFINITY))
+            .collect::<Result<_, _>>()?;
+        Ok(Slid {
+            evaluation,
+            counts,
+            curves,
+        })
     }
 
     /// The counts of every frame in an evaluation of this review, in frame order.

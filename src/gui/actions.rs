@@ -58,6 +58,8 @@ pub enum Action {
     RunInterchange,
     /// Stop the model's sequence run.
     CancelModelRun,
+    /// Show error `n` of the review (the gallery's order), zoomed on it.
+    GoToError(usize),
     /// An error to show over the canvas.
     CanvasError(String),
 }
@@ -89,6 +91,7 @@ impl Workbench {
             Action::CancelSplitExport => self.cancel_split_export(),
             Action::RunInterchange => self.run_interchange(),
             Action::CancelModelRun => self.cancel_model_run(),
+            Action::GoToError(index) => self.go_to_error(index),
             Action::CanvasError(text) => self.canvas_error(text),
         }
     }
@@ -170,6 +173,7 @@ impl Workbench {
             Command::LoadModel => self.load_model(),
             Command::UseBuiltinModel => self.use_builtin_model(),
             Command::ToggleReview => self.toggle_review(),
+            Command::ToggleGallery => self.toggle_gallery(),
             Command::OpenPredictions => self.open_predictions(),
             Command::BestCutOff => self.best_f1_cut_off(),
             Command::NextError => self.walk_errors(true),

@@ -327,6 +327,7 @@ impl Workbench {
             self.interchange.job.as_ref().map(Job::summary),
             self.split_dialog.job.as_ref().map(|e| e.summary()),
             self.review.folder_job.as_ref().map(Job::summary),
+            self.review.gallery.job().map(Job::summary),
         ]
         .into_iter()
         .flatten()

@@ -44,6 +44,7 @@ pub enum Command {
     UseBuiltinModel,
     TogglePredictions,
     ToggleReview,
+    ToggleGallery,
     OpenPredictions,
     BestCutOff,
     NextError,
@@ -137,6 +138,7 @@ impl Command {
             Self::UseBuiltinModel,
             Self::TogglePredictions,
             Self::ToggleReview,
+            Self::ToggleGallery,
             Self::OpenPredictions,
             Self::BestCutOff,
             Self::NextError,
@@ -190,6 +192,7 @@ impl Command {
             Self::UseBuiltinModel => "Use built-in model".into(),
             Self::TogglePredictions => "Show predictions".into(),
             Self::ToggleReview => "Review mode".into(),
+            Self::ToggleGallery => "Error gallery".into(),
             Self::OpenPredictions => "Open predictions…".into(),
             Self::BestCutOff => "Best F1".into(),
             Self::NextError => "Next error".into(),
@@ -274,6 +277,11 @@ impl Command {
                  precision-recall curves and Table I"
                     .into()
             }
+            Self::ToggleGallery => {
+                "Crops of every false positive and false negative of the sequence, best scored \
+                 first; click one to open it"
+                    .into()
+            }
             Self::OpenPredictions => {
                 "Review a predictions folder written by stemmark predict or detect (the path \
                  typed in the review panel, else a folder dialog)"
@@ -347,6 +355,7 @@ impl Command {
             Self::UseBuiltinModel => cmd_shift(Key::M),
             Self::TogglePredictions => shift(Key::O),
             Self::ToggleReview => key(Key::E),
+            Self::ToggleGallery => shift(Key::E),
             Self::OpenPredictions => cmd_shift(Key::O),
             Self::BestCutOff => shift(Key::B),
             Self::NextError => key(Key::CloseBracket),

@@ -81,6 +81,7 @@ pub(super) fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         ui.menu_button("Review", |ui| {
             for c in [
                 Command::ToggleReview,
+                Command::ToggleGallery,
                 Command::OpenPredictions,
                 Command::BestCutOff,
                 Command::NextError,

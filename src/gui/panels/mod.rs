@@ -35,6 +35,7 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .frame(egui::Frame::NONE.fill(theme::CANVAS_BACKGROUND))
         .show(ui, |ui| canvas::canvas_ui(app, ui));
     status::help_ui(app, ui);
+    super::review::gallery_window(app, ui);
     super::transfer::ui(app, ui);
 }
 

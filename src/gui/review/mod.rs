@@ -11,6 +11,7 @@
 
 mod canvas;
 mod folder;
+mod gallery;
 mod panel;
 
 use std::collections::HashMap;
@@ -31,6 +32,8 @@ use super::messages::Level;
 
 pub(super) use canvas::paint_review;
 pub(super) use folder::PredictionSet;
+pub(super) use gallery::gallery_window;
+pub use gallery::{CROP_PX, Gallery, gallery_label, maybe_missed};
 pub(super) use panel::review_panel;
 
 /// Which predictions the review shows.
@@ -159,6 +162,7 @@ pub struct ReviewState {
     pub folder_job: Option<Job<Result<PredictionSet, String>>>,
     /// The error the walk is at (index into [`Workbench::review_errors`]).
     pub walk: Option<usize>,
+    pub gallery: Gallery,
     /// The defaults were set for this dataset (by its root).
     defaults_for: Option<PathBuf>,
     sequence: Option<SequenceReview>,
@@ -179,6 +183,7 @@ impl Default for ReviewState {
             folders: Vec::new(),
             folder_job: None,
             walk: None,
+            gallery: Gallery::default(),
             defaults_for: None,
             sequence: None,
             outcomes: None,
@@ -196,6 +201,7 @@ impl ReviewState {
         self.outcomes = None;
         self.table = None;
         self.walk = None;
+        self.gallery.forget();
     }
 }
 
@@ -374,6 +380,7 @@ impl Workbench {
         {
             self.review.table = Some(self.table(table_key));
         }
+        self.update_gallery();
     }
 
     fn source_revision(&self) -> u64 {
@@ -515,6 +522,25 @@ impl Workbench {
         }
     }
 
+    /// Opens or closes the error gallery (and review mode with it).
+    pub(super) fn toggle_gallery(&mut self) {
+        self.review.gallery.open = !self.review.gallery.open;
+        if self.review.gallery.open {
+            self.review.open = true;
+        }
+    }
+
+    /// Whether the error gallery is open, and how many crops it has cut.
+    pub fn gallery_state(&self) -> (bool, usize, bool) {
+        let g = &self.review.gallery;
+        (g.open, g.crop_count(), g.is_complete())
+    }
+
+    /// The error the walk (or the gallery) is at.
+    pub fn walked_error(&self) -> Option<usize> {
+        self.review.walk
+    }
+
     /// Turns review mode on or off.
     pub(super) fn toggle_review(&mut self) {
         self.review.open = !self.review.open;
@@ -632,10 +658,26 @@ impl Workbench {
         }
     }
 
-    /// "Accept prediction": the unexplained prediction nearest the pointer (within 15 px on
-    /// screen), else the best one of the frame.
+    /// "Accept prediction": the false positive the walk or the gallery is at, else the
+    /// unexplained prediction nearest the pointer (within 15 px on screen), else the best one of
+    /// the frame; only predictions no annotated SEP within the distance explains.
     pub(super) fn accept_prediction(&mut self) {
         let candidates = self.unexplained_predictions();
+        let walked = self
+            .review
+            .walk
+            .and_then(|i| self.review_errors().get(i).copied())
+            .filter(|e| e.frame == self.current.1 && e.score.is_some())
+            .and_then(|e| {
+                candidates
+                    .iter()
+                    .find(|s| point_of(s).distance_squared(e.at) < 1e-12)
+                    .copied()
+            });
+        if let Some(sep) = walked {
+            self.accept_seps(&[sep]);
+            return;
+        }
         let near_pointer = self.pointer_in_image.and_then(|p| {
             let reach = self.transform.map_or(15.0, |t| t.image_len(15.0));
             candidates
@@ -737,43 +779,45 @@ impl Workbench {
     }
 }
 
-/// The outcomes of a ranked sequence at (threshold, cut-off), and its curves.
+/// The outcomes of a ranked sequence at (threshold, cut-off), and its curves: the default
+/// thresholds and the chosen one.
 fn outcomes_of(seq: &SequenceReview, at: (f64, f64), gsd: Option<f64>) -> Option<Outcomes> {
     let (threshold_px, min_score) = at;
-    let evaluation = seq.review.at(threshold_px, min_score).ok()?;
-    let counts = seq
-        .review
-        .frame_counts(&evaluation)
+    let mut labelled: Vec<(String, f64)> = default_curve_thresholds(gsd)
         .into_iter()
-        .zip(&seq.frames)
-        .map(|(c, &f)| (f, c))
+        .filter_map(|d: Distance| Some((d.to_string(), d.to_px(gsd).ok()?)))
         .collect();
-    let mut curves: Vec<CurveAt> = default_curve_thresholds(gsd)
-        .into_iter()
-        .filter_map(|d: Distance| {
-            let px = d.to_px(gsd).ok()?;
-            Some(CurveAt {
-                label: d.to_string(),
-                threshold_px: px,
-                evaluation: seq.review.at(px, f64::NEG_INFINITY).ok()?,
-            })
-        })
-        .collect();
-    if !curves.iter().any(|c| c.threshold_px == threshold_px) {
+    if !labelled.iter().any(|(_, px)| *px == threshold_px) {
         let label = match gsd.filter(|g| g.is_finite() && *g > 0.0) {
             Some(g) => format!("{:.1}mm (chosen)", threshold_px * g),
             None => format!("{threshold_px:.0}px (chosen)"),
         };
-        curves.push(CurveAt {
+        labelled.push((label, threshold_px));
+    }
+    let thresholds: Vec<f64> = labelled.iter().map(|(_, px)| *px).collect();
+    let slid = seq
+        .review
+        .slide(threshold_px, min_score, &thresholds)
+        .ok()?;
+    let counts = slid
+        .counts
+        .into_iter()
+        .zip(&seq.frames)
+        .map(|(c, &f)| (f, c))
+        .collect();
+    let curves = labelled
+        .into_iter()
+        .zip(slid.curves)
+        .map(|((label, threshold_px), evaluation)| CurveAt {
             label,
             threshold_px,
-            evaluation: seq.review.at(threshold_px, f64::NEG_INFINITY).ok()?,
-        });
-    }
+            evaluation,
+        })
+        .collect();
     Some(Outcomes {
         at,
         key: seq.key.clone(),
-        evaluation,
+        evaluation: slid.evaluation,
         counts,
         curves,
     })

@@ -170,6 +170,7 @@ fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     ui.horizontal_wrapped(|ui| {
         command_button(app, ui, Command::PreviousError);
         command_button(app, ui, Command::NextError);
+        command_button(app, ui, Command::ToggleGallery);
     });
     ui.horizontal_wrapped(|ui| {
         command_button(app, ui, Command::AcceptPrediction);
