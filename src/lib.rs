@@ -16,6 +16,7 @@
 //! - [`registration`]: the shift between two frames (phase correlation of NIR).
 //! - [`report`]: evaluation reports as JSON, CSV and plots.
 //! - [`export`]: sequence-disjoint training and test splits with the paper's augmentation.
+//! - [`ingest`]: new datasets and sequences from a camera's folders of RGB and NIR images.
 //! - [`interop`]: annotations to and from LabelMe, COCO and CVAT 1.1.
 //! - [`synthetic`]: the seeded field generator behind the demo dataset, the fixtures and benches.
 //! - `gui` (feature `gui`): the egui annotation workbench, the only module that imports egui;
@@ -39,6 +40,7 @@ pub mod geometry;
 pub mod ground_truth;
 #[cfg(feature = "gui")]
 pub mod gui;
+pub mod ingest;
 pub mod interop;
 pub mod landmarks;
 pub mod map_io;

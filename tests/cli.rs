@@ -417,7 +417,7 @@ fn convert_refuses_every_bad_import_without_writing() {
         let output = stemmark()
             .arg("convert")
             .arg(&case)
-            .args(["--from", &format, "--into"])
+            .args(["--strict", "--from", &format, "--into"])
             .arg(&target)
             .output()
             .unwrap();
@@ -438,6 +438,57 @@ fn convert_refuses_every_bad_import_without_writing() {
             "{name}: the file is not named: {stderr}"
         );
         assert_eq!(before, snapshot(&target), "{name}: the dataset changed");
+        cases += 1;
+    }
+    assert_eq!(cases, 21);
+}
+
+#[test]
+fn convert_lists_what_each_bad_import_left_out_and_says_so_in_its_exit_code() {
+    let tmp = tempfile::tempdir().unwrap();
+    let corpus = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/bad/export");
+    let mut cases = 0;
+    for entry in std::fs::read_dir(&corpus).unwrap() {
+        let case = entry.unwrap().path();
+        if !case.is_dir() {
+            continue;
+        }
+        let name = case.file_name().unwrap().to_string_lossy().into_owned();
+        let target = tmp.path().join(&name);
+        support::blank_dataset(&target, "bad imports", &["0001", "0002"], 64, 48);
+        let before = snapshot(&target);
+        let format = name.split('_').next().unwrap().to_owned();
+        let output = stemmark()
+            .arg("convert")
+            .arg(&case)
+            .args(["--from", &format, "--into"])
+            .arg(&target)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        let code = output.status.code();
+        assert!(matches!(code, Some(1 | 2)), "{name}: {code:?} {stderr}");
+        let listed: Vec<&str> = stderr
+            .lines()
+            .filter(|l| l.starts_with("left out: "))
+            .collect();
+        assert!(!listed.is_empty(), "{name}: nothing listed: {stderr}");
+        for line in std::fs::read_to_string(case.join("expect.txt"))
+            .unwrap()
+            .lines()
+        {
+            let line = line.trim();
+            if !line.is_empty() && !line.starts_with('#') {
+                assert!(
+                    listed.iter().any(|l| l.contains(line) && l.contains(&name)),
+                    "{name}: {line:?} not in a line naming the file: {stderr}"
+                );
+            }
+        }
+        if code == Some(2) {
+            assert!(stderr.contains("nothing imported"), "{name}: {stderr}");
+            assert_eq!(before, snapshot(&target), "{name}: the dataset changed");
+        }
         cases += 1;
     }
     assert_eq!(cases, 21);

@@ -460,7 +460,7 @@ fn validation_lists_every_problem() {
         &json!({"schema_version": 1, "image": {"width": 8, "height": 6}}),
     );
     std::fs::remove_file(seq_dir.join("nir/0002.png")).unwrap();
-    std::fs::write(seq_dir.join("rgb/0004.jpg"), b"not read").unwrap();
+    std::fs::write(seq_dir.join("rgb/0004.bmp"), b"not read").unwrap();
     let report = validate_dataset(dir.path());
     let text = report.to_string();
     for expected in [
@@ -470,7 +470,7 @@ fn validation_lists_every_problem() {
         "0002.json: /image/height: \"six\" is not of type \"integer\" (type)",
         "nir/0002.png: NIR image is missing",
         "0003.json: annotation without an RGB image",
-        "0004.jpg: only PNG images are read",
+        "0004.bmp: only PNG, TIFF and JPEG images are read",
     ] {
         assert!(text.contains(expected), "missing {expected:?} in\n{text}");
     }

@@ -13,6 +13,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 mod commands;
 pub mod convert;
 pub mod export;
+pub mod ingest;
 pub mod landmarks;
 pub mod predict;
 
@@ -37,6 +38,10 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Create a new, empty dataset (dataset.json with defaults for everything not given)
+    New(ingest::NewArgs),
+    /// Add a sequence from folders of camera images (RGB and NIR paired by name)
+    AddSequence(ingest::AddSequenceArgs),
     /// Check a dataset against the schema and for semantic problems; exit 1 if there are any
     Validate(ValidateArgs),
     /// Generate a synthetic field dataset (seeded, byte-for-byte reproducible)
@@ -127,6 +132,8 @@ pub fn main() -> ExitCode {
             let _ = Cli::command().print_help();
             Ok(ExitCode::SUCCESS)
         }
+        Some(Command::New(args)) => ingest::new(&args, &ui).map(|()| ExitCode::SUCCESS),
+        Some(Command::AddSequence(args)) => ingest::add(&args, &ui).map(|()| ExitCode::SUCCESS),
         Some(Command::Validate(args)) => commands::validate(&args, &ui),
         Some(Command::Synth(args)) => commands::synth(&args, &ui).map(|()| ExitCode::SUCCESS),
         Some(Command::Gt(args)) => commands::gt(&args, &ui).map(|_| ExitCode::SUCCESS),
@@ -135,7 +142,7 @@ pub fn main() -> ExitCode {
         Some(Command::Eval(args)) => commands::eval(&args, &ui).map(|_| ExitCode::SUCCESS),
         Some(Command::Demo(args)) => commands::demo(&args, &ui).map(|()| ExitCode::SUCCESS),
         Some(Command::Export(args)) => export::run(&args, &ui).map(|()| ExitCode::SUCCESS),
-        Some(Command::Convert(args)) => convert::run(&args, &ui).map(|()| ExitCode::SUCCESS),
+        Some(Command::Convert(args)) => convert::run(&args, &ui),
         Some(Command::Landmarks(args)) => {
             landmarks::landmarks(&args, &ui).map(|()| ExitCode::SUCCESS)
         }

@@ -105,7 +105,7 @@ pub enum DatasetError {
         path: PathBuf,
         violations: Violations,
     },
-    #[error("cannot decode the PNG image (truncated or corrupt?): {source}: {}", path.display())]
+    #[error("cannot decode the image (truncated or corrupt?): {source}: {}", path.display())]
     Image {
         path: PathBuf,
         #[source]

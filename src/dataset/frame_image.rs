@@ -1,4 +1,4 @@
-//! Reading a frame's RGB and NIR PNG images into one 4-channel, 8- or 16-bit image.
+//! Reading a frame's RGB and NIR images (PNG, TIFF or JPEG) into one 4-channel, 8- or 16-bit image.
 
 use std::path::Path;
 
@@ -109,7 +109,7 @@ pub fn load_frame_image(frame: &Frame) -> Result<FrameImage, DatasetError> {
     })
 }
 
-/// Decodes one PNG file; `what` names it in errors (`"NIR image"`). A missing file is
+/// Decodes one image file (PNG, TIFF or JPEG, told by its signature); `what` names it in errors (`"NIR image"`). A missing file is
 /// [`DatasetError::Missing`]; a truncated or corrupt one [`DatasetError::Image`].
 pub fn read_png(path: &Path, what: &'static str) -> Result<DynamicImage, DatasetError> {
     let reader = ImageReader::open(path)
@@ -119,7 +119,7 @@ pub fn read_png(path: &Path, what: &'static str) -> Result<DynamicImage, Dataset
     reader.decode().map_err(|e| image_error(path, what, e))
 }
 
-/// Width and height from a PNG header, without decoding the pixels.
+/// Width and height from an image header, without decoding the pixels.
 pub fn read_png_size(path: &Path, what: &'static str) -> Result<ImageSize, DatasetError> {
     let (width, height) = image::image_dimensions(path).map_err(|e| image_error(path, what, e))?;
     Ok(ImageSize { width, height })

@@ -250,9 +250,9 @@ fn scan_frames(folders: &FrameFolders, issues: &mut Vec<Issue>) -> Vec<Frame> {
         ));
         return Vec::new();
     }
-    let rgb = files_with_ext(&folders.rgb, "png", issues);
-    let nir = files_with_ext(&folders.nir, "png", issues);
-    let annotations = files_with_ext(&folders.annotation, folders.annotation_ext, issues);
+    let rgb = files_with_ext(&folders.rgb, &FRAME_IMAGE_EXTS, issues);
+    let nir = files_with_ext(&folders.nir, &FRAME_IMAGE_EXTS, issues);
+    let annotations = files_with_ext(&folders.annotation, &[folders.annotation_ext], issues);
     let mut nir_index = Pairing::new(&nir, folders.match_numbers);
     let mut annotation_index = Pairing::new(&annotations, folders.match_numbers);
     let frames: Vec<Frame> = rgb
@@ -356,12 +356,15 @@ fn number_key(name: &str) -> Option<String> {
     Some(if trimmed.is_empty() { "0" } else { trimmed }.to_owned())
 }
 
-/// Image formats that people put in frame folders by mistake: only PNG frames are read.
-const OTHER_IMAGE_EXTS: [&str; 6] = ["jpg", "jpeg", "tif", "tiff", "bmp", "webp"];
+/// The image files a frame folder holds: PNG, TIFF and JPEG, as the camera wrote them.
+const FRAME_IMAGE_EXTS: [&str; 5] = crate::ingest::probe::IMAGE_EXTENSIONS;
+/// Image formats that people put in frame folders by mistake: they are not read.
+const OTHER_IMAGE_EXTS: [&str; 4] = ["bmp", "webp", "gif", "raw"];
 
-/// `(stem, path)` of the files in `dir` whose extension is `ext` (any case), in natural order.
-/// A missing folder has no files.
-fn files_with_ext(dir: &Path, ext: &str, issues: &mut Vec<Issue>) -> Vec<(String, PathBuf)> {
+/// `(stem, path)` of the files in `dir` whose extension is one of `exts` (any case), in natural
+/// order. A missing folder has no files. Two files of one stem (`0001.png` and `0001.tif`) are
+/// noted and the first in natural order of the full names is used.
+fn files_with_ext(dir: &Path, exts: &[&str], issues: &mut Vec<Issue>) -> Vec<(String, PathBuf)> {
     if !dir.is_dir() {
         return Vec::new();
     }
@@ -372,12 +375,25 @@ fn files_with_ext(dir: &Path, ext: &str, issues: &mut Vec<Issue>) -> Vec<(String
             return Vec::new();
         }
     };
-    let mut files = Vec::new();
+    let mut files: Vec<(String, PathBuf)> = Vec::new();
     for entry in entries.into_iter().filter(|e| !e.is_dir) {
         let Some((stem, entry_ext)) = entry.name.rsplit_once('.') else {
             continue;
         };
-        if entry_ext.eq_ignore_ascii_case(ext) && !stem.is_empty() {
+        if exts.iter().any(|ext| entry_ext.eq_ignore_ascii_case(ext)) && !stem.is_empty() {
+            if let Some((_, first)) = files.iter().find(|(s, _)| s == stem) {
+                issues.push(Issue::warning(
+                    &entry.path,
+                    format!(
+                        "a second image of frame {stem} ({} is used): this file is ignored",
+                        first
+                            .file_name()
+                            .map(|n| n.to_string_lossy())
+                            .unwrap_or_default()
+                    ),
+                ));
+                continue;
+            }
             files.push((stem.to_owned(), entry.path));
         } else if OTHER_IMAGE_EXTS
             .iter()
@@ -385,7 +401,9 @@ fn files_with_ext(dir: &Path, ext: &str, issues: &mut Vec<Issue>) -> Vec<(String
         {
             issues.push(Issue::warning(
                 &entry.path,
-                format!("only PNG images are read: this .{entry_ext} file is ignored"),
+                format!(
+                    "only PNG, TIFF and JPEG images are read: this .{entry_ext} file is ignored"
+                ),
             ));
         }
     }

@@ -4,8 +4,12 @@
 //! image's top-left corner, as ours; `keypoints` are pixel indices (the centre of the top-left
 //! pixel is (0, 0)), so a keypoint is our SEP − (0.5, 0.5) and is read back + (0.5, 0.5).
 //! Visibility is always 2. A polygon plant's keypoint is its derived SEP; on import the SEP is
-//! re-derived from the segmentation (the keypoint is only used for point classes).
+//! re-derived from the segmentation (the keypoint is only used for point classes). Point plants
+//! are written with the area (2σ)², σ the dataset's sigma in full-resolution pixels, so that
+//! pycocotools' keypoint similarity has a scale. Files written by datumaro (and so CVAT's COCO
+//! export) put keypoints on the corner origin instead: see [`CocoOrigin`].
 
+use std::collections::HashMap;
 use std::path::Path;
 
 use serde_json::{Value, json};
@@ -13,8 +17,8 @@ use serde_json::{Value, json};
 use crate::dataset::{DatasetMeta, FrameAnnotation, GeometryKind, ImageSize, Plant};
 use crate::geometry::Point;
 use crate::interop::{
-    FrameEntry, InteropError, SequenceAnnotations, known_classes, parse_error, polygon_plant,
-    status_from_name, status_name,
+    FrameEntry, InteropError, PlantIds, ReadContext, SequenceAnnotations, ShapeOrigin, parse_error,
+    polygon_plant, status_from_name, status_name,
 };
 
 const FORMAT: &str = "COCO JSON";
@@ -77,8 +81,17 @@ pub fn to_json(seq: &SequenceAnnotations, meta: &DatasetMeta) -> Value {
                 a["area"] = json!(area);
                 a["bbox"] = json!([x0, y0, x1 - x0, y1 - y0]);
             } else {
-                a["area"] = json!(0.0);
-                a["bbox"] = json!([plant.sep[0], plant.sep[1], 0.0, 0.0]);
+                // A point has no extent, but COCO's keypoint evaluation scales its tolerance by
+                // the square root of the area: give it the square of twice the dataset's sigma
+                // (full-resolution pixels), the ground truth's own scale, and the box of it.
+                let side = 2.0 * meta.default_sigma_px * f64::from(meta.network_downsample);
+                a["area"] = json!(side * side);
+                a["bbox"] = json!([
+                    plant.sep[0] - side / 2.0,
+                    plant.sep[1] - side / 2.0,
+                    side,
+                    side
+                ]);
             }
             annotations.push(a);
         }
@@ -97,14 +110,40 @@ fn num(v: Option<&Value>) -> Option<f64> {
     v.and_then(Value::as_f64)
 }
 
+/// Which origin a COCO file's keypoints use.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CocoOrigin {
+    /// Pixel indices unless the file looks written by datumaro or CVAT (annotations with an
+    /// `occluded` attribute): then continuous coordinates.
+    #[default]
+    Auto,
+    /// Continuous coordinates, the origin at the top-left corner of the top-left pixel (ours,
+    /// datumaro's and so CVAT's COCO export).
+    Corner,
+    /// Pixel indices: the centre of the top-left pixel is (0, 0) (COCO's keypoint tools,
+    /// detectron2, our export).
+    Centre,
+}
+
+/// A category: its name and the index of the keypoint that is the SEP (`None`: the category has
+/// several keypoints, none named `sep`).
+struct Category {
+    id: u64,
+    name: String,
+    sep_keypoint: Option<usize>,
+    keypoints: usize,
+}
+
 /// Reads one COCO file. The sequence is `sequence`, else `info.stemmark_sequence`, else
 /// `fallback` (the file's stem). Categories are matched to classes by name; an annotation of a
-/// polygon class needs a `segmentation` polygon (RLE masks are refused), one of a point class
-/// a keypoint.
+/// polygon class needs a `segmentation` polygon (the ring of largest area where there are
+/// several; RLE masks are left out), one of a point class a labelled keypoint (visibility 1 or
+/// 2; the keypoint named `sep` of a category with several). Duplicate image or category ids
+/// refuse the file (they would send annotations to the wrong frame or class).
 pub fn from_json(
     text: &str,
     path: &Path,
-    meta: &DatasetMeta,
+    ctx: &mut ReadContext<'_>,
     sequence: Option<&str>,
     fallback: &str,
 ) -> Result<SequenceAnnotations, InteropError> {
@@ -114,7 +153,8 @@ pub fn from_json(
             .and_then(Value::as_array)
             .ok_or_else(|| parse_error(FORMAT, path, format!("{key} must be a list")))
     };
-    let mut categories = Vec::new();
+    let mut categories: HashMap<u64, Category> = HashMap::new();
+    let mut duplicate_categories = Vec::new();
     for c in list("categories")? {
         let (Some(id), Some(name)) = (
             c.get("id").and_then(Value::as_u64),
@@ -126,9 +166,38 @@ pub fn from_json(
                 "a category needs an id and a name",
             ));
         };
-        categories.push((id, name.to_owned()));
+        let names: Vec<&str> = c
+            .get("keypoints")
+            .and_then(Value::as_array)
+            .map(|k| k.iter().filter_map(Value::as_str).collect())
+            .unwrap_or_default();
+        let sep_keypoint = match names.len() {
+            0 | 1 => Some(0),
+            _ => names.iter().position(|n| n.eq_ignore_ascii_case("sep")),
+        };
+        let category = Category {
+            id,
+            name: name.to_owned(),
+            sep_keypoint,
+            keypoints: names.len(),
+        };
+        if let Some(first) = categories.insert(id, category) {
+            duplicate_categories.push(format!("{id} ({} and {name})", first.name));
+        }
     }
-    let mut frames: Vec<(u64, FrameEntry)> = Vec::new();
+    if !duplicate_categories.is_empty() {
+        return Err(parse_error(
+            FORMAT,
+            path,
+            format!(
+                "duplicate category ids: {}; each category needs an id of its own",
+                duplicate_categories.join(", ")
+            ),
+        ));
+    }
+    let mut frames: Vec<FrameEntry> = Vec::new();
+    let mut frame_of_image: HashMap<u64, usize> = HashMap::new();
+    let mut duplicate_images = Vec::new();
     for img in list("images")? {
         let id = img.get("id").and_then(Value::as_u64);
         let file = img.get("file_name").and_then(Value::as_str);
@@ -147,6 +216,14 @@ pub fn from_json(
                 "an image needs id, file_name, width and height",
             ));
         };
+        if let Some(&first) = frame_of_image.get(&id) {
+            let first = frames
+                .get(first)
+                .map(|f| f.image_file.clone())
+                .unwrap_or_default();
+            duplicate_images.push(format!("{id} ({first} and {file})"));
+            continue;
+        }
         let mut annotation = FrameAnnotation::new(ImageSize { width, height });
         annotation.status = status_from_name(img.get("stemmark_status").and_then(Value::as_str));
         let image_file = file.rsplit(['/', '\\']).next().unwrap_or(file).to_owned();
@@ -154,110 +231,78 @@ pub fn from_json(
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
-        frames.push((
-            id,
-            FrameEntry {
-                frame,
-                image_file,
-                annotation,
-                source: path.to_owned(),
-            },
+        frame_of_image.insert(id, frames.len());
+        frames.push(FrameEntry {
+            frame,
+            image_file,
+            annotation,
+            source: path.to_owned(),
+            origins: Vec::new(),
+        });
+    }
+    if !duplicate_images.is_empty() {
+        return Err(parse_error(
+            FORMAT,
+            path,
+            format!(
+                "duplicate image ids: {}; their annotations could not be told apart",
+                duplicate_images.join(", ")
+            ),
         ));
     }
-    for (i, a) in list("annotations")?.iter().enumerate() {
-        let where_ = || format!("annotations[{i}]");
-        let image_id = a.get("image_id").and_then(Value::as_u64);
-        let Some(entry) = frames
-            .iter_mut()
-            .find(|(id, _)| Some(*id) == image_id)
-            .map(|(_, e)| e)
-        else {
-            return Err(parse_error(
-                FORMAT,
-                path,
-                format!("{}: no image with its image_id", where_()),
-            ));
-        };
-        let category_id = a.get("category_id").and_then(Value::as_u64);
-        let Some((_, name)) = categories.iter().find(|(id, _)| Some(*id) == category_id) else {
-            return Err(parse_error(
-                FORMAT,
-                path,
-                format!("{}: no category with its category_id", where_()),
-            ));
-        };
-        let Some(class) = meta.class(name) else {
-            return Err(InteropError::UnknownClass {
-                class: name.clone(),
-                known: known_classes(meta),
-                path: path.to_owned(),
-            });
-        };
-        let attributes = a.get("attributes");
-        let ann = &mut entry.annotation;
-        let id = attributes
-            .and_then(|at| at.get("plant_id"))
+    let annotations = list("annotations")?;
+    let corner = match ctx.options.coco_origin {
+        CocoOrigin::Corner => true,
+        CocoOrigin::Centre => false,
+        CocoOrigin::Auto => annotations
+            .iter()
+            .any(|a| a.pointer("/attributes/occluded").is_some()),
+    };
+    let shift = if corner { 0.0 } else { 0.5 };
+    let mut ids: HashMap<usize, PlantIds> = HashMap::new();
+    for (i, a) in annotations.iter().enumerate() {
+        let label = a
+            .get("category_id")
             .and_then(Value::as_u64)
-            .filter(|id| ann.plants.iter().all(|p| p.id != *id))
-            .unwrap_or_else(|| ann.next_plant_id());
-        let mut plant = match class.geometry {
-            GeometryKind::Point => {
-                let k = a.get("keypoints").and_then(Value::as_array);
-                let (Some(x), Some(y)) = (
-                    num(k.and_then(|k| k.first())),
-                    num(k.and_then(|k| k.get(1))),
-                ) else {
-                    return Err(parse_error(
-                        FORMAT,
-                        path,
-                        format!("{}: a point class needs keypoints [x, y, v]", where_()),
-                    ));
-                };
-                Plant::point(id, name, Point::new(x + 0.5, y + 0.5))
-            }
-            GeometryKind::Polygon => {
-                let Some(seg) = a.get("segmentation") else {
-                    return Err(parse_error(
-                        FORMAT,
-                        path,
-                        format!("{}: a polygon class needs a segmentation", where_()),
-                    ));
-                };
-                let Some(ring) = seg
-                    .as_array()
-                    .and_then(|s| s.first())
-                    .and_then(Value::as_array)
-                else {
-                    return Err(InteropError::UnsupportedShape {
-                        format: FORMAT,
-                        shape: "RLE segmentation".to_owned(),
-                        label: name.clone(),
-                        supported: "polygon segmentations and keypoints",
-                        path: path.to_owned(),
-                    });
-                };
-                let coords: Option<Vec<f64>> = ring.iter().map(Value::as_f64).collect();
-                let Some(coords) = coords.filter(|c| c.len() % 2 == 0) else {
-                    return Err(parse_error(
-                        FORMAT,
-                        path,
-                        format!("{}: a segmentation is [x1, y1, x2, y2, ...]", where_()),
-                    ));
-                };
-                let poly: Vec<[f64; 2]> = coords.chunks_exact(2).map(|c| [c[0], c[1]]).collect();
-                polygon_plant(id, name, poly)
-            }
+            .and_then(|c| categories.get(&c))
+            .map(|c| c.name.clone())
+            .unwrap_or_default();
+        let frame_index = a
+            .get("image_id")
+            .and_then(Value::as_u64)
+            .and_then(|id| frame_of_image.get(&id))
+            .copied();
+        let result = match frame_index.and_then(|k| frames.get(k).map(|f| (k, f.annotation.image)))
+        {
+            None => Err(parse_error(
+                FORMAT,
+                path,
+                format!("annotations[{i}]: no image with its image_id"),
+            )),
+            Some((k, image)) => annotation_plant(
+                a,
+                i,
+                &categories,
+                image,
+                shift,
+                path,
+                ctx,
+                ids.entry(k).or_default(),
+            )
+            .map(|plant| (k, plant)),
         };
-        plant.uncertain = attributes
-            .and_then(|at| at.get("uncertain"))
-            .and_then(Value::as_bool)
-            .unwrap_or(false);
-        plant.note = attributes
-            .and_then(|at| at.get("note"))
-            .and_then(Value::as_str)
-            .filter(|n| !n.is_empty())
-            .map(str::to_owned);
-        ann.plants.push(plant);
+        match result {
+            Ok((k, plant)) => {
+                if let Some(entry) = frames.get_mut(k) {
+                    entry.annotation.plants.push(plant);
+                    entry.origins.push(ShapeOrigin {
+                        index: i,
+                        label: label.clone(),
+                    });
+                }
+            }
+            Err(error) => ctx.leave_out(path, Some(i), &label, error)?,
+        }
     }
     let sequence = sequence
         .map(str::to_owned)
@@ -267,8 +312,175 @@ pub fn from_json(
                 .map(str::to_owned)
         })
         .unwrap_or_else(|| fallback.to_owned());
-    Ok(SequenceAnnotations {
-        sequence,
-        frames: frames.into_iter().map(|(_, e)| e).collect(),
-    })
+    Ok(SequenceAnnotations { sequence, frames })
+}
+
+/// The plant of annotation `i`, or why it cannot be one.
+#[allow(clippy::too_many_arguments)] // One call site; a struct would only rename them.
+fn annotation_plant(
+    a: &Value,
+    i: usize,
+    categories: &HashMap<u64, Category>,
+    image: ImageSize,
+    shift: f64,
+    path: &Path,
+    ctx: &mut ReadContext<'_>,
+    ids: &mut PlantIds,
+) -> Result<Plant, InteropError> {
+    let where_ = || format!("annotations[{i}]");
+    let category_id = a.get("category_id").and_then(Value::as_u64);
+    let Some(category) = category_id.and_then(|c| categories.get(&c)) else {
+        return Err(parse_error(
+            FORMAT,
+            path,
+            format!("{}: no category with its category_id", where_()),
+        ));
+    };
+    let segmentation = a.get("segmentation").filter(|s| !s.is_null());
+    let has_polygon = segmentation
+        .and_then(Value::as_array)
+        .is_some_and(|s| !s.is_empty());
+    let geometry = if has_polygon || segmentation.is_some_and(Value::is_object) {
+        GeometryKind::Polygon
+    } else {
+        GeometryKind::Point
+    };
+    let class = ctx.class_for(&category.name, geometry, path)?;
+    let name = class.name.clone();
+    let attributes = a.get("attributes");
+    let id = ids.take(
+        attributes
+            .and_then(|at| at.get("plant_id"))
+            .and_then(Value::as_u64),
+    );
+    let mut plant = match class.geometry {
+        GeometryKind::Point => {
+            let Some(k) = category.sep_keypoint else {
+                return Err(parse_error(
+                    FORMAT,
+                    path,
+                    format!(
+                        "{}: category {} (id {}) has {} keypoints and none is named \"sep\"; \
+                         stemmark imports one keypoint per plant",
+                        where_(),
+                        category.name,
+                        category.id,
+                        category.keypoints
+                    ),
+                ));
+            };
+            let kp = a.get("keypoints").and_then(Value::as_array);
+            let at = |j: usize| num(kp.and_then(|kp| kp.get(3 * k + j)));
+            let (Some(x), Some(y)) = (at(0), at(1)) else {
+                return Err(parse_error(
+                    FORMAT,
+                    path,
+                    format!("{}: a point class needs keypoints [x, y, v]", where_()),
+                ));
+            };
+            if at(2) == Some(0.0) {
+                return Err(parse_error(
+                    FORMAT,
+                    path,
+                    format!("{}: the keypoint is not labelled (visibility 0)", where_()),
+                ));
+            }
+            // Within half a pixel outside the image, a point is on the border under the other
+            // origin convention: put it on the border rather than refuse it.
+            let clamp = |v: f64, max: u32| {
+                let max = f64::from(max);
+                if (-0.5..0.0).contains(&v) {
+                    0.0
+                } else if v > max && v <= max + 0.5 {
+                    max
+                } else {
+                    v
+                }
+            };
+            Plant::point(
+                id,
+                &name,
+                Point::new(
+                    clamp(x + shift, image.width),
+                    clamp(y + shift, image.height),
+                ),
+            )
+        }
+        GeometryKind::Polygon => {
+            let Some(seg) = segmentation else {
+                return Err(parse_error(
+                    FORMAT,
+                    path,
+                    format!("{}: a polygon class needs a segmentation", where_()),
+                ));
+            };
+            let Some(rings) = seg.as_array() else {
+                return Err(InteropError::UnsupportedShape {
+                    format: FORMAT,
+                    shape: "RLE segmentation".to_owned(),
+                    label: name,
+                    supported: "polygon segmentations and keypoints",
+                    path: path.to_owned(),
+                });
+            };
+            if rings.is_empty() {
+                return Err(parse_error(
+                    FORMAT,
+                    path,
+                    format!("{}: the segmentation is empty ([])", where_()),
+                ));
+            }
+            let mut best: Option<(f64, Vec<[f64; 2]>)> = None;
+            for ring in rings {
+                let coords: Option<Vec<f64>> = ring
+                    .as_array()
+                    .and_then(|r| r.iter().map(Value::as_f64).collect());
+                let Some(coords) = coords.filter(|c| c.len() % 2 == 0) else {
+                    return Err(parse_error(
+                        FORMAT,
+                        path,
+                        format!("{}: a segmentation is [x1, y1, x2, y2, ...]", where_()),
+                    ));
+                };
+                ctx.check_vertex_count(coords.len() / 2, path)?;
+                let poly: Vec<[f64; 2]> = coords
+                    .chunks_exact(2)
+                    .filter_map(|c| Some([*c.first()?, *c.get(1)?]))
+                    .collect();
+                let area = crate::geometry::polygon_sep_of(&poly).map_or(-1.0, |s| s.area_px2);
+                if best.as_ref().is_none_or(|(a, _)| area > *a) {
+                    best = Some((area, poly));
+                }
+            }
+            let Some((_, poly)) = best else {
+                return Err(parse_error(
+                    FORMAT,
+                    path,
+                    format!("{}: the segmentation is empty ([])", where_()),
+                ));
+            };
+            if rings.len() > 1 {
+                ctx.note(
+                    path,
+                    Some(i),
+                    &name,
+                    format!(
+                        "the segmentation has {} rings: the one of largest area is imported",
+                        rings.len()
+                    ),
+                );
+            }
+            polygon_plant(id, &name, poly)
+        }
+    };
+    plant.uncertain = attributes
+        .and_then(|at| at.get("uncertain"))
+        .and_then(Value::as_bool)
+        .unwrap_or(false);
+    plant.note = attributes
+        .and_then(|at| at.get("note"))
+        .and_then(Value::as_str)
+        .filter(|n| !n.is_empty())
+        .map(str::to_owned);
+    Ok(plant)
 }

@@ -4,8 +4,10 @@
 //! they are written and read unchanged (`points="x1,y1;x2,y2"`). We write full precision; note
 //! that CVAT itself writes two decimals when it exports, so a file that went through CVAT keeps
 //! SEPs to 0.005 px. The `uncertain` checkbox attribute, and `note` and `plant_id` text
-//! attributes, are declared on every label in `<meta>`. CVAT has no frame status: imported
-//! frames are done.
+//! attributes, are declared on every label in `<meta>`. CVAT has no frame status: we write ours as
+//! a `stemmark_status` attribute of `<image>` and read it back; frames without one are done.
+//! A "CVAT for video" file (`<track>` elements) is refused with a message saying to export the
+//! task as CVAT for images.
 //!
 //! Reading is a small event loop over quick-xml rather than serde, so that an unsupported shape
 //! (`<box>`, `<polyline>`, `<ellipse>`, `<mask>`, `<skeleton>`, `<cuboid>`, `<tag>`) is a clear
@@ -18,10 +20,11 @@ use quick_xml::Reader;
 use quick_xml::escape::escape;
 use quick_xml::events::{BytesStart, Event};
 
-use crate::dataset::{DatasetMeta, FrameAnnotation, FrameStatus, GeometryKind, ImageSize, Plant};
+use crate::dataset::{DatasetMeta, FrameAnnotation, GeometryKind, ImageSize, Plant};
 use crate::geometry::Point;
 use crate::interop::{
-    FrameEntry, InteropError, SequenceAnnotations, known_classes, parse_error, polygon_plant,
+    FrameEntry, InteropError, PlantIds, ReadContext, SequenceAnnotations, ShapeOrigin, parse_error,
+    polygon_plant, status_from_name, status_name,
 };
 
 const FORMAT: &str = "CVAT 1.1 XML";
@@ -68,10 +71,11 @@ pub fn to_xml(seq: &SequenceAnnotations, meta: &DatasetMeta) -> String {
         let ann = &frame.annotation;
         let _ = writeln!(
             x,
-            "  <image id=\"{id}\" name=\"{}\" width=\"{}\" height=\"{}\">",
+            "  <image id=\"{id}\" name=\"{}\" width=\"{}\" height=\"{}\" stemmark_status=\"{}\">",
             escape(frame.image_file.as_str()),
             ann.image.width,
-            ann.image.height
+            ann.image.height,
+            status_name(ann.status)
         );
         for plant in &ann.plants {
             let (tag, points) = match &plant.polygon {
@@ -115,9 +119,12 @@ pub fn to_xml(seq: &SequenceAnnotations, meta: &DatasetMeta) -> String {
 }
 
 struct Shape {
+    /// The shape's index among the file's shapes, for the report.
+    index: usize,
     polygon: bool,
     label: String,
-    points: Vec<[f64; 2]>,
+    /// The points, or why they cannot be read.
+    points: Result<Vec<[f64; 2]>, String>,
     attributes: Vec<(String, String)>,
 }
 
@@ -156,10 +163,12 @@ fn parse_points(text: &str, path: &Path) -> Result<Vec<[f64; 2]>, InteropError> 
 pub fn from_xml(
     text: &str,
     path: &Path,
-    meta: &DatasetMeta,
+    ctx: &mut ReadContext<'_>,
     sequence: Option<&str>,
     fallback: &str,
 ) -> Result<SequenceAnnotations, InteropError> {
+    let mut shapes_seen = 0usize;
+    let mut ids = PlantIds::default();
     let mut reader = Reader::from_str(text);
     reader.config_mut().trim_text(false);
     let mut frames: Vec<FrameEntry> = Vec::new();
@@ -199,33 +208,52 @@ pub fn from_xml(
                             .map(|s| s.to_string_lossy().into_owned())
                             .unwrap_or_default();
                         let mut annotation = FrameAnnotation::new(ImageSize { width, height });
-                        annotation.status = FrameStatus::Done;
+                        annotation.status = status_from_name(get("stemmark_status")?.as_deref());
+                        ids = PlantIds::default();
                         frames.push(FrameEntry {
                             frame,
                             image_file,
                             annotation,
                             source: path.to_owned(),
+                            origins: Vec::new(),
                         });
+                    }
+                    "track" => {
+                        return Err(parse_error(
+                            FORMAT,
+                            path,
+                            "this is a \"CVAT for video\" file (<track> elements), which \
+                             stemmark does not import: export the task as \"CVAT for images 1.1\"",
+                        ));
                     }
                     "points" | "polygon" if in_image => {
                         let label = attr(&e, "label", path)?.unwrap_or_default();
                         let points =
-                            parse_points(&attr(&e, "points", path)?.unwrap_or_default(), path)?;
+                            parse_points(&attr(&e, "points", path)?.unwrap_or_default(), path)
+                                .map_err(|error| match error {
+                                    InteropError::Parse { message, .. } => message,
+                                    other => other.to_string(),
+                                });
                         shape = Some(Shape {
+                            index: shapes_seen,
                             polygon: name == "polygon",
                             label,
                             points,
                             attributes: Vec::new(),
                         });
+                        shapes_seen += 1;
                     }
                     other if in_image && UNSUPPORTED.contains(&other) => {
-                        return Err(InteropError::UnsupportedShape {
+                        let label = attr(&e, "label", path)?.unwrap_or_default();
+                        let error = InteropError::UnsupportedShape {
                             format: FORMAT,
                             shape: other.to_owned(),
-                            label: attr(&e, "label", path)?.unwrap_or_default(),
+                            label: label.clone(),
                             supported: "points and polygon",
                             path: path.to_owned(),
-                        });
+                        };
+                        ctx.leave_out(path, Some(shapes_seen), &label, error)?;
+                        shapes_seen += 1;
                     }
                     "attribute" if shape.is_some() => {
                         attribute =
@@ -235,7 +263,15 @@ pub fn from_xml(
                 }
                 text_buf.clear();
                 if empty {
-                    finish(&name, &mut shape, &mut attribute, &mut frames, meta, path)?;
+                    finish(
+                        &name,
+                        &mut shape,
+                        &mut attribute,
+                        &mut frames,
+                        ctx,
+                        &mut ids,
+                        path,
+                    )?;
                 } else {
                     stack.push(name);
                 }
@@ -277,7 +313,15 @@ pub fn from_xml(
                 if name == "name" && stack.last().is_some_and(|s| s == "task") {
                     task_name = Some(text_buf.trim().to_owned());
                 }
-                finish(&name, &mut shape, &mut attribute, &mut frames, meta, path)?;
+                finish(
+                    &name,
+                    &mut shape,
+                    &mut attribute,
+                    &mut frames,
+                    ctx,
+                    &mut ids,
+                    path,
+                )?;
                 text_buf.clear();
             }
             Event::Eof => {
@@ -306,7 +350,8 @@ fn finish(
     shape: &mut Option<Shape>,
     attribute: &mut Option<(String, String)>,
     frames: &mut [FrameEntry],
-    meta: &DatasetMeta,
+    ctx: &mut ReadContext<'_>,
+    ids: &mut PlantIds,
     path: &Path,
 ) -> Result<(), InteropError> {
     match name {
@@ -322,63 +367,75 @@ fn finish(
             let Some(entry) = frames.last_mut() else {
                 return Ok(());
             };
-            let Some(class) = meta.class(&s.label) else {
-                return Err(InteropError::UnknownClass {
-                    class: s.label,
-                    known: known_classes(meta),
-                    path: path.to_owned(),
-                });
-            };
-            let wanted = if s.polygon {
-                GeometryKind::Polygon
-            } else {
-                GeometryKind::Point
-            };
-            if class.geometry != wanted {
-                return Err(parse_error(
-                    FORMAT,
-                    path,
-                    format!(
-                        "class {} is annotated with a {name} shape; its geometry is {:?}",
-                        s.label, class.geometry
-                    ),
-                ));
-            }
-            let value = |k: &str| {
-                s.attributes
-                    .iter()
-                    .find(|(n, _)| n == k)
-                    .map(|(_, v)| v.clone())
-            };
-            let ann = &mut entry.annotation;
-            let id = value("plant_id")
-                .and_then(|v| v.trim().parse::<u64>().ok())
-                .filter(|id| ann.plants.iter().all(|p| p.id != *id))
-                .unwrap_or_else(|| ann.next_plant_id());
-            let mut plants = Vec::new();
-            if s.polygon {
-                plants.push(polygon_plant(id, &s.label, s.points.clone()));
-            } else {
-                // A CVAT points shape may hold several points: one plant each.
-                for (k, p) in s.points.iter().enumerate() {
-                    let pid = if k == 0 {
-                        id
-                    } else {
-                        ann.next_plant_id().max(id + 1) + k as u64
-                    };
-                    plants.push(Plant::point(pid, &s.label, Point::new(p[0], p[1])));
+            let (index, label) = (s.index, s.label.clone());
+            match shape_plants(s, name, ctx, ids, path) {
+                Ok(plants) => {
+                    for plant in plants {
+                        entry.annotation.plants.push(plant);
+                        entry.origins.push(ShapeOrigin {
+                            index,
+                            label: label.clone(),
+                        });
+                    }
                 }
-            }
-            let uncertain =
-                value("uncertain").is_some_and(|v| v.trim().eq_ignore_ascii_case("true"));
-            let note = value("note").filter(|n| !n.is_empty());
-            for mut plant in plants {
-                plant.uncertain = uncertain;
-                plant.note = note.clone();
-                ann.plants.push(plant);
+                Err(error) => ctx.leave_out(path, Some(index), &label, error)?,
             }
         }
         _ => {}
     }
     Ok(())
+}
+
+/// The plants of one shape (a `<points>` shape may hold several points: one plant each).
+fn shape_plants(
+    s: Shape,
+    name: &str,
+    ctx: &mut ReadContext<'_>,
+    ids: &mut PlantIds,
+    path: &Path,
+) -> Result<Vec<Plant>, InteropError> {
+    let wanted = if s.polygon {
+        GeometryKind::Polygon
+    } else {
+        GeometryKind::Point
+    };
+    let class = ctx.class_for(&s.label, wanted, path)?;
+    let points = s
+        .points
+        .map_err(|message| parse_error(FORMAT, path, message))?;
+    ctx.check_vertex_count(points.len(), path)?;
+    if class.geometry != wanted {
+        return Err(parse_error(
+            FORMAT,
+            path,
+            format!(
+                "class {} is annotated with a {name} shape; its geometry is {:?}",
+                s.label, class.geometry
+            ),
+        ));
+    }
+    let value = |k: &str| {
+        s.attributes
+            .iter()
+            .find(|(n, _)| n == k)
+            .map(|(_, v)| v.clone())
+    };
+    let mut plants = Vec::new();
+    if s.polygon {
+        let id = ids.take(value("plant_id").and_then(|v| v.trim().parse::<u64>().ok()));
+        plants.push(polygon_plant(id, &class.name, points));
+    } else {
+        let first = value("plant_id").and_then(|v| v.trim().parse::<u64>().ok());
+        for (k, p) in points.iter().enumerate() {
+            let id = ids.take(if k == 0 { first } else { None });
+            plants.push(Plant::point(id, &class.name, Point::new(p[0], p[1])));
+        }
+    }
+    let uncertain = value("uncertain").is_some_and(|v| v.trim().eq_ignore_ascii_case("true"));
+    let note = value("note").filter(|n| !n.is_empty());
+    for plant in &mut plants {
+        plant.uncertain = uncertain;
+        plant.note = note.clone();
+    }
+    Ok(plants)
 }

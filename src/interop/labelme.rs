@@ -7,10 +7,10 @@ use std::path::Path;
 
 use serde_json::{Map, Value, json};
 
-use crate::dataset::{DatasetMeta, FrameAnnotation, GeometryKind, ImageSize, Plant};
+use crate::dataset::{FrameAnnotation, GeometryKind, ImageSize, Plant};
 use crate::interop::{
-    FrameEntry, InteropError, known_classes, parse_error, polygon_plant, status_from_name,
-    status_name,
+    FrameEntry, InteropError, PlantIds, ReadContext, ShapeOrigin, parse_error, polygon_plant,
+    status_from_name, status_name,
 };
 
 const FORMAT: &str = "LabelMe JSON";
@@ -59,11 +59,16 @@ pub fn to_json(entry: &FrameEntry) -> Value {
     })
 }
 
-/// Reads one LabelMe file. Shapes other than `point` and `polygon` (rectangle, circle, line,
-/// linestrip, mask, …) are an error naming the file and the shape; so is a label that is not a
-/// class of `meta`, or a shape whose type does not fit its class's geometry. Plant ids come
-/// from `group_id` (1, 2, … where it is missing or repeated).
-pub fn from_json(text: &str, path: &Path, meta: &DatasetMeta) -> Result<FrameEntry, InteropError> {
+/// Reads one LabelMe file. A shape that cannot be imported (a type other than `point` and
+/// `polygon`, a label that is no class of the dataset, a type that does not fit its class's
+/// geometry, bad points) is left out and listed in `ctx` (an error naming the file and the shape
+/// when strict). Plant ids come from `group_id` (the next free id where it is missing or
+/// repeated).
+pub fn from_json(
+    text: &str,
+    path: &Path,
+    ctx: &mut ReadContext<'_>,
+) -> Result<FrameEntry, InteropError> {
     let doc: Value = serde_json::from_str(text).map_err(|e| parse_error(FORMAT, path, e))?;
     let field = |key: &str| doc.get(key);
     let dim = |key: &str| -> Result<u32, InteropError> {
@@ -101,16 +106,60 @@ pub fn from_json(text: &str, path: &Path, meta: &DatasetMeta) -> Result<FrameEnt
     let shapes = field("shapes")
         .and_then(Value::as_array)
         .ok_or_else(|| parse_error(FORMAT, path, "shapes must be a list"))?;
+    let mut ids = PlantIds::default();
+    let mut origins = Vec::new();
     for (i, shape) in shapes.iter().enumerate() {
-        let label = shape
-            .get("label")
-            .and_then(Value::as_str)
-            .ok_or_else(|| parse_error(FORMAT, path, format!("shapes[{i}] has no label")))?;
-        let shape_type = shape
-            .get("shape_type")
-            .and_then(Value::as_str)
-            .unwrap_or("polygon");
-        if !matches!(shape_type, "point" | "polygon") {
+        let label = shape.get("label").and_then(Value::as_str).unwrap_or("");
+        match shape_plant(shape, i, path, ctx, &mut ids) {
+            Ok(mut plant) => {
+                plant.uncertain = shape
+                    .get("flags")
+                    .and_then(|f| f.get("uncertain"))
+                    .and_then(Value::as_bool)
+                    .unwrap_or(false);
+                plant.note = shape
+                    .get("description")
+                    .and_then(Value::as_str)
+                    .filter(|d| !d.is_empty())
+                    .map(str::to_owned);
+                ann.plants.push(plant);
+                origins.push(ShapeOrigin {
+                    index: i,
+                    label: label.to_owned(),
+                });
+            }
+            Err(error) => ctx.leave_out(path, Some(i), label, error)?,
+        }
+    }
+    Ok(FrameEntry {
+        frame,
+        image_file,
+        annotation: ann,
+        source: path.to_owned(),
+        origins,
+    })
+}
+
+/// The plant of shape `i`, or why it cannot be one.
+fn shape_plant(
+    shape: &Value,
+    i: usize,
+    path: &Path,
+    ctx: &mut ReadContext<'_>,
+    ids: &mut PlantIds,
+) -> Result<Plant, InteropError> {
+    let label = shape
+        .get("label")
+        .and_then(Value::as_str)
+        .ok_or_else(|| parse_error(FORMAT, path, format!("shapes[{i}] has no label")))?;
+    let shape_type = shape
+        .get("shape_type")
+        .and_then(Value::as_str)
+        .unwrap_or("polygon");
+    let wanted = match shape_type {
+        "point" => GeometryKind::Point,
+        "polygon" => GeometryKind::Polygon,
+        _ => {
             return Err(InteropError::UnsupportedShape {
                 format: FORMAT,
                 shape: shape_type.to_owned(),
@@ -119,83 +168,52 @@ pub fn from_json(text: &str, path: &Path, meta: &DatasetMeta) -> Result<FrameEnt
                 path: path.to_owned(),
             });
         }
-        let Some(class) = meta.class(label) else {
-            return Err(InteropError::UnknownClass {
-                class: label.to_owned(),
-                known: known_classes(meta),
-                path: path.to_owned(),
-            });
-        };
-        let points = shape
-            .get("points")
-            .and_then(Value::as_array)
-            .ok_or_else(|| parse_error(FORMAT, path, format!("shapes[{i}] has no points")))?;
-        let mut vertices = Vec::with_capacity(points.len());
-        for p in points {
-            let xy = p.as_array().and_then(|a| {
-                Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?]).filter(|_| a.len() == 2)
-            });
-            let Some(xy) = xy else {
-                return Err(parse_error(
-                    FORMAT,
-                    path,
-                    format!("shapes[{i}]: a point must be [x, y] numbers"),
-                ));
-            };
-            vertices.push(xy);
-        }
-        let wanted = if shape_type == "point" {
-            GeometryKind::Point
-        } else {
-            GeometryKind::Polygon
-        };
-        if class.geometry != wanted {
+    };
+    let class = ctx.class_for(label, wanted, path)?;
+    let points = shape
+        .get("points")
+        .and_then(Value::as_array)
+        .ok_or_else(|| parse_error(FORMAT, path, format!("shapes[{i}] has no points")))?;
+    ctx.check_vertex_count(points.len(), path)?;
+    let mut vertices = Vec::with_capacity(points.len());
+    for p in points {
+        let xy = p.as_array().and_then(|a| {
+            Some([a.first()?.as_f64()?, a.get(1)?.as_f64()?]).filter(|_| a.len() == 2)
+        });
+        let Some(xy) = xy else {
             return Err(parse_error(
                 FORMAT,
                 path,
-                format!(
-                    "shapes[{i}]: class {label} is annotated with a {:?} shape, not a {shape_type}",
-                    class.geometry
-                ),
+                format!("shapes[{i}]: a point must be [x, y] numbers"),
             ));
-        }
-        let id = shape
-            .get("group_id")
-            .and_then(Value::as_u64)
-            .filter(|id| ann.plants.iter().all(|p| p.id != *id))
-            .unwrap_or_else(|| ann.next_plant_id());
-        let mut plant = match wanted {
-            GeometryKind::Point => {
-                let [x, y] = match vertices.as_slice() {
-                    [one] => *one,
-                    _ => {
-                        return Err(parse_error(
-                            FORMAT,
-                            path,
-                            format!("shapes[{i}]: a point shape needs exactly one point"),
-                        ));
-                    }
-                };
-                Plant::point(id, label, crate::geometry::Point::new(x, y))
-            }
-            GeometryKind::Polygon => polygon_plant(id, label, vertices),
         };
-        plant.uncertain = shape
-            .get("flags")
-            .and_then(|f| f.get("uncertain"))
-            .and_then(Value::as_bool)
-            .unwrap_or(false);
-        plant.note = shape
-            .get("description")
-            .and_then(Value::as_str)
-            .filter(|d| !d.is_empty())
-            .map(str::to_owned);
-        ann.plants.push(plant);
+        vertices.push(xy);
     }
-    Ok(FrameEntry {
-        frame,
-        image_file,
-        annotation: ann,
-        source: path.to_owned(),
+    if class.geometry != wanted {
+        return Err(parse_error(
+            FORMAT,
+            path,
+            format!(
+                "shapes[{i}]: class {label} is annotated with a {:?} shape, not a {shape_type}",
+                class.geometry
+            ),
+        ));
+    }
+    let id = ids.take(shape.get("group_id").and_then(Value::as_u64));
+    Ok(match wanted {
+        GeometryKind::Point => {
+            let [x, y] = match vertices.as_slice() {
+                [one] => *one,
+                _ => {
+                    return Err(parse_error(
+                        FORMAT,
+                        path,
+                        format!("shapes[{i}]: a point shape needs exactly one point"),
+                    ));
+                }
+            };
+            Plant::point(id, &class.name, crate::geometry::Point::new(x, y))
+        }
+        GeometryKind::Polygon => polygon_plant(id, &class.name, vertices),
     })
 }
