@@ -438,7 +438,8 @@ fn check_predictions_folder(dir: &Path) -> Vec<Problem> {
 /// - `image` equals `image_size` (the RGB image's size), when given;
 /// - plant ids are unique in the frame (the second and later uses are reported);
 /// - each polygon is valid (≥ 3 distinct vertices, area above 0.5 px², not self-intersecting);
-///   an invalid one keeps its stored `sep`;
+///   an invalid one keeps its stored `sep`; no vertex lies more than the image's width (height)
+///   left of or right of (above or below) the image;
 /// - each SEP is finite and inside the image, borders included: 0 ≤ x ≤ width, 0 ≤ y ≤ height;
 /// - with `meta`: each class is defined in `dataset.json`, and a plant with a polygon has a class
 ///   of polygon geometry, a plant without one a class of point geometry.
@@ -475,6 +476,25 @@ pub fn check_annotation(
             first_use.insert(id, i);
         }
         if let Some(polygon) = &plant.polygon {
+            // A vertex may lie outside the image (a region cut by the border), but not further
+            // out than the image's own size: such a vertex is a typo or a broken file.
+            if let Some((k, v)) = polygon.iter().enumerate().find(|(_, v)| {
+                v[0].is_finite()
+                    && v[1].is_finite()
+                    && (!(-width..=2.0 * width).contains(&v[0])
+                        || !(-height..=2.0 * height).contains(&v[1]))
+            }) {
+                violations.push(Violation::new(
+                    format!("{at}/polygon/{k}"),
+                    format!(
+                        "plant {id}: vertex {k} ({}, {}) is far outside the {} image (more than \
+                         the image's size beyond its border)",
+                        v[0],
+                        v[1],
+                        size_of(ann.image)
+                    ),
+                ));
+            }
             match polygon_sep_of(polygon) {
                 Ok(sep) => plant.sep = sep.centroid.into(),
                 Err(reason) => violations.push(Violation::new(

@@ -238,6 +238,7 @@ pub fn from_json(
             annotation,
             source: path.to_owned(),
             origins: Vec::new(),
+            image_path: None,
         });
     }
     if !duplicate_images.is_empty() {
@@ -345,6 +346,20 @@ fn annotation_plant(
     } else {
         GeometryKind::Point
     };
+    if geometry == GeometryKind::Point && category.sep_keypoint.is_none() {
+        return Err(parse_error(
+            FORMAT,
+            path,
+            format!(
+                "{}: category {} (id {}) has {} keypoints and none is named \"sep\"; stemmark \
+                 imports one keypoint per plant",
+                where_(),
+                category.name,
+                category.id,
+                category.keypoints
+            ),
+        ));
+    }
     let class = ctx.class_for(&category.name, geometry, path)?;
     let name = class.name.clone();
     let attributes = a.get("attributes");
@@ -355,20 +370,7 @@ fn annotation_plant(
     );
     let mut plant = match class.geometry {
         GeometryKind::Point => {
-            let Some(k) = category.sep_keypoint else {
-                return Err(parse_error(
-                    FORMAT,
-                    path,
-                    format!(
-                        "{}: category {} (id {}) has {} keypoints and none is named \"sep\"; \
-                         stemmark imports one keypoint per plant",
-                        where_(),
-                        category.name,
-                        category.id,
-                        category.keypoints
-                    ),
-                ));
-            };
+            let k = category.sep_keypoint.unwrap_or(0);
             let kp = a.get("keypoints").and_then(Value::as_array);
             let at = |j: usize| num(kp.and_then(|kp| kp.get(3 * k + j)));
             let (Some(x), Some(y)) = (at(0), at(1)) else {

@@ -216,6 +216,7 @@ pub fn from_xml(
                             annotation,
                             source: path.to_owned(),
                             origins: Vec::new(),
+                            image_path: None,
                         });
                     }
                     "track" => {

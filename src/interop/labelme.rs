@@ -18,9 +18,9 @@ const FORMAT: &str = "LabelMe JSON";
 pub const LABELME_VERSION: &str = "5.4.1";
 const STATUSES: [&str; 3] = ["in_progress", "done", "reviewed"];
 
-/// One frame as a LabelMe document. The image path is relative to where our exporter puts the
-/// file (`<out>/<sequence>/<frame>.json`), `imageData` is left out (null).
-pub fn to_json(entry: &FrameEntry) -> Value {
+/// One frame as a LabelMe document, `image_path` its `imagePath` (relative to the JSON file's
+/// folder, so that LabelMe opens the image); `imageData` is left out (null).
+pub fn to_json(entry: &FrameEntry, image_path: &str) -> Value {
     let ann = &entry.annotation;
     let shapes: Vec<Value> = ann
         .plants
@@ -52,7 +52,7 @@ pub fn to_json(entry: &FrameEntry) -> Value {
         "version": LABELME_VERSION,
         "flags": flags,
         "shapes": shapes,
-        "imagePath": entry.image_file,
+        "imagePath": image_path,
         "imageData": null,
         "imageHeight": ann.image.height,
         "imageWidth": ann.image.width
@@ -137,6 +137,7 @@ pub fn from_json(
         annotation: ann,
         source: path.to_owned(),
         origins,
+        image_path: None,
     })
 }
 

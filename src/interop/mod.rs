@@ -56,6 +56,8 @@ pub struct FrameEntry {
     /// Where each plant came from in the imported file, in the order of the plants (empty for
     /// an export).
     pub origins: Vec<ShapeOrigin>,
+    /// The frame's RGB image on disk (exports: LabelMe's `imagePath` is relative to it).
+    pub image_path: Option<PathBuf>,
 }
 
 /// The shape of an imported file a plant came from.
@@ -218,6 +220,7 @@ pub fn collect_with(
                 annotation,
                 source: frame.annotation.clone(),
                 origins: Vec::new(),
+                image_path: Some(frame.rgb.clone()),
             });
         }
         out.push(SequenceAnnotations {
@@ -269,7 +272,12 @@ pub fn write_sequences(
                     let path = out
                         .join(&seq.sequence)
                         .join(format!("{}.json", frame.frame));
-                    let value = labelme::to_json(frame);
+                    let image_path = frame
+                        .image_path
+                        .as_deref()
+                        .and_then(|image| path.parent().map(|dir| relative_path(dir, image)))
+                        .unwrap_or_else(|| frame.image_file.clone());
+                    let value = labelme::to_json(frame, &image_path);
                     write_bytes(&path, &json_bytes(&value))?;
                     files.push(path);
                 }
@@ -287,6 +295,28 @@ pub fn write_sequences(
         }
     }
     Ok(files)
+}
+
+/// `target` relative to the folder `from`, with `/` separators (LabelMe resolves `imagePath`
+/// against the JSON file's folder); absolute where the two share no root. Written by hand: a
+/// dozen lines over `Path::components`.
+fn relative_path(from: &Path, target: &Path) -> String {
+    let (Ok(from), Ok(target)) = (std::path::absolute(from), std::path::absolute(target)) else {
+        return target.to_string_lossy().into_owned();
+    };
+    let from: Vec<_> = from.components().collect();
+    let to: Vec<_> = target.components().collect();
+    let common = from.iter().zip(&to).take_while(|(a, b)| a == b).count();
+    if common == 0 {
+        return target.to_string_lossy().into_owned();
+    }
+    let mut parts: Vec<String> = vec!["..".to_owned(); from.len() - common];
+    parts.extend(
+        to.iter()
+            .skip(common)
+            .map(|c| c.as_os_str().to_string_lossy().into_owned()),
+    );
+    parts.join("/")
 }
 
 fn json_bytes(value: &serde_json::Value) -> Vec<u8> {
