@@ -799,3 +799,104 @@ fn export_from_splits_refuses_bad_splits_and_resumes() {
         .stderr(predicate::str::contains("thesis.tex"));
     assert_eq!(relative_tree(&foreign).len(), 1);
 }
+
+/// `gt` killed in the middle leaves its folder unfinished (no gt.json yet): running it again into
+/// the same folder redoes it instead of refusing the folder; the same for `detect` and `eval`
+/// (which mark their folders the same way).
+#[cfg(unix)]
+#[test]
+fn a_killed_gt_run_is_redone_into_its_own_folder() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    let names: Vec<String> = (0..40).map(|i| format!("{i:04}")).collect();
+    let names: Vec<&str> = names.iter().map(String::as_str).collect();
+    support::blank_dataset(&data, "killed gt", &names, 1296, 966);
+    let out = dir.path().join("gt");
+    let bin = env!("CARGO_BIN_EXE_stemmark");
+    let mut child = std::process::Command::new(bin)
+        .arg("gt")
+        .arg(&data)
+        .args(["--all-frames", "--preview", "--out"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Killed as soon as it has started writing (or, on a fast machine, after it finished).
+    let mark = out.join(".stemmark-gt-unfinished");
+    while !mark.exists() && child.try_wait().unwrap().is_none() {
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    child.kill().unwrap(); // SIGKILL
+    let _ = child.wait().unwrap();
+    let killed_midway = !out.join("gt.json").exists();
+    println!("killed before gt.json was written: {killed_midway}");
+
+    stemmark()
+        .arg("gt")
+        .arg(&data)
+        .args(["--all-frames", "--preview", "--out"])
+        .arg(&out)
+        .assert()
+        .success();
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("gt.json")).unwrap()).unwrap();
+    assert_eq!(manifest["frames"], 40);
+    assert!(!mark.exists(), "the finished run removes its mark");
+    for name in &names {
+        let map = read_map(&out.join(format!("A-W4/{name}.npy")));
+        assert_eq!(map.dim(), (483, 648));
+    }
+
+    // detect and eval leave the same mark while they write, and remove it when done.
+    let pred = dir.path().join("pred");
+    stemmark()
+        .arg("detect")
+        .arg(&out)
+        .arg("--out")
+        .arg(&pred)
+        .assert()
+        .success();
+    assert!(!pred.join(".stemmark-detect-unfinished").exists());
+    // A folder some other program filled is still refused.
+    let other = dir.path().join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::write(other.join("notes.txt"), "mine").unwrap();
+    stemmark()
+        .arg("gt")
+        .arg(&data)
+        .args(["--all-frames", "--out"])
+        .arg(&other)
+        .assert()
+        .failure()
+        .stderr(predicate::str::contains(
+            "not an earlier `stemmark gt` output",
+        ));
+}
+
+/// An export whose estimate is far above the free space is refused before it writes anything,
+/// with the figures.
+#[test]
+fn export_refuses_to_start_above_the_free_space() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data");
+    gt_dataset(&data);
+    let out = dir.path().join("splits");
+    // 16,384 samples of 8192² float32 inputs: petabytes, more than any disk has free.
+    let assert = stemmark()
+        .arg("export")
+        .arg(&data)
+        .args(["--train", "A-W4", "--crops", "1024", "--crop-size", "8192"])
+        .args(["--dtype", "float32", "--out"])
+        .arg(&out)
+        .assert()
+        .failure();
+    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+    assert!(stderr.contains("16384 samples"), "{stderr}");
+    assert!(stderr.contains("MB are free on the disk"), "{stderr}");
+    assert!(stderr.contains("--force"), "{stderr}");
+    assert!(
+        !out.exists() || std::fs::read_dir(&out).unwrap().next().is_none(),
+        "the refused export wrote"
+    );
+}

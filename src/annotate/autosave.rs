@@ -65,11 +65,48 @@ pub enum SaveEvent {
         key: FrameKey,
         path: PathBuf,
         message: String,
+        /// What kind of failure, for a short word in the status bar.
+        problem: SaveProblem,
     },
     /// The file was changed on disk by another program since this session loaded or wrote it;
     /// the user's version is kept in memory, unsaved, until [`Autosave::overwrite`] or
     /// [`Autosave::discard`].
     Conflict { key: FrameKey, path: PathBuf },
+}
+
+/// Why a write failed, in the words of a status bar.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SaveProblem {
+    /// No space left on the device (or over quota).
+    DiskFull,
+    /// The annotation file is read-only: it is not replaced.
+    ReadOnly,
+    /// Anything else (the message says what).
+    Other,
+}
+
+impl SaveProblem {
+    fn of_io(e: &std::io::Error) -> Self {
+        // ENOSPC and EDQUOT on Linux.
+        if e.kind() == std::io::ErrorKind::StorageFull
+            || e.kind() == std::io::ErrorKind::QuotaExceeded
+            || matches!(e.raw_os_error(), Some(28 | 122))
+        {
+            Self::DiskFull
+        } else {
+            Self::Other
+        }
+    }
+}
+
+impl std::fmt::Display for SaveProblem {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::DiskFull => "disk full",
+            Self::ReadOnly => "read-only file",
+            Self::Other => "write failed",
+        })
+    }
 }
 
 impl SaveEvent {
@@ -84,7 +121,9 @@ impl std::fmt::Display for SaveEvent {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Self::Saved { key, path } => write!(f, "saved frame {key}: {}", path.display()),
-            Self::Failed { key, path, message } => write!(
+            Self::Failed {
+                key, path, message, ..
+            } => write!(
                 f,
                 "cannot save frame {key} (kept in memory, retrying): {message}: {}",
                 path.display()
@@ -119,6 +158,7 @@ enum Command {
     Loaded(FrameKey, Option<Fingerprint>),
     Overwrite(FrameKey),
     Discard(FrameKey),
+    Check(FrameKey),
     Flush(Sender<FlushReport>),
 }
 
@@ -253,6 +293,12 @@ impl Autosave {
 
     /// Resolves a conflict by dropping the user's unsaved version (the UI then reloads the
     /// frame and calls [`Autosave::loaded`]).
+    /// Compares the file of `key` with what this session loaded or last wrote; a file another
+    /// program changed meanwhile is reported as [`SaveEvent::Conflict`] (and not written over).
+    pub fn check(&self, key: &FrameKey) {
+        self.send(Command::Check(key.clone()));
+    }
+
     pub fn discard(&self, key: &FrameKey) {
         self.send(Command::Discard(key.clone()));
     }
@@ -378,6 +424,15 @@ impl Worker {
                 frame.pending = Some(Pending { ann, since });
             }
             Command::Loaded(key, fingerprint) => {
+                // What the session loaded is accepted: a file reloaded after another program
+                // changed it is not reported again at the next start.
+                if let (Some(state), Some(fingerprint)) = (&mut self.change_state, fingerprint) {
+                    let path = (self.path_of)(&key);
+                    if state.fingerprint(&self.root, &path) != Some(fingerprint) {
+                        state.record(&self.root, &path, fingerprint);
+                        self.change_state_dirty = true;
+                    }
+                }
                 let frame = self.frame(key);
                 *frame = FrameState {
                     baseline: Some(fingerprint),
@@ -401,6 +456,22 @@ impl Worker {
                 frame.retry_at = None;
                 // The UI reloads and reports the new baseline; until then, nothing to compare.
                 frame.baseline = None;
+            }
+            Command::Check(key) => {
+                let path = (self.path_of)(&key);
+                let frame = self.frame(key.clone());
+                let Some(baseline) = frame.baseline else {
+                    return;
+                };
+                if frame.in_conflict {
+                    return;
+                }
+                if let Ok(on_disk) = Fingerprint::of_file(&path)
+                    && on_disk != baseline
+                {
+                    frame.in_conflict = true;
+                    let _ = self.events.send(SaveEvent::Conflict { key, path });
+                }
             }
             Command::Flush(reply) => {
                 self.write_due(Instant::now(), true);
@@ -489,7 +560,12 @@ impl Worker {
                 Err(message) => {
                     // A bug upstream (edits are validated); never write it, keep it, retry.
                     frame.retry_at = Some(now + self.options.retry_after);
-                    let _ = self.events.send(SaveEvent::Failed { key, path, message });
+                    let _ = self.events.send(SaveEvent::Failed {
+                        key,
+                        path,
+                        message,
+                        problem: SaveProblem::Other,
+                    });
                 }
             }
         }
@@ -529,10 +605,24 @@ impl Worker {
                     key: key.clone(),
                     path: path.to_owned(),
                     message: format!("cannot read the file to check it: {e}"),
+                    problem: SaveProblem::of_io(&e),
                 });
                 return WriteOutcome::Failed;
             }
         };
+        // A file the user made read-only is not replaced (a rename over it would succeed).
+        if std::fs::metadata(path).is_ok_and(|m| m.permissions().readonly()) {
+            frame.retry_at = Some(now + self.options.retry_after);
+            let _ = self.events.send(SaveEvent::Failed {
+                key: key.clone(),
+                path: path.to_owned(),
+                message: "the annotation file is read-only, so it is not written (make it \
+                          writable and the edits are saved)"
+                    .to_owned(),
+                problem: SaveProblem::ReadOnly,
+            });
+            return WriteOutcome::Failed;
+        }
         // Not told what was loaded, nor recorded at the start of the session: what is there now.
         let baseline = frame.baseline.unwrap_or(on_disk);
         if on_disk != baseline && !frame.force {
@@ -566,6 +656,7 @@ impl Worker {
                     key: key.clone(),
                     path: path.to_owned(),
                     message: e.to_string(),
+                    problem: SaveProblem::of_io(&e),
                 });
                 WriteOutcome::Failed
             }

@@ -45,6 +45,33 @@ pub enum Resolution {
     KeepMine,
     /// Drop the version in memory and read the file again (its undo history goes too).
     Reload,
+    /// The union of both: every plant of the version in memory, and every plant of the file
+    /// with no plant of the memory's within [`KEEP_BOTH_MERGE_PX`] (one undo step), written
+    /// over the file.
+    KeepBoth,
+}
+
+/// Plants of the two versions whose SEPs are this close (full-resolution pixels) are one plant
+/// in [`Resolution::KeepBoth`].
+pub const KEEP_BOTH_MERGE_PX: f64 = 1.0;
+
+/// `mine` with the plants of `theirs` that it lacks (no SEP of `mine` within
+/// [`KEEP_BOTH_MERGE_PX`]), those given new ids after `mine`'s.
+pub fn union_of_plants(mine: &FrameAnnotation, theirs: &FrameAnnotation) -> FrameAnnotation {
+    let mut union = mine.clone();
+    for plant in &theirs.plants {
+        let sep = plant.sep_point();
+        let known = mine
+            .plants
+            .iter()
+            .any(|p| p.sep_point().distance(sep) <= KEEP_BOTH_MERGE_PX);
+        if !known {
+            let mut plant = plant.clone();
+            plant.id = union.next_plant_id();
+            union.plants.push(plant);
+        }
+    }
+    union
 }
 
 /// One opened dataset.
@@ -83,7 +110,17 @@ impl Document {
             );
         } else {
             match DatasetLock::acquire(&root) {
-                Ok(l) => lock = Some(l),
+                Ok(l) => {
+                    if let Some(before) = l.taken_over() {
+                        notices.push(format!(
+                            "Took over the dataset's lock from {}, which has ended; if that \
+                             stemmark is in fact still open, close it: {}",
+                            before.describe(),
+                            l.path().display()
+                        ));
+                    }
+                    lock = Some(l);
+                }
                 Err(LockError::Held { holder, path }) => {
                     read_only = Some(format!(
                         "the dataset is open in another stemmark ({}); opened read-only: {}",
@@ -103,6 +140,13 @@ impl Document {
             .collect();
         let mut autosave = None;
         if read_only.is_none() {
+            // Holding the lock, no other stemmark writes here: what a killed write left goes.
+            for path in remove_leftover_temporaries(&dataset) {
+                tracing::info!(
+                    "removed a temporary file a killed write left: {}",
+                    path.display()
+                );
+            }
             let changed = changed_files(&root, &files);
             if !changed.is_empty() {
                 notices.push(changed_notice(&root, &changed));
@@ -412,13 +456,42 @@ impl Document {
     /// Resolves a conflict: keep this session's version (overwrite the file) or reload the file.
     pub fn resolve_conflict(&mut self, key: &FrameKey, resolution: Resolution) {
         self.conflicts.retain(|k| k != key);
+        if self.autosave.is_none() {
+            return;
+        }
+        if resolution == Resolution::KeepMine {
+            // Handed over again: a conflict found by a check has nothing pending to write.
+            self.changed(key);
+            if let Some(autosave) = &self.autosave {
+                autosave.overwrite(key);
+            }
+            return;
+        }
+        if resolution == Resolution::KeepBoth {
+            let theirs = self
+                .dataset
+                .sequence(&key.sequence)
+                .and_then(|s| Some((s, s.frame(&key.frame)?)))
+                .map(|(s, f)| self.dataset.load_annotation(s, f));
+            let Some(Ok(mine)) = self.annotations.get(key).cloned() else {
+                return;
+            };
+            let union = match theirs {
+                Some(Ok(theirs)) => union_of_plants(&mine, &theirs),
+                // The file does not load (or is gone): there is nothing of theirs to keep.
+                _ => mine,
+            };
+            if !matches!(self.replace(key, union), Ok(true)) {
+                self.changed(key);
+            }
+            if let Some(autosave) = &self.autosave {
+                autosave.overwrite(key);
+            }
+            return;
+        }
         let Some(autosave) = &self.autosave else {
             return;
         };
-        if resolution == Resolution::KeepMine {
-            autosave.overwrite(key);
-            return;
-        }
         autosave.discard(key);
         let Some(sequence) = self.dataset.sequence(&key.sequence) else {
             return;
@@ -437,10 +510,79 @@ impl Document {
         self.unsaved.remove(key);
     }
 
+    /// Reads the dataset's folder again and takes in the sequences and frames that appeared since
+    /// it was opened (the demo's frames generated in the background); the frames held already
+    /// stay as they are, edits and histories included. Returns how many frames were added.
+    pub fn rescan(&mut self) -> Result<usize, DocumentError> {
+        let dataset = Dataset::open(&self.dataset.root)?;
+        let mut added = 0;
+        for sequence in &dataset.sequences {
+            for frame in &sequence.frames {
+                let key = FrameKey::new(sequence.id(), &frame.name);
+                if self.annotations.contains_key(&key) {
+                    continue;
+                }
+                let fingerprint = Fingerprint::of_file(&frame.annotation).ok().flatten();
+                let ann = dataset
+                    .load_annotation(sequence, frame)
+                    .map_err(|e| e.to_string());
+                if let Some(autosave) = &self.autosave {
+                    autosave.loaded(&key, fingerprint);
+                }
+                self.annotations.insert(key, ann);
+                added += 1;
+            }
+        }
+        self.dataset = dataset;
+        Ok(added)
+    }
+
+    /// Checks whether the file of `key` was changed on disk by another program since this session
+    /// loaded or wrote it (the autosave worker reads it in the background); a change shows up as
+    /// a conflict in [`Self::poll_saves`], to keep, reload or merge.
+    pub fn check_on_disk(&self, key: &FrameKey) {
+        if let Some(autosave) = &self.autosave {
+            autosave.check(key);
+        }
+    }
+
     /// Waits until every edit handed over is written (or failed); `None` when read-only.
     pub fn flush(&self) -> Option<FlushReport> {
         self.autosave.as_ref().map(Autosave::flush)
     }
+}
+
+/// Removes the temporary files (`.stemmark-*.tmp`) that writes killed half-way left in the
+/// dataset's folder and its annotation folders; returns those removed. Call it only while
+/// holding the dataset's lock.
+pub fn remove_leftover_temporaries(dataset: &Dataset) -> Vec<PathBuf> {
+    let folders = std::iter::once(dataset.root.clone()).chain(
+        dataset
+            .sequences
+            .iter()
+            .flat_map(|s| s.frames.iter().filter_map(|f| f.annotation.parent()))
+            .map(Path::to_path_buf)
+            .collect::<BTreeSet<_>>(),
+    );
+    let mut removed = Vec::new();
+    for folder in folders {
+        let Ok(entries) = std::fs::read_dir(&folder) else {
+            continue;
+        };
+        for entry in entries.filter_map(Result::ok) {
+            let name = entry.file_name();
+            let name = name.to_string_lossy();
+            let path = entry.path();
+            if name.starts_with(".stemmark-")
+                && name.ends_with(".tmp")
+                && path.is_file()
+                && std::fs::remove_file(&path).is_ok()
+            {
+                removed.push(path);
+            }
+        }
+    }
+    removed
 }
 
 /// The dataset and its annotations as they were held at one moment ([`Document::snapshot`]).
@@ -552,6 +694,53 @@ mod tests {
             std::thread::sleep(std::time::Duration::from_millis(10));
         }
         panic!("edits not saved: {:?}", doc.unsaved());
+    }
+
+    #[test]
+    fn temporary_files_a_kill_left_are_removed_at_the_next_open() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dataset(dir.path());
+        let annotations = root.join("sequences/A-W4/annotations");
+        let left = annotations.join(".stemmark-AbC123.tmp");
+        std::fs::write(&left, b"{\"schema_version\": 1, \"ima").unwrap();
+        let kept = annotations.join("notes.tmp");
+        std::fs::write(&kept, b"someone else's").unwrap();
+        let doc = open(&root);
+        assert!(!left.exists());
+        assert!(kept.exists(), "only stemmark's own temporary files go");
+        drop(doc);
+        // A read-only opening (another instance holds the lock) removes nothing.
+        let _holder = DatasetLock::acquire(&root).unwrap();
+        std::fs::write(&left, b"half").unwrap();
+        let doc = open(&root);
+        assert!(doc.read_only.is_some());
+        assert!(left.exists());
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_stale_lock_taken_over_is_a_notice_for_the_user() {
+        let dir = tempfile::tempdir().unwrap();
+        let root = dataset(dir.path());
+        let gone = super::super::LockHolder {
+            // Above the kernel's pid limit: a process that cannot be running.
+            pid: 4_194_304 + 17,
+            ..super::super::LockHolder::this_process()
+        };
+        std::fs::write(
+            root.join(super::super::LOCK_FILE_NAME),
+            serde_json::to_vec(&gone).unwrap(),
+        )
+        .unwrap();
+        let doc = open(&root);
+        assert!(doc.read_only.is_none());
+        assert!(
+            doc.notices()
+                .iter()
+                .any(|n| n.starts_with("Took over the dataset's lock from process 4194321")),
+            "{:?}",
+            doc.notices()
+        );
     }
 
     fn plants(doc: &Document, key: &FrameKey) -> Vec<Plant> {

@@ -78,6 +78,10 @@ impl LockHolder {
         if !Path::new("/proc").join(self.pid.to_string()).exists() {
             return true;
         }
+        // Killed but not yet reaped by its parent: it will never write again.
+        if matches!(process_state(self.pid), Some('Z' | 'X')) {
+            return true;
+        }
         match (self.process_start_ticks, process_start_ticks(self.pid)) {
             (Some(theirs), Some(now)) => theirs != now,
             _ => false,
@@ -105,6 +109,8 @@ pub enum LockError {
 pub struct DatasetLock {
     path: PathBuf,
     holder: LockHolder,
+    /// The holder of the stale lock this one replaced, if any.
+    taken_over: Option<LockHolder>,
 }
 
 impl DatasetLock {
@@ -120,9 +126,16 @@ impl DatasetLock {
         })?;
         bytes.push(b'\n');
         // Two rounds: the second one after removing a stale lock.
+        let mut taken_over = None;
         for _ in 0..2 {
             match create_lock_file(&path, &bytes) {
-                Ok(()) => return Ok(Self { path, holder }),
+                Ok(()) => {
+                    return Ok(Self {
+                        path,
+                        holder,
+                        taken_over,
+                    });
+                }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
                 Err(source) => return Err(LockError::Io { path, source }),
             }
@@ -142,7 +155,10 @@ impl DatasetLock {
                             path,
                         });
                     }
-                    Ok(_) => true,
+                    Ok(other) => {
+                        taken_over = Some(other);
+                        true
+                    }
                     Err(_) if is_older_than(&path, UNREADABLE_LOCK_GRACE) => true,
                     Err(_) => return Err(LockError::Unreadable { path }),
                 },
@@ -177,6 +193,11 @@ impl DatasetLock {
 
     pub fn holder(&self) -> &LockHolder {
         &self.holder
+    }
+
+    /// Who held the stale lock this one took over (a process that had ended), if any.
+    pub fn taken_over(&self) -> Option<&LockHolder> {
+        self.taken_over.as_ref()
     }
 }
 
@@ -219,6 +240,13 @@ fn host_name() -> String {
 fn boot_id() -> Option<String> {
     let id = std::fs::read_to_string("/proc/sys/kernel/random/boot_id").ok()?;
     Some(id.trim().to_owned()).filter(|id| !id.is_empty())
+}
+
+/// Field 3 of `/proc/<pid>/stat`: the process state (`R`, `S`, `Z` for a zombie, …).
+fn process_state(pid: u32) -> Option<char> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let after_name = &stat[stat.rfind(')')? + 1..];
+    after_name.split_whitespace().next()?.chars().next()
 }
 
 /// Field 22 of `/proc/<pid>/stat` (start time in clock ticks since boot). The second field, the
@@ -293,6 +321,33 @@ mod tests {
         };
         std::fs::write(&path, serde_json::to_vec(&rebooted).expect("json")).expect("write");
         drop(DatasetLock::acquire(dir.path()).expect("lock from another boot taken over"));
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_lock_of_a_zombie_is_stale_and_its_take_over_is_told() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let path = dir.path().join(LOCK_FILE_NAME);
+        // A child that has exited and is not reaped yet: a zombie, as a killed instance is
+        // until its parent waits for it.
+        let mut child = std::process::Command::new("true").spawn().expect("spawn");
+        let pid = child.id();
+        while process_state(pid) != Some('Z') {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let zombie = LockHolder {
+            pid,
+            process_start_ticks: process_start_ticks(pid),
+            ..LockHolder::this_process()
+        };
+        std::fs::write(&path, serde_json::to_vec(&zombie).expect("json")).expect("write");
+        let lock = DatasetLock::acquire(dir.path()).expect("the zombie's lock is taken over");
+        assert_eq!(lock.taken_over().map(|h| h.pid), Some(pid));
+        drop(lock);
+        child.wait().expect("reap");
+        // A lock taken without a stale one before it took nothing over.
+        let fresh = DatasetLock::acquire(dir.path()).expect("fresh");
+        assert!(fresh.taken_over().is_none());
     }
 
     #[test]

@@ -30,12 +30,16 @@ pub mod history;
 pub mod lock;
 pub mod overlay;
 
-pub use autosave::{Autosave, AutosaveError, AutosaveOptions, FlushReport, SaveEvent, Target};
+pub use autosave::{
+    Autosave, AutosaveError, AutosaveOptions, FlushReport, SaveEvent, SaveProblem, Target,
+};
 pub use changes::{
     ChangeState, Fingerprint, annotation_files, changed_files, changed_since_last_session,
 };
 pub use copy::{proposals_from_previous, without_duplicates};
-pub use document::{Document, DocumentError, Resolution, Snapshot};
+pub use document::{
+    Document, DocumentError, KEEP_BOTH_MERGE_PX, Resolution, Snapshot, union_of_plants,
+};
 pub use edit::{Applied, Edit, EditError, PROPOSAL_KEY, apply, is_proposal, plant_geometry};
 pub use history::{DEFAULT_UNDO_LIMIT, History, Session};
 pub use lock::{DatasetLock, LOCK_FILE_NAME, LockError, LockHolder};

@@ -10,7 +10,7 @@ use indicatif::ParallelProgressIterator;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::{DemoArgs, SynthArgs, Ui, ValidateArgs, prepare_output_dir};
+use super::{DemoArgs, SynthArgs, Ui, ValidateArgs, finish_output_dir, prepare_output_dir};
 use crate::dataset::io::write_json_atomic;
 use crate::dataset::{
     Dataset, FrameAnnotation, FrameStatus, Predictions, SCHEMA_VERSION, Sequence,
@@ -281,6 +281,7 @@ pub fn gt(args: &GtArgs, ui: &Ui) -> Result<usize> {
     let marker = args.out.join(GT_MARKER);
     write_json_atomic(&marker, &manifest)
         .with_context(|| format!("cannot write {}", marker.display()))?;
+    finish_output_dir(&args.out, "gt")?;
     let skipped = annotations.len() - selected.len();
     ui.say(format!(
         "wrote {} ground-truth maps (sigma {sigma_px} px at 1/{downsample} resolution) to {}{}",
@@ -393,6 +394,7 @@ pub fn detect(args: &DetectArgs, ui: &Ui) -> Result<usize> {
         DETECT_MARKER,
         &serde_json::json!({ "kind": "stemmark-detect", "maps": counts.len() }),
     )?;
+    finish_output_dir(&args.out, "detect")?;
     let total: usize = counts.iter().sum();
     ui.say(format!(
         "found {total} SEPs in {} maps; predictions in {}",
@@ -492,6 +494,7 @@ pub fn eval(args: &EvalArgs, ui: &Ui) -> Result<crate::report::Report> {
     let report = crate::report::build_report(&input)?;
     prepare_output_dir(&args.out, REPORT_MARKER, "eval")?;
     let written = crate::report::write_report(&report, &args.out)?;
+    finish_output_dir(&args.out, "eval")?;
     ui.say(crate::report::summary_table(&report));
     ui.say(format!(
         "evaluated {evaluated} frames; wrote {}",

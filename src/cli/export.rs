@@ -8,6 +8,7 @@ use clap::{Args, ValueEnum};
 
 use super::Ui;
 use crate::dataset::Dataset;
+use crate::export::space::{available_bytes, bytes_under};
 use crate::export::{
     AugmentParams, ExportOptions, Format, InputDtype, Split, SplitSpec, plan, read_splits_file,
     run_export,
@@ -75,6 +76,9 @@ pub struct ExportArgs {
     /// Also export frames whose status is not done or reviewed
     #[arg(long)]
     pub include_unfinished: bool,
+    /// Start even when the estimate is above the free space on the output's disk
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Plans, prints the plan, and runs the export with a progress bar.
@@ -126,6 +130,7 @@ pub fn run(args: &ExportArgs, ui: &Ui) -> Result<()> {
             plan.left_out[0].frame
         ));
     }
+    check_free_space(&plan, args)?;
     let bar = ui.progress(plan.total_samples(), "exporting");
     let progress = |done: usize, _total: usize| bar.set_position(done as u64);
     let cancel = AtomicBool::new(false);
@@ -138,5 +143,35 @@ pub fn run(args: &ExportArgs, ui: &Ui) -> Result<()> {
         summary.skipped,
         args.out.display()
     ));
+    Ok(())
+}
+
+/// Refuses an export whose estimate (less what an interrupted run already wrote there) is above
+/// the free space on the output's disk, with the figures; `--force` goes on regardless.
+fn check_free_space(plan: &crate::export::ExportPlan, args: &ExportArgs) -> Result<()> {
+    if args.force {
+        return Ok(());
+    }
+    let needed = plan
+        .total_estimated_bytes()
+        .saturating_sub(bytes_under(&args.out));
+    let free = match available_bytes(&args.out) {
+        Ok(free) => free,
+        Err(e) => {
+            tracing::warn!("cannot tell the free space for {}: {e}", args.out.display());
+            return Ok(());
+        }
+    };
+    if needed > free {
+        anyhow::bail!(
+            "the export needs about {:.1} MB ({} samples) but only {:.1} MB are free on the disk \
+             of the output folder; free some space, choose fewer samples or another disk, or pass \
+             --force to start anyway: {}",
+            needed as f64 / 1e6,
+            plan.total_samples(),
+            free as f64 / 1e6,
+            args.out.display()
+        );
+    }
     Ok(())
 }

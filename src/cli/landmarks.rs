@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use super::{Ui, prepare_output_dir};
+use super::{Ui, finish_output_dir, prepare_output_dir};
 use crate::dataset::frame_image::read_png_size;
 use crate::dataset::poses::{POSES_FILE, read_poses};
 use crate::dataset::{Dataset, Layout};
@@ -193,6 +193,7 @@ pub fn landmarks(args: &LandmarksArgs, ui: &Ui) -> Result<()> {
     };
     prepare_output_dir(&args.out, MAP_JSON, "landmarks")?;
     write_map_files(&args.out, &map)?;
+    finish_output_dir(&args.out, "landmarks")?;
     let f = &map.frames;
     let uncertain = map.landmarks.iter().filter(|l| l.uncertain).count();
     ui.say(format!(
@@ -231,6 +232,7 @@ pub fn compare(args: &CompareMapsArgs, ui: &Ui) -> Result<()> {
     let c = compare_maps(&a.landmarks, &b.landmarks, args.match_radius_mm * 1e-3);
     prepare_output_dir(&args.out, "report.json", "compare-maps")?;
     write_report(&args.out, &a, &args.map_a, &b, &args.map_b, &c)?;
+    finish_output_dir(&args.out, "compare-maps")?;
     ui.say(format!(
         "{} matches within {} mm; recall {:.1} %, precision {:.1} %; error mean {:.2} mm \
          (x {:.2} ± {:.2} mm, y {:.2} ± {:.2} mm); {} + {} outliers; report in {}",

@@ -205,8 +205,11 @@ pub(crate) fn print_line(line: impl std::fmt::Display) {
 }
 
 /// Makes sure `dir` can take a command's output without overwriting anything else: it must not
-/// exist, be empty, or hold the `marker` file an earlier run of the same command wrote.
+/// exist, be empty, or hold the `marker` file an earlier run of the same command wrote, or the
+/// mark of an earlier run of it that did not finish (killed, disk full): that run is redone.
+/// The mark is left in `dir` until [`finish_output_dir`].
 pub fn prepare_output_dir(dir: &Path, marker: &str, command: &str) -> Result<()> {
+    let unfinished = dir.join(unfinished_mark(command));
     if dir.exists() {
         if !dir.is_dir() {
             bail!(
@@ -217,7 +220,7 @@ pub fn prepare_output_dir(dir: &Path, marker: &str, command: &str) -> Result<()>
         let mut entries =
             std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))?;
         let empty = entries.next().is_none();
-        if !empty && !dir.join(marker).is_file() {
+        if !empty && !dir.join(marker).is_file() && !unfinished.is_file() {
             bail!(
                 "the output folder is not empty and is not an earlier `stemmark {command}` output \
                  (no {marker}); choose another folder: {}",
@@ -225,5 +228,26 @@ pub fn prepare_output_dir(dir: &Path, marker: &str, command: &str) -> Result<()>
             );
         }
     }
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    std::fs::write(
+        &unfinished,
+        format!("stemmark {command} is writing this folder\n"),
+    )
+    .with_context(|| format!("cannot write {}", unfinished.display()))
+}
+
+/// Removes the mark of [`prepare_output_dir`] once the command's own marker is written.
+pub fn finish_output_dir(dir: &Path, command: &str) -> Result<()> {
+    let unfinished = dir.join(unfinished_mark(command));
+    match std::fs::remove_file(&unfinished) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(e).with_context(|| format!("cannot remove {}", unfinished.display()))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// The file that marks an output folder a run of `command` has not finished writing.
+pub fn unfinished_mark(command: &str) -> String {
+    format!(".stemmark-{command}-unfinished")
 }

@@ -8,7 +8,7 @@ use clap::Args;
 use ndarray::Array2;
 
 use super::commands::select_sequences;
-use super::{Ui, prepare_output_dir};
+use super::{Ui, finish_output_dir, prepare_output_dir};
 use crate::dataset::{Dataset, Predictions, SCHEMA_VERSION, load_frame_image};
 use crate::detection::Detection;
 use crate::export::StackedImage;
@@ -120,6 +120,7 @@ pub fn run(args: &PredictArgs, ui: &Ui) -> Result<usize> {
             .map_err(|_| anyhow!("the thread writing predictions died"))?
     })?;
     write_marker(&args.out, PREDICT_MARKER, &marker(true, jobs.len()))?;
+    finish_output_dir(&args.out, "predict")?;
     ui.say(format!(
         "found {total} SEPs in {} frames with {}; predictions in {}",
         jobs.len(),

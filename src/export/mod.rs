@@ -10,6 +10,7 @@
 
 pub mod augment;
 pub mod plan;
+pub mod space;
 pub mod write;
 
 use std::path::PathBuf;
