@@ -18,6 +18,8 @@ use stemmark::gui::tools::ToolKind;
 use stemmark::gui::{Source, Workbench};
 use stemmark::synthetic::{SynthConfig, generate_dataset};
 
+mod support;
+
 /// Two sequences of two small frames; the second frame of each has no annotation file, so the
 /// first frame that is not done is A-W4's second.
 fn dataset(dir: &Path) {
@@ -56,12 +58,23 @@ fn harness(app: Workbench) -> Harness<'static, Workbench> {
 
 /// Steps the UI until `done` holds (background threads need real time).
 fn wait(h: &mut Harness<'_, Workbench>, what: &str, done: impl Fn(&Workbench) -> bool) {
+    wait_up_to(h, Duration::from_secs(60), what, done);
+}
+
+/// [`wait`] for work that takes minutes in a test build (generating the demo).
+fn wait_long(h: &mut Harness<'_, Workbench>, what: &str, done: impl Fn(&Workbench) -> bool) {
+    wait_up_to(h, Duration::from_secs(600), what, done);
+}
+
+fn wait_up_to(
+    h: &mut Harness<'_, Workbench>,
+    limit: Duration,
+    what: &str,
+    done: impl Fn(&Workbench) -> bool,
+) {
     let start = Instant::now();
     while !done(h.state()) {
-        assert!(
-            start.elapsed() < Duration::from_secs(60),
-            "timed out waiting for {what}"
-        );
+        assert!(start.elapsed() < limit, "timed out waiting for {what}");
         h.step();
         std::thread::sleep(Duration::from_millis(10));
     }
@@ -80,14 +93,19 @@ fn click_image(h: &mut Harness<'_, Workbench>, x: f64, y: f64) {
     h.event(Event::PointerMoved(pos));
     h.step();
     for pressed in [true, false] {
-        h.event(Event::PointerButton {
-            pos,
-            button: PointerButton::Primary,
-            pressed,
-            modifiers: Modifiers::NONE,
-        });
+        primary(h, pos, pressed);
         h.step();
     }
+}
+
+/// Presses or releases the primary button at `pos` (in the next UI frame).
+fn primary(h: &mut Harness<'_, Workbench>, pos: Pos2, pressed: bool) {
+    h.event(Event::PointerButton {
+        pos,
+        button: PointerButton::Primary,
+        pressed,
+        modifiers: Modifiers::NONE,
+    });
 }
 
 fn annotation(h: &Harness<'_, Workbench>) -> FrameAnnotation {
@@ -347,6 +365,17 @@ fn second_instance_opens_read_only_and_refuses_edits() {
     assert!(!lock.exists(), "the first instance releases its lock");
 }
 
+/// The generated dataset open, with one SEP clicked at (40, 40) on the frame on screen and
+/// saved.
+fn open_with_one_sep(dir: &Path) -> (PathBuf, Harness<'static, Workbench>, FrameKey) {
+    let (root, mut h) = open_generated(dir);
+    let key = h.state().current_key().unwrap();
+    click_image(&mut h, 40.0, 40.0);
+    let saved = annotation(&h);
+    wait_on_disk(&mut h, &root, &key, &saved);
+    (root, h, key)
+}
+
 /// Writes `plants` into the annotation file of `key` as another program would.
 fn edit_on_disk(h: &Harness<'_, Workbench>, key: &FrameKey, plants: serde_json::Value) {
     let path = h.state().document().unwrap().annotation_path(key).unwrap();
@@ -359,11 +388,7 @@ fn edit_on_disk(h: &Harness<'_, Workbench>, key: &FrameKey, plants: serde_json::
 #[test]
 fn a_file_changed_on_disk_is_a_conflict_the_user_resolves() {
     let dir = tempfile::tempdir().unwrap();
-    let (root, mut h) = open_generated(dir.path());
-    let key = h.state().current_key().unwrap();
-    click_image(&mut h, 40.0, 40.0);
-    let mine = annotation(&h);
-    wait_on_disk(&mut h, &root, &key, &mine);
+    let (root, mut h, key) = open_with_one_sep(dir.path());
 
     // Another program empties the file; the next edit is not written over it.
     let conflict = |h: &mut Harness<'_, Workbench>, x: f64| {
@@ -810,4 +835,530 @@ fn a_plantcentroids_dataset_opens_read_only_and_save_as_converts_it() {
     wait_on_disk(&mut h, &target, &key, &edited);
     // The source is untouched: the same files with the same bytes, no lock, no state file.
     assert_eq!(files_of(&source), source_files);
+}
+
+/// Presses and releases the primary button at each image point, all in one UI frame.
+fn clicks_in_one_frame(h: &mut Harness<'_, Workbench>, points: &[(f64, f64)]) {
+    for &(x, y) in points {
+        let pos: Pos2 = h.state().ui_from_image(Point::new(x, y)).unwrap();
+        h.event(Event::PointerMoved(pos));
+        for pressed in [true, false] {
+            primary(h, pos, pressed);
+        }
+    }
+    h.step();
+}
+
+#[test]
+fn two_clicks_in_one_frame_are_two_seps() {
+    let dir = tempfile::tempdir().unwrap();
+    let (root, mut h) = open_generated(dir.path());
+    let key = h.state().current_key().unwrap();
+    assert!(annotation(&h).plants.is_empty());
+    clicks_in_one_frame(&mut h, &[(100.5, 120.5), (220.5, 140.5)]);
+    let ann = annotation(&h);
+    let seps: Vec<Point> = ann.plants.iter().map(|p| p.sep_point()).collect();
+    assert_eq!(seps.len(), 2, "{seps:?}");
+    assert!(
+        seps[0].distance(Point::new(100.5, 120.5)) < 0.01,
+        "{seps:?}"
+    );
+    assert!(
+        seps[1].distance(Point::new(220.5, 140.5)) < 0.01,
+        "{seps:?}"
+    );
+    wait_on_disk(&mut h, &root, &key, &ann);
+
+    // A double click on one spot (both in one frame) is one SEP, not two stacked ones: the
+    // second press finds the plant the first placed.
+    clicks_in_one_frame(&mut h, &[(300.5, 60.5), (300.5, 60.5)]);
+    assert_eq!(annotation(&h).plants.len(), 3);
+    // Each click is its own undo step.
+    for left in [2, 1] {
+        h.get_by_label("Undo").click();
+        h.step();
+        assert_eq!(annotation(&h).plants.len(), left);
+    }
+}
+
+#[test]
+fn a_frame_changed_on_disk_off_screen_is_offered_for_reload_and_keep_both_merges() {
+    let dir = tempfile::tempdir().unwrap();
+    let (root, mut h, key) = open_with_one_sep(dir.path());
+    // Off the frame, another program adds a plant to it (and keeps ours, moved by 0.5 px).
+    h.state_mut().queue(stemmark::gui::Command::NextFrame);
+    h.step();
+    assert_ne!(h.state().current_key().unwrap(), key);
+    edit_on_disk(
+        &h,
+        &key,
+        serde_json::json!([
+            {"id": 1, "class": "sugar_beet", "sep": [40.5, 40.0]},
+            {"id": 2, "class": "dicot_weed", "sep": [200.0, 100.0]},
+        ]),
+    );
+    // Back on it: the change is found at once, not at the next edit.
+    h.state_mut().queue(stemmark::gui::Command::PreviousFrame);
+    h.step();
+    assert_eq!(h.state().current_key().unwrap(), key);
+    wait(&mut h, "the change on disk", |a| {
+        a.document().is_some_and(|d| d.conflicts().contains(&key))
+    });
+    h.get_by_label("Keep both").click();
+    h.step();
+    let both = annotation(&h);
+    let seps: Vec<Point> = both.plants.iter().map(|p| p.sep_point()).collect();
+    assert_eq!(seps.len(), 2, "the 0.5 px apart plants are one: {seps:?}");
+    let near = |p: Point| seps.iter().any(|s| s.distance(p) < 0.01);
+    assert!(near(Point::new(40.0, 40.0)), "mine kept: {seps:?}");
+    assert!(near(Point::new(200.0, 100.0)), "theirs added: {seps:?}");
+    wait_on_disk(&mut h, &root, &key, &both);
+    assert!(h.state().document().unwrap().conflicts().is_empty());
+
+    // Reload from disk, then a new session: the reloaded file is not reported as changed.
+    edit_on_disk(&h, &key, serde_json::json!([]));
+    let window_back = egui::Event::WindowFocused(true);
+    h.event(window_back);
+    h.step();
+    wait(&mut h, "the change found on focus", |a| {
+        a.document().is_some_and(|d| d.conflicts().contains(&key))
+    });
+    h.get_by_label("Reload from disk").click();
+    h.step();
+    assert!(annotation(&h).plants.is_empty());
+    drop(h);
+    let doc = stemmark::annotate::Document::open(&root, &Default::default()).unwrap();
+    assert!(
+        doc.notices().iter().all(|n| !n.contains("changed on disk")),
+        "{:?}",
+        doc.notices()
+    );
+}
+
+#[cfg(unix)]
+#[test]
+fn a_read_only_annotation_file_is_not_written_and_the_status_bar_says_so() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = tempfile::tempdir().unwrap();
+    let (root, mut h, key) = open_with_one_sep(dir.path());
+    let path = h.state().document().unwrap().annotation_path(&key).unwrap();
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o444)).unwrap();
+    let before = std::fs::read(&path).unwrap();
+    click_image(&mut h, 80.0, 40.0);
+    wait(&mut h, "the refusal", |a| {
+        a.messages().iter().any(|m| m.text.contains("read-only"))
+    });
+    // Past several retries: the file is untouched, said once, and the status bar keeps it.
+    for _ in 0..30 {
+        h.step();
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert_eq!(
+        std::fs::read(&path).unwrap(),
+        before,
+        "a read-only file was written"
+    );
+    let said = h
+        .state()
+        .messages()
+        .iter()
+        .filter(|m| m.text.contains("read-only"))
+        .count();
+    assert_eq!(said, 1, "{:?}", h.state().messages());
+    assert!(
+        h.query_by_label("Not saved: read-only file (1 frame)")
+            .is_some()
+    );
+    // Writable again: the edit is saved and the status bar is back to normal.
+    std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+    let second = annotation(&h);
+    wait_on_disk(&mut h, &root, &key, &second);
+    wait(&mut h, "the status bar", |a| a.all_saved());
+    assert!(h.query_by_label("All changes saved").is_some());
+}
+
+#[test]
+fn the_demo_shows_its_first_frames_first_and_the_rest_joins_in_the_background() {
+    let dir = tempfile::tempdir().unwrap();
+    let demo = dir.path().join("demo");
+    let mut h = harness(Workbench::new(Source::Demo(demo.clone())).unwrap());
+    wait_long(&mut h, "the demo's first part", |a| !a.is_opening());
+    assert!(h.state().document().is_some(), "{:?}", h.state().messages());
+    wait(&mut h, "the demo's first frame", Workbench::frame_on_screen);
+    // On screen with only the first part, while the rest is generated (which takes far longer
+    // than showing a frame, unless the generation keeps the frame from showing): the first
+    // sequence's examples and first frame to do.
+    let key = h.state().current_key().unwrap();
+    assert_eq!(key, FrameKey::new("A-W4", "000002"));
+    assert!(h.state().is_completing_demo());
+    let doc = h.state().document().unwrap();
+    assert_eq!(doc.dataset.sequences.len(), 1);
+    assert_eq!(doc.dataset.frame_count(), 3);
+    assert!(
+        h.query_by_label_contains("Generating the demo").is_some(),
+        "the status bar shows the progress"
+    );
+    // An edit meanwhile is kept when the rest arrives.
+    click_image(&mut h, 300.5, 200.5);
+    let mine = annotation(&h);
+    assert_eq!(mine.plants.len(), 1);
+    wait_long(&mut h, "the rest of the demo", |a| !a.is_completing_demo());
+    let doc = h.state().document().unwrap();
+    assert_eq!(doc.dataset.sequences.len(), 5);
+    assert_eq!(doc.dataset.frame_count(), 5 * 12);
+    assert_eq!(h.state().current_key().unwrap(), key);
+    assert_eq!(annotation(&h).plants, mine.plants);
+    wait_on_disk(&mut h, &demo, &key, &mine);
+    assert!(!demo.join(".stemmark-demo-incomplete").exists());
+    assert!(
+        h.state().messages().iter().any(|m| m
+            .text
+            .starts_with("The demo is complete: 5 sequences, 57 frames added")),
+        "{:?}",
+        h.state().messages()
+    );
+    // The frames added are this session's own: nothing to report at the next start.
+    drop(h);
+    let doc = stemmark::annotate::Document::open(&demo, &Default::default()).unwrap();
+    assert!(doc.notices().is_empty(), "{:?}", doc.notices());
+    assert_eq!(doc.dataset.frame_count(), 60);
+}
+
+/// The tool bar's commands, as its buttons are labelled.
+const TOOLBAR: [&str; 13] = [
+    "Point tool",
+    "Polygon tool",
+    "Select tool",
+    "Undo",
+    "Redo",
+    "Previous frame",
+    "Next frame",
+    "Toggle uncertain",
+    "Mark frame done",
+    "Copy from previous frame",
+    "Zoom to fit",
+    "Zoom 1:1",
+    "Shortcuts",
+];
+
+/// Steps the UI through a scroll animation.
+fn settle(h: &mut Harness<'_, Workbench>) {
+    for _ in 0..40 {
+        h.step();
+    }
+}
+
+fn inside(rect: egui::Rect, size: egui::Vec2) -> bool {
+    rect.min.x >= 0.0 && rect.min.y >= 0.0 && rect.max.x <= size.x && rect.max.y <= size.y
+}
+
+#[test]
+fn every_toolbar_command_and_the_last_message_are_reachable_at_laptop_and_desktop_sizes() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    dataset(&root);
+    for size in [
+        egui::Vec2::new(1280.0, 720.0),
+        egui::Vec2::new(1920.0, 1080.0),
+    ] {
+        let app = Workbench::new(Source::Path(root.clone())).unwrap();
+        let mut h = Harness::builder()
+            .with_size(size)
+            .with_max_steps(20)
+            .build_ui_state(|ui, app: &mut Workbench| app.ui(ui), app);
+        wait(&mut h, "the dataset", |a| {
+            !a.is_opening() && a.frame_on_screen()
+        });
+        for label in TOOLBAR {
+            let on_screen = h
+                .query_all_by_label(label)
+                .any(|node| inside(node.rect(), size));
+            assert!(on_screen, "{label} is off the window at {size:?}");
+        }
+        // The newest message, scrolled to where it is listed, is inside the window.
+        let last = h.state().messages().last().unwrap().text.clone();
+        h.get_by_label(&last).scroll_to_me();
+        settle(&mut h);
+        let rect = h.get_by_label(&last).rect();
+        assert!(
+            inside(rect, size),
+            "{last:?} at {rect:?} is off the window at {size:?}"
+        );
+        drop(h);
+    }
+}
+
+#[test]
+fn the_help_window_scrolls_closes_with_esc_and_keeps_keys_and_clicks_from_the_app() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_root, mut h) = open_generated(dir.path());
+    let key = h.state().current_key().unwrap();
+    h.key_press(egui::Key::F1);
+    h.step();
+    h.step();
+    // Its last entry (panning) scrolls into view.
+    let last = "Add to or remove from the selection";
+    h.get_by_label(last).scroll_to_me();
+    settle(&mut h);
+    assert!(inside(
+        h.get_by_label(last).rect(),
+        egui::Vec2::new(1400.0, 900.0)
+    ));
+    assert!(
+        h.query_by_label("Right drag, middle drag, Space + drag, or two-finger scroll")
+            .is_some()
+    );
+    // Modal: N (next frame) and a click on the canvas do nothing behind it.
+    h.key_press(egui::Key::N);
+    h.step();
+    assert_eq!(h.state().current_key().unwrap(), key);
+    let pos = h.state().ui_from_image(Point::new(20.5, 20.5)).unwrap();
+    for pressed in [true, false] {
+        primary(&mut h, pos, pressed);
+    }
+    h.step();
+    h.step();
+    assert!(annotation(&h).plants.is_empty());
+    // Closed by the click beside it, or by Esc: the keys reach the app again.
+    if h.query_by_label(last).is_some() {
+        h.key_press(egui::Key::Escape);
+        h.step();
+        h.step();
+    }
+    assert!(h.query_by_label(last).is_none(), "Esc closes the help");
+    h.key_press(egui::Key::F1);
+    h.step();
+    h.step();
+    assert!(h.query_by_label(last).is_some());
+    h.key_press(egui::Key::Escape);
+    h.step();
+    h.step();
+    assert!(h.query_by_label(last).is_none(), "Esc closes the help");
+    h.key_press(egui::Key::N);
+    h.step();
+    assert_ne!(h.state().current_key().unwrap(), key);
+}
+
+#[test]
+fn right_drag_and_two_finger_scroll_pan_and_the_wheel_zooms_in_fine_steps() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_root, mut h) = open_generated(dir.path());
+    let p = Point::new(200.0, 150.0);
+    let at = |h: &Harness<'_, Workbench>| h.state().ui_from_image(p).unwrap();
+    let start = at(&h);
+    // Right drag by (40, 25).
+    h.event(Event::PointerMoved(start));
+    h.step();
+    h.event(Event::PointerButton {
+        pos: start,
+        button: PointerButton::Secondary,
+        pressed: true,
+        modifiers: Modifiers::NONE,
+    });
+    h.step();
+    for i in 1..=5 {
+        h.event(Event::PointerMoved(start + egui::vec2(8.0, 5.0) * i as f32));
+        h.step();
+    }
+    h.event(Event::PointerButton {
+        pos: start + egui::vec2(40.0, 25.0),
+        button: PointerButton::Secondary,
+        pressed: false,
+        modifiers: Modifiers::NONE,
+    });
+    h.step();
+    h.step();
+    let moved = at(&h) - start;
+    assert!((moved - egui::vec2(40.0, 25.0)).length() < 1.5, "{moved:?}");
+    assert!(annotation(&h).plants.is_empty(), "a right drag is no click");
+    // A trackpad's two-finger scroll pans by what it scrolled.
+    let before = at(&h);
+    h.event(Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Point,
+        delta: egui::vec2(-30.0, 12.0),
+        phase: egui::TouchPhase::Move,
+        source: egui::MouseWheelSource::Trackpad,
+        modifiers: Modifiers::NONE,
+    });
+    h.step();
+    h.step();
+    let moved = at(&h) - before;
+    assert!(
+        (moved - egui::vec2(-30.0, 12.0)).length() < 1.5,
+        "{moved:?}"
+    );
+    // One notch of a mouse wheel zooms by about an eighth, about the cursor.
+    let cursor = at(&h);
+    h.event(Event::PointerMoved(cursor));
+    h.step();
+    let a = h.state().ui_from_image(Point::new(0.0, 0.0)).unwrap();
+    h.event(Event::MouseWheel {
+        unit: egui::MouseWheelUnit::Line,
+        delta: egui::vec2(0.0, 1.0),
+        phase: egui::TouchPhase::Move,
+        source: egui::MouseWheelSource::Wheel,
+        modifiers: Modifiers::NONE,
+    });
+    h.step();
+    h.step();
+    let b = h.state().ui_from_image(Point::new(0.0, 0.0)).unwrap();
+    let zoom = (b - cursor).length() / (a - cursor).length();
+    assert!(zoom > 1.05 && zoom < 1.2, "one notch zoomed by {zoom}");
+    assert!(
+        (at(&h) - cursor).length() < 1.0,
+        "the point under the cursor stays"
+    );
+    assert!(
+        h.query_by_label_contains("right-drag or two-finger scroll pans")
+            .is_some()
+    );
+}
+
+#[test]
+fn small_things_quit_key_symbols_plurals_and_the_view_settings_kept() {
+    let dir = tempfile::tempdir().unwrap();
+    let (root, mut h) = open_generated(dir.path());
+    // File → Quit, with its key.
+    h.get_by_label("File").click();
+    for _ in 0..4 {
+        h.step();
+    }
+    assert!(h.query_by_label("Quit Ctrl+Q").is_some());
+    h.key_press(egui::Key::Escape);
+    for _ in 0..4 {
+        h.step();
+    }
+    // The View menu writes "=" and "−", not key names.
+    h.get_by_role_and_label(egui::accesskit::Role::Button, "View")
+        .click();
+    for _ in 0..4 {
+        h.step();
+    }
+    assert!(h.query_by_label("Zoom in =").is_some());
+    assert!(h.query_by_label("Zoom out −").is_some());
+    assert!(h.query_by_label_contains("Equals").is_none());
+    h.key_press(egui::Key::Escape);
+    for _ in 0..4 {
+        h.step();
+    }
+    // One plant, one frame: no "1 plants".
+    click_image(&mut h, 30.5, 30.5);
+    assert!(
+        h.query_by_label("1 plant, 0 selected, 0 uncertain")
+            .is_some()
+    );
+    // Messages start upper case.
+    assert!(
+        h.state()
+            .messages()
+            .iter()
+            .all(|m| !m.text.starts_with(|c: char| c.is_lowercase())),
+        "{:?}",
+        h.state().messages()
+    );
+    // The view settings survive a restart through the settings file.
+    h.get_by_label("NDVI").click();
+    h.step();
+    let settings = stemmark::gui::settings::ViewSettings::of(h.state());
+    assert_eq!(settings.view, "NDVI");
+    let path = dir.path().join("config/view.json");
+    settings.save(&path).unwrap();
+    drop(h);
+    let mut app = Workbench::new(Source::Path(root)).unwrap();
+    stemmark::gui::settings::ViewSettings::load(&path).apply_to(&mut app);
+    assert_eq!(stemmark::gui::settings::ViewSettings::of(&app), settings);
+}
+
+#[test]
+fn the_frame_list_follows_the_current_frame_and_draws_only_the_rows_in_view() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    let names: Vec<String> = (1..=300).map(|i| format!("f{i:03}")).collect();
+    let names: Vec<&str> = names.iter().map(String::as_str).collect();
+    support::blank_dataset(&root, "long", &names, 64, 48);
+    let mut h = harness(Workbench::new(Source::Path(root)).unwrap());
+    h.step();
+    if h.state().is_opening() {
+        assert!(
+            h.query_by_label_contains("No dataset open").is_none(),
+            "\"No dataset open\" beside the opening progress"
+        );
+    }
+    wait(&mut h, "the dataset", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
+    let size = egui::Vec2::new(1400.0, 900.0);
+    let row = |h: &Harness<'_, Workbench>, n: usize| {
+        h.query_by_label_contains(&format!("{n} f{n:03} · "))
+            .map(|node| node.rect())
+    };
+    assert!(row(&h, 1).is_some_and(|r| inside(r, size)));
+    assert!(row(&h, 300).is_none(), "rows far out of view are not drawn");
+    // End: the list follows to frame 300.
+    h.key_press(egui::Key::End);
+    h.step();
+    h.step();
+    h.step();
+    assert_eq!(h.state().current_key().unwrap().frame, "f300");
+    let last = row(&h, 300);
+    assert!(
+        last.is_some_and(|r| inside(r, size)),
+        "frame 300 at {last:?}"
+    );
+    assert!(row(&h, 1).is_none(), "frame 1 is out of view, not drawn");
+}
+
+/// Colour-blind-safe class colours: apart from each other and from leaves, also as someone with
+/// deuteranopia or protanopia sees them (Viénot, Brettel and Mollon's 1999 projections); the
+/// side panel has the size and palette settings.
+#[test]
+fn marker_colours_read_on_leaves_and_for_colour_blind_users() {
+    use stemmark::gui::theme::class_color_in;
+    type Rgb = [f32; 3];
+    let seen = |c: Rgb, m: [[f32; 3]; 3]| -> Rgb {
+        let lin = c.map(|v| (v / 255.0).powf(2.2));
+        let out: Vec<f32> = m
+            .iter()
+            .map(|row| row[0] * lin[0] + row[1] * lin[1] + row[2] * lin[2])
+            .collect();
+        [out[0], out[1], out[2]].map(|v| v.clamp(0.0, 1.0).powf(1.0 / 2.2) * 255.0)
+    };
+    let normal = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    let deuteranopia = [
+        [0.29275, 0.70725, 0.0],
+        [0.29275, 0.70725, 0.0],
+        [-0.02234, 0.02234, 1.0],
+    ];
+    let protanopia = [
+        [0.11238, 0.88762, 0.0],
+        [0.11238, 0.88762, 0.0],
+        [0.00401, -0.00401, 1.0],
+    ];
+    let distance = |a: Rgb, b: Rgb| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    // Leaves (the generated and real frames' vegetation) and soil, as RGB.
+    let backgrounds: [Rgb; 2] = [[50.0, 120.0, 45.0], [71.0, 62.0, 50.0]];
+    let classes: Vec<Rgb> = (0..3)
+        .map(|i| {
+            let c = class_color_in(None, i, true);
+            [c.r(), c.g(), c.b()].map(f32::from)
+        })
+        .collect();
+    for vision in [normal, deuteranopia, protanopia] {
+        for (i, a) in classes.iter().enumerate() {
+            for b in &classes[i + 1..] {
+                let d = distance(seen(*a, vision), seen(*b, vision));
+                assert!(d > 40.0, "classes {a:?} and {b:?} look alike ({d:.0})");
+            }
+            for bg in backgrounds {
+                let d = distance(seen(*a, vision), seen(bg, vision));
+                assert!(d > 60.0, "class {a:?} on {bg:?} ({d:.0})");
+            }
+        }
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (_root, h) = open_generated(dir.path());
+    assert!(h.query_all_by_label("Marker size").next().is_some());
+    assert!(h.query_by_label("Colour-blind-safe colours").is_some());
 }

@@ -190,6 +190,8 @@ impl Workbench {
                 }
             }
             Command::ShowHelp => self.help_open = !self.help_open,
+            // Closing runs `eframe::App::on_exit`, which writes every pending edit.
+            Command::Quit => ctx.send_viewport_cmd(egui::ViewportCommand::Close),
         }
     }
 

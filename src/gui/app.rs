@@ -25,7 +25,7 @@ use super::overlay::OverlayWorker;
 use super::predict::{ModelSource, ModelState};
 use super::tools::{ToolKind, Tools};
 use super::transfer::{InterchangeDialog, PickFor, SplitDialog};
-use super::view::{Adjust, ViewMode};
+use super::view::{Adjust, MarkerStyle, ViewMode};
 
 /// A repaint handle that threads can use before the context exists (tests build the app first).
 #[derive(Clone, Default)]
@@ -125,6 +125,9 @@ pub struct Workbench {
     pub(super) view: CanvasView,
     pub(super) mode: ViewMode,
     pub(super) adjust: Adjust,
+    pub(super) markers: MarkerStyle,
+    /// The σ of the kept view settings, which a dataset's default does not replace.
+    pub(super) kept_sigma_px: Option<f64>,
     pub(super) texture: Option<FrameTexture>,
     pub(super) messages: Messages,
     pub(super) help_open: bool,
@@ -144,6 +147,8 @@ pub struct Workbench {
     pub(super) interchange: InterchangeDialog,
     pub(super) title: String,
     pub(super) pan_grab: bool,
+    /// The rest of the demo dataset being generated after its first frames are on screen.
+    pub(super) demo_job: Option<Job<Result<(PathBuf, usize), String>>>,
 }
 
 impl Workbench {
@@ -178,6 +183,8 @@ impl Workbench {
             view: CanvasView::default(),
             mode: ViewMode::Rgb,
             adjust: Adjust::default(),
+            markers: MarkerStyle::default(),
+            kept_sigma_px: None,
             texture: None,
             messages: Messages::default(),
             help_open: false,
@@ -194,6 +201,7 @@ impl Workbench {
             interchange: InterchangeDialog::default(),
             title: "stemmark".to_owned(),
             pan_grab: false,
+            demo_job: None,
         };
         app.open(source);
         Ok(app)
@@ -315,6 +323,7 @@ impl Workbench {
             self.proposal_job.as_ref().map(Job::summary),
             self.picker.as_ref().map(|(_, job)| job.summary()),
             self.save_as_job.as_ref().map(Job::summary),
+            self.demo_job.as_ref().map(Job::summary),
             self.interchange.job.as_ref().map(Job::summary),
             self.split_dialog.job.as_ref().map(|e| e.summary()),
         ]
@@ -349,6 +358,23 @@ impl Workbench {
         self.messages.canvas_error(text);
     }
 
+    /// Writes every edit handed to autosave before the process ends (window closed, or a
+    /// termination signal); what could not be written is logged, naming the frames.
+    pub fn flush_before_exit(&mut self) {
+        let Some(doc) = &self.doc else {
+            return;
+        };
+        match doc.flush() {
+            Some(report) if !report.all_saved() => tracing::error!(
+                "closing with unsaved frames: failed {:?}, in conflict {:?}",
+                report.failed,
+                report.conflicts
+            ),
+            Some(_) => tracing::info!("every edit is on disk; closing"),
+            None => {}
+        }
+    }
+
     // ---- The frame loop ----
 
     /// Draws the whole UI into `ui` and applies what the user asked for. eframe calls it through
@@ -358,6 +384,12 @@ impl Workbench {
         self.repaint.set(&ctx);
         self.poll_background();
         self.handle_dropped_files(&ctx);
+        if ctx.input(|i| i.events.contains(&egui::Event::WindowFocused(true)))
+            && let (Some(doc), Some(key)) = (&self.doc, self.current_key())
+        {
+            // Back from another program, which may have changed the frame on screen.
+            doc.check_on_disk(&key);
+        }
         self.collect_shortcuts(&ctx);
         self.update_dialogs();
         super::panels::ui(self, ui);
@@ -381,11 +413,15 @@ impl Workbench {
     fn poll_background(&mut self) {
         if let Some(opening) = &mut self.opening {
             let what = opening.source.describe();
+            let source = opening.source.clone();
             if let Some(outcome) = opening.job.finished() {
                 let outcome = outcome.and_then(|r| r);
                 self.opening = None;
                 match outcome {
-                    Ok(doc) => self.install(doc),
+                    Ok(doc) => {
+                        self.install(doc);
+                        self.complete_demo_if_needed(&source);
+                    }
                     Err(e) => self.message(Level::Error, format!("cannot open {what}: {e}")),
                 }
             }
@@ -396,8 +432,12 @@ impl Workbench {
             .map(Document::poll_saves)
             .unwrap_or_default();
         for event in events {
-            if !matches!(event, SaveEvent::Saved { .. }) {
-                self.message(Level::Error, event.to_string());
+            match &event {
+                SaveEvent::Saved { key, .. } => self.messages.saved(key),
+                SaveEvent::Failed { key, problem, .. } => {
+                    self.messages.save_failed(key, *problem, event.to_string());
+                }
+                SaveEvent::Conflict { .. } => self.message(Level::Error, event.to_string()),
             }
         }
         if let Some(message) = self.loader.restart_if_dead() {
@@ -428,9 +468,75 @@ impl Workbench {
             Some(Ok(Err(e)) | Err(e)) => self.message(Level::Error, e),
             None => {}
         }
+        self.poll_demo();
         self.poll_interchange();
         self.poll_split_export();
         self.poll_model();
+    }
+
+    /// The demo opened with only its first frames: the rest is generated in a job.
+    fn complete_demo_if_needed(&mut self, source: &Source) {
+        let Source::Demo(dir) = source else {
+            return;
+        };
+        if !super::opening::demo_incomplete(dir) || self.demo_job.is_some() {
+            return;
+        }
+        let dir = dir.clone();
+        let job = Job::spawn("Generating the demo", &self.repaint, move |progress| {
+            super::opening::complete_demo(&dir, &|done, total| progress.set(done, total))
+                .map(|added| (dir, added))
+        });
+        match job {
+            Ok(job) => {
+                self.message(
+                    Level::Info,
+                    "The demo's first frames are ready; the other frames and sequences are being \
+                     generated (see the status bar) and appear when done"
+                        .into(),
+                );
+                self.demo_job = Some(job);
+            }
+            Err(e) => self.message(Level::Error, e),
+        }
+    }
+
+    /// The rest of the demo is on disk: the document takes in its frames.
+    fn poll_demo(&mut self) {
+        let outcome = match take_finished(&mut self.demo_job) {
+            Some(Ok(outcome)) => outcome,
+            Some(Err(e)) => Err(e),
+            None => return,
+        };
+        // Only into the demo: the user may have opened another dataset meanwhile.
+        let rescanned = outcome.and_then(|(dir, _)| match self.doc.as_mut() {
+            Some(doc) if doc.dataset.root == std::fs::canonicalize(&dir).unwrap_or(dir) => {
+                doc.rescan().map_err(|e| e.to_string())
+            }
+            _ => Ok(0),
+        });
+        match rescanned {
+            Ok(added) => {
+                let sequences = self.doc.as_ref().map_or(0, |d| d.dataset.sequences.len());
+                self.message(
+                    Level::Info,
+                    format!(
+                        "The demo is complete: {}, {} added",
+                        super::messages::count(sequences, "sequence", "sequences"),
+                        super::messages::count(added, "frame", "frames")
+                    ),
+                );
+            }
+            Err(e) => self.message(
+                Level::Error,
+                format!("Cannot generate the rest of the demo dataset (restart to try again): {e}"),
+            ),
+        }
+    }
+
+    /// Whether the rest of the demo is still being generated.
+    pub fn is_completing_demo(&self) -> bool {
+        self.demo_job.is_some()
     }
 
     /// The path a file dialog gave goes where it was asked for.
@@ -460,7 +566,10 @@ impl Workbench {
         self.doc = None;
         let notices = doc.notices().to_vec();
         let read_only = doc.read_only.clone();
-        self.overlay.sigma_px = doc.dataset.meta.default_sigma_px.clamp(1.0, 60.0);
+        self.overlay.sigma_px = self
+            .kept_sigma_px
+            .unwrap_or(doc.dataset.meta.default_sigma_px)
+            .clamp(1.0, 60.0);
         self.current = doc.first_unfinished();
         self.class_index = doc
             .dataset
@@ -477,7 +586,8 @@ impl Workbench {
         self.proposals = None;
         self.model.forget_dataset();
         self.view = CanvasView::default();
-        self.message(Level::Info, format!("Opened {name} ({frames} frames)"));
+        let frames = super::messages::count(frames, "frame", "frames");
+        self.message(Level::Info, format!("Opened {name} ({frames})"));
         for notice in notices {
             self.message(Level::Warning, notice);
         }
@@ -504,9 +614,12 @@ impl Workbench {
         if ctx.egui_wants_keyboard_input() {
             return;
         }
+        // The help window is modal: only its own key reaches the workbench.
+        let help_open = self.help_open;
         let pressed: Vec<Command> = ctx.input_mut(|i| {
             Command::by_shortcut_specificity()
                 .into_iter()
+                .filter(|(c, _)| !help_open || *c == Command::ShowHelp)
                 .filter(|(_, s)| i.consume_shortcut(s))
                 .map(|(c, _)| c)
                 .collect()

@@ -48,6 +48,8 @@ pub enum Command {
     ZoomIn,
     ZoomOut,
     ShowHelp,
+    /// Closes the window (every edit is written first).
+    Quit,
 }
 
 /// A shortcut with no modifiers.
@@ -133,6 +135,7 @@ impl Command {
             Self::ZoomIn,
             Self::ZoomOut,
             Self::ShowHelp,
+            Self::Quit,
         ]);
         all
     }
@@ -178,6 +181,7 @@ impl Command {
             Self::ZoomIn => "Zoom in".into(),
             Self::ZoomOut => "Zoom out".into(),
             Self::ShowHelp => "Shortcuts".into(),
+            Self::Quit => "Quit".into(),
         }
     }
 
@@ -250,6 +254,7 @@ impl Command {
             Self::ZoomIn => "Zoom in about the canvas centre".into(),
             Self::ZoomOut => "Zoom out about the canvas centre".into(),
             Self::ShowHelp => "List every shortcut".into(),
+            Self::Quit => "Close stemmark; every edit is saved first".into(),
         }
     }
 
@@ -295,7 +300,14 @@ impl Command {
             Self::ZoomIn => key(Key::Equals),
             Self::ZoomOut => key(Key::Minus),
             Self::ShowHelp => key(Key::F1),
+            Self::Quit => cmd(Key::Q),
         })
+    }
+
+    /// The shortcut as menus and the help window write it, with the key's symbol where it has
+    /// one ("=", "−") instead of its name ("Equals", "Minus").
+    pub fn shortcut_text(self, ctx: &egui::Context) -> Option<String> {
+        self.shortcut().map(|s| shortcut_text(ctx, &s))
     }
 
     /// Whether the command is shown in the help window (the alternative redo key is listed
@@ -319,6 +331,16 @@ impl Command {
     }
 }
 
+/// `shortcut` as egui writes it, but with the key's symbol where it has one.
+pub fn shortcut_text(ctx: &egui::Context, shortcut: &KeyboardShortcut) -> String {
+    let text = ctx.format_shortcut(shortcut);
+    let key = shortcut.logical_key;
+    match text.strip_suffix(key.name()) {
+        Some(modifiers) => format!("{modifiers}{}", key.symbol_or_name()),
+        None => text,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -333,6 +355,14 @@ mod tests {
             let shortcut = command.shortcut().expect("every command has a shortcut");
             assert!(seen.insert(shortcut), "{command:?} reuses {shortcut:?}");
         }
+    }
+
+    #[test]
+    fn keys_with_symbols_are_written_as_symbols() {
+        let ctx = egui::Context::default();
+        assert_eq!(Command::ZoomIn.shortcut_text(&ctx).as_deref(), Some("="));
+        assert_eq!(Command::ZoomOut.shortcut_text(&ctx).as_deref(), Some("−"));
+        assert_eq!(Command::Quit.shortcut_text(&ctx).as_deref(), Some("Ctrl+Q"));
     }
 
     #[test]

@@ -51,6 +51,8 @@ impl Workbench {
                 wish.push(LoadRequest::new(FrameKey::new(sequence.id(), &f.name), f));
             }
         }
+        // A file another program changed while it was off screen is offered for reload now.
+        doc.check_on_disk(&key);
         let prefetched = self.loader.get(&key).is_some();
         self.loader.want(wish);
         self.current = (seq, frame);

@@ -26,6 +26,8 @@ pub mod opening;
 pub mod overlay;
 pub mod panels;
 pub mod predict;
+pub mod settings;
+pub mod shutdown;
 pub mod theme;
 pub mod tools;
 pub mod transfer;
@@ -53,7 +55,13 @@ pub fn run(dataset: Option<PathBuf>) -> anyhow::Result<()> {
         Some(path) => Source::Path(path),
         None => Source::Demo(demo_dir()?),
     };
-    let app = Workbench::new(source)?;
+    let mut app = Workbench::new(source)?;
+    let settings_path = settings::ViewSettings::path();
+    if let Some(path) = &settings_path {
+        settings::ViewSettings::load(path).apply_to(&mut app);
+    }
+    let stop = shutdown::watch_signals(app.repaint.clone())
+        .map_err(|e| anyhow::anyhow!("cannot watch for termination signals: {e}"))?;
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title("stemmark")
@@ -62,6 +70,41 @@ pub fn run(dataset: Option<PathBuf>) -> anyhow::Result<()> {
             .with_drag_and_drop(true),
         ..eframe::NativeOptions::default()
     };
-    eframe::run_native("stemmark", options, Box::new(move |_cc| Ok(Box::new(app))))
-        .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
+    let window = Window {
+        app,
+        stop,
+        settings_path,
+    };
+    eframe::run_native(
+        "stemmark",
+        options,
+        Box::new(move |_cc| Ok(Box::new(window))),
+    )
+    .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
+}
+
+/// The workbench in its window: a termination signal closes it like its close button.
+struct Window {
+    app: Workbench,
+    stop: shutdown::StopRequest,
+    /// Where the view settings are kept between launches.
+    settings_path: Option<PathBuf>,
+}
+
+impl eframe::App for Window {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        if self.stop.is_set() {
+            ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
+        }
+        self.app.ui(ui);
+    }
+
+    fn on_exit(&mut self, _gl: Option<&eframe::glow::Context>) {
+        self.app.flush_before_exit();
+        if let Some(path) = &self.settings_path
+            && let Err(e) = settings::ViewSettings::of(&self.app).save(path)
+        {
+            tracing::warn!("cannot keep the view settings, {e}: {}", path.display());
+        }
+    }
 }

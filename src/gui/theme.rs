@@ -14,8 +14,23 @@ const CLASS_FALLBACK: [Color32; 6] = [
     Color32::from_rgb(127, 219, 255),
 ];
 
+/// The Okabe–Ito palette (orange, sky blue, reddish purple, bluish green, yellow, blue,
+/// vermilion): told apart with every common colour-vision deficiency, and none of them the green
+/// of leaves. Class `i` takes colour `i`.
+const CLASS_SAFE: [Color32; 7] = [
+    Color32::from_rgb(230, 159, 0),
+    Color32::from_rgb(86, 180, 233),
+    Color32::from_rgb(204, 121, 167),
+    Color32::from_rgb(0, 158, 115),
+    Color32::from_rgb(240, 228, 66),
+    Color32::from_rgb(0, 114, 178),
+    Color32::from_rgb(213, 94, 0),
+];
+
 /// Outline drawn around every marker so it reads on soil and on leaves.
 pub const MARKER_OUTLINE: Color32 = Color32::from_rgb(10, 10, 10);
+/// A light ring outside the dark outline, so markers also read on dark soil and in the NIR view.
+pub const MARKER_HALO: Color32 = Color32::from_rgb(250, 250, 250);
 /// Selected plants.
 pub const SELECTION: Color32 = Color32::from_rgb(255, 255, 255);
 /// Uncertain plants: drawn hollow, with this dashed ring.
@@ -53,6 +68,15 @@ pub fn class_color(class: Option<&ClassDef>, index: usize) -> Color32 {
         .and_then(|c| c.color.as_deref())
         .and_then(parse_hex)
         .unwrap_or(CLASS_FALLBACK[index % CLASS_FALLBACK.len()])
+}
+
+/// The colour of class `index`: from the colour-blind-safe palette, or the dataset's own.
+pub fn class_color_in(class: Option<&ClassDef>, index: usize, safe_palette: bool) -> Color32 {
+    if safe_palette {
+        CLASS_SAFE[index % CLASS_SAFE.len()]
+    } else {
+        class_color(class, index)
+    }
 }
 
 /// `#rrggbb` to a colour; `None` for anything else.

@@ -30,6 +30,29 @@ impl ViewMode {
     }
 }
 
+/// How plants are drawn over the frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MarkerStyle {
+    /// Radius of a point marker, in screen points.
+    pub radius_ui: f32,
+    /// Class colours from a palette that colour-blind users tell apart (Okabe and Ito), instead
+    /// of the dataset's own.
+    pub safe_palette: bool,
+}
+
+impl MarkerStyle {
+    pub const RADIUS_RANGE_UI: std::ops::RangeInclusive<f32> = 3.0..=14.0;
+}
+
+impl Default for MarkerStyle {
+    fn default() -> Self {
+        Self {
+            radius_ui: 6.0,
+            safe_palette: true,
+        }
+    }
+}
+
 /// Display adjustments, kept across frames. They change what is shown, never the data.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Adjust {
@@ -120,37 +143,60 @@ pub fn render_rgba(image: &FrameImage, mode: ViewMode, adjust: &Adjust) -> Vec<u
         Vec::new()
     };
     let blend = adjust.blend.clamp(0.0, 1.0);
-    out.par_chunks_mut(width * 4)
-        .enumerate()
-        .for_each(|(row, line)| {
-            let rgb = image.rgb.get(row * width * 3..(row + 1) * width * 3);
-            let nir = image.nir.get(row * width..(row + 1) * width);
-            let (Some(rgb), Some(nir)) = (rgb, nir) else {
-                return;
-            };
-            for ((px, c), &n) in line.chunks_exact_mut(4).zip(rgb.chunks_exact(3)).zip(nir) {
-                let [r, g, b] = [c[0], c[1], c[2]];
-                let color = match mode {
-                    ViewMode::Rgb => [look(r), look(g), look(b)],
-                    ViewMode::Nir => {
-                        let v = look(n);
-                        [v, v, v]
-                    }
-                    ViewMode::Ndvi => {
-                        let t = ((ndvi(r, n) + 1.0) / 2.0 * 511.0 + 0.5) as usize;
-                        ndvi_lut.get(t).copied().unwrap_or([0, 0, 0])
-                    }
-                    ViewMode::Blend => {
-                        let v = f32::from(look(n));
-                        let mix = |c: u16| (f32::from(look(c)) * (1.0 - blend) + v * blend) as u8;
-                        [mix(r), mix(g), mix(b)]
-                    }
+    let convert = |out: &mut Vec<u8>| {
+        out.par_chunks_mut(width * 4)
+            .enumerate()
+            .for_each(|(row, line)| {
+                let rgb = image.rgb.get(row * width * 3..(row + 1) * width * 3);
+                let nir = image.nir.get(row * width..(row + 1) * width);
+                let (Some(rgb), Some(nir)) = (rgb, nir) else {
+                    return;
                 };
-                px[..3].copy_from_slice(&color);
-                px[3] = 255;
-            }
-        });
+                for ((px, c), &n) in line.chunks_exact_mut(4).zip(rgb.chunks_exact(3)).zip(nir) {
+                    let [r, g, b] = [c[0], c[1], c[2]];
+                    let color = match mode {
+                        ViewMode::Rgb => [look(r), look(g), look(b)],
+                        ViewMode::Nir => {
+                            let v = look(n);
+                            [v, v, v]
+                        }
+                        ViewMode::Ndvi => {
+                            let t = ((ndvi(r, n) + 1.0) / 2.0 * 511.0 + 0.5) as usize;
+                            ndvi_lut.get(t).copied().unwrap_or([0, 0, 0])
+                        }
+                        ViewMode::Blend => {
+                            let v = f32::from(look(n));
+                            let mix =
+                                |c: u16| (f32::from(look(c)) * (1.0 - blend) + v * blend) as u8;
+                            [mix(r), mix(g), mix(b)]
+                        }
+                    };
+                    px[..3].copy_from_slice(&color);
+                    px[3] = 255;
+                }
+            });
+    };
+    // On a pool of its own: on the shared pool the frame on screen would wait behind long
+    // parallel work elsewhere (the demo's frames being generated on the first run).
+    match view_pool() {
+        Some(pool) => pool.install(|| convert(&mut out)),
+        None => convert(&mut out),
+    }
     out
+}
+
+/// The threads that convert frames for the screen (as many as the cores), started on first use;
+/// `None` where they cannot be started (the shared pool does the work then).
+fn view_pool() -> Option<&'static rayon::ThreadPool> {
+    static POOL: std::sync::OnceLock<Option<rayon::ThreadPool>> = std::sync::OnceLock::new();
+    POOL.get_or_init(|| {
+        rayon::ThreadPoolBuilder::new()
+            .thread_name(|i| format!("stemmark-view-{i}"))
+            .build()
+            .map_err(|e| tracing::warn!("cannot start the view threads: {e}"))
+            .ok()
+    })
+    .as_ref()
 }
 
 #[cfg(test)]

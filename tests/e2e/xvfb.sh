@@ -12,7 +12,9 @@
 # 3. waits for autosave, SIGKILLs the process and checks the annotation file holds the click;
 # 4. restarts, fires a burst of clicks and SIGKILLs it in the middle: every annotation file must
 #    still be complete, valid JSON;
-# 5. saves screenshots into target/ci-artifacts/.
+# 5. restarts, clicks once and sends SIGTERM 0.1 s later: the app exits by itself and the click is
+#    on disk;
+# 6. saves screenshots into target/ci-artifacts/.
 set -euo pipefail
 
 BIN=${1:?usage: xvfb.sh BINARY [ARGS...]}
@@ -32,26 +34,10 @@ export RUST_LOG=${RUST_LOG:-info}
 LOG="$ART/e2e-app.log"
 : >"$LOG"
 
-XVFB_PID=""
-APP_PID=""
-cleanup() {
-    [ -n "$APP_PID" ] && kill -9 "$APP_PID" 2>/dev/null || true
-    [ -n "$XVFB_PID" ] && kill "$XVFB_PID" 2>/dev/null || true
-    rm -rf "$WORK"
-}
-trap cleanup EXIT
-
-fail() {
-    echo "e2e: FAIL: $*" >&2
-    echo "--- app log (tail) ---" >&2
-    tail -n 40 "$LOG" >&2 || true
-    exit 1
-}
-
-Xvfb :99 -screen 0 1600x1000x24 -nolisten tcp >"$ART/xvfb.log" 2>&1 &
-XVFB_PID=$!
-for _ in $(seq 50); do xdpyinfo >/dev/null 2>&1 && break; sleep 0.1; done
-xdpyinfo >/dev/null 2>&1 || fail "Xvfb did not start"
+NAME=e2e
+# shellcheck source=tests/e2e/window.sh
+. "$ROOT/tests/e2e/window.sh"
+start_xvfb "$ART/xvfb.log"
 
 start_app() {
     "$BIN" "$@" >>"$LOG" 2>&1 &
@@ -89,9 +75,11 @@ print(len(ann.get("plants", [])))
 PY
 }
 
-echo "e2e: first run (generates the demo dataset)"
+echo "e2e: first run (generates the demo dataset's first frames, the rest in the background)"
+T0=$(date +%s.%N)
 start_app "$@"
 wait_frame 0
+echo "e2e: first frame on screen $(python3 -c "import sys; print(f'{float(sys.argv[2]) - float(sys.argv[1]):.1f}')" "$T0" "$(date +%s.%N)") s after the start (polled every 0.1 s)"
 sleep 1
 geometry
 xdotool mousemove --window "$WIN" $((WIDTH / 2)) $((HEIGHT / 2))
@@ -112,12 +100,18 @@ N=$(json_plants "$FILE")
 [ "$N" -ge 1 ] || fail "the annotation file holds no plant: $FILE"
 echo "e2e: the click is on disk ($N plant(s) in $FILE)"
 
+# Starts the app again and waits for its frame and window geometry.
+restart_app() {
+    local before
+    before=$(grep -c "frame on screen" "$LOG" || true)
+    start_app "$@"
+    wait_frame "$before"
+    sleep 1
+    geometry
+}
+
 echo "e2e: restart finds the work, then a burst of clicks killed midway"
-BEFORE=$(grep -c "frame on screen" "$LOG" || true)
-start_app "$@"
-wait_frame "$BEFORE"
-sleep 1
-geometry
+restart_app "$@"
 N2=$(json_plants "$FILE")
 [ "$N2" -eq "$N" ] || fail "the restart changed the file ($N2 plants, expected $N)"
 for i in $(seq 0 40); do
@@ -144,6 +138,20 @@ N3=$(json_plants "$FILE")
 [ "$N3" -gt "$N" ] || fail "the burst of clicks reached the disk before the kill ($N3 plants)"
 echo "e2e: $N3 plants after the burst (at most the last second lost)"
 grep "frame on screen" "$LOG" | tail -n 3 || true
+
+echo "e2e: a click, SIGTERM 0.1 s later: the SEP is on disk and the app exits by itself"
+restart_app "$@"
+N4=$(json_plants "$FILE")
+xdotool mousemove --window "$WIN" $((WIDTH / 2 + 150)) $((HEIGHT / 2 - 150)) click 1
+sleep 0.1
+kill -TERM "$APP_PID"
+for _ in $(seq 200); do kill -0 "$APP_PID" 2>/dev/null || break; sleep 0.1; done
+kill -0 "$APP_PID" 2>/dev/null && fail "the app did not exit within 20 s of SIGTERM"
+wait "$APP_PID" 2>/dev/null || true
+APP_PID=""
+N5=$(json_plants "$FILE")
+[ "$N5" -eq $((N4 + 1)) ] || fail "the click before SIGTERM is not on disk ($N5 plants, expected $((N4 + 1)))"
+echo "e2e: the click before SIGTERM is on disk ($N5 plants)"
 
 echo "e2e: screenshots"
 BEFORE=$(grep -c "frame on screen" "$LOG" || true)

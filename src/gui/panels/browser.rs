@@ -7,7 +7,7 @@ use super::super::actions::Action;
 use super::super::app::Workbench;
 use super::super::opening::Source;
 use super::super::theme;
-use super::{SequenceRow, color_dot, status_name};
+use super::{color_dot, status_name};
 
 pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     if let Some(opening) = &app.opening {
@@ -25,9 +25,12 @@ pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         ui.separator();
     }
     let Some(doc) = app.document() else {
-        ui.label(
-            "No dataset open: use Open dataset… (Ctrl+O), type a path above, or drop a folder here",
-        );
+        if app.opening.is_none() {
+            ui.label(
+                "No dataset open: use Open dataset… (Ctrl+O), type a path above, or drop a folder \
+                 here",
+            );
+        }
         return;
     };
     ui.heading(doc.name());
@@ -52,7 +55,9 @@ pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     let Some(doc) = app.document() else { return };
     let mut target = None;
     let current = app.current;
-    let rows: Vec<SequenceRow> = doc
+    // Every sequence as a header (a click opens its first frame), then the frames of the one on
+    // screen: only the rows in view are drawn, and the list follows the current frame.
+    let sequences: Vec<(usize, String)> = doc
         .dataset
         .sequences
         .iter()
@@ -62,37 +67,60 @@ pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             let weeks = seq
                 .weeks()
                 .map_or_else(String::new, |w| format!(" · week {w}"));
-            let header = format!("{}{weeks} · {done}/{total} done", seq.id());
-            let frames = seq
-                .frames
-                .iter()
-                .map(|f| {
-                    (
-                        f.name.clone(),
-                        doc.status(&FrameKey::new(seq.id(), &f.name)),
-                    )
-                })
-                .collect();
-            (s, header, frames)
+            (s, format!("{}{weeks} · {done}/{total} done", seq.id()))
         })
         .collect();
-    egui::ScrollArea::vertical().show(ui, |ui| {
-        for (s, header, frames) in rows {
-            egui::CollapsingHeader::new(header)
-                .id_salt(("sequence", s))
-                .default_open(s == current.0)
-                .show(ui, |ui| {
-                    for (f, (name, status)) in frames.iter().enumerate() {
-                        ui.horizontal(|ui| {
-                            let color = status.map_or(theme::ERROR_TEXT, theme::status_color);
-                            color_dot(ui, color);
-                            let text = format!("{} {name} · {}", f + 1, status_name(*status));
-                            if ui.selectable_label(current == (s, f), text).clicked() {
-                                target = Some((s, f));
-                            }
-                        });
-                    }
-                });
+    let frames: Vec<(String, Option<crate::dataset::FrameStatus>)> = doc
+        .dataset
+        .sequences
+        .get(current.0)
+        .map(|seq| {
+            seq.frames
+                .iter()
+                .map(|f| {
+                    let status = doc.status(&FrameKey::new(seq.id(), &f.name));
+                    (f.name.clone(), status)
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    egui::ScrollArea::vertical()
+        .id_salt("sequences")
+        .max_height(ui.available_height() * 0.3)
+        .show(ui, |ui| {
+            for (s, header) in sequences {
+                if ui.selectable_label(s == current.0, header).clicked() && s != current.0 {
+                    target = Some((s, 0));
+                }
+            }
+        });
+    ui.separator();
+    let row_height = ui.spacing().interact_size.y;
+    let mut list = egui::ScrollArea::vertical()
+        .id_salt("frames")
+        .auto_shrink([false, false]);
+    // Scroll to the current frame when it changes (End, Go to frame, the keys), not every frame,
+    // so that the list can still be scrolled by hand.
+    let followed = egui::Id::unique("frame list follows");
+    if ui.data(|d| d.get_temp::<(usize, usize)>(followed)) != Some(current) {
+        ui.data_mut(|d| d.insert_temp(followed, current));
+        let step = row_height + ui.spacing().item_spacing.y;
+        let centre = (ui.available_height() - row_height) / 2.0;
+        list = list.vertical_scroll_offset((current.1 as f32 * step - centre).max(0.0));
+    }
+    list.show_rows(ui, row_height, frames.len(), |ui, rows| {
+        for f in rows {
+            let Some((name, status)) = frames.get(f) else {
+                continue;
+            };
+            ui.horizontal(|ui| {
+                let color = status.map_or(theme::ERROR_TEXT, theme::status_color);
+                color_dot(ui, color);
+                let text = format!("{} {name} · {}", f + 1, status_name(*status));
+                if ui.selectable_label(current.1 == f, text).clicked() {
+                    target = Some((current.0, f));
+                }
+            });
         }
     });
     if let Some((seq, frame)) = target {

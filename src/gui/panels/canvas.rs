@@ -7,14 +7,10 @@ use crate::geometry::Point;
 
 use super::super::actions::Action;
 use super::super::app::Workbench;
-use super::super::messages::Level;
 use super::super::theme;
-use super::super::tools::{ToolInput, ToolKind};
+use super::super::tools::{ToolEffect, ToolInput, ToolKind};
 use super::super::view::{ViewMode, ndvi_color};
 use super::colour_bar_legend;
-
-/// How long an information message stays on the canvas.
-const INFO_MESSAGE_DURATION: std::time::Duration = std::time::Duration::from_secs(3);
 
 /// The canvas: image, overlay, plants, the tool's input, zoom and pan.
 pub(super) fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
@@ -40,22 +36,27 @@ pub(super) fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     let ppp = ui.ctx().pixels_per_point();
     let transform = app.view.transform(rect, size.width, size.height);
 
-    // Zoom with the wheel about the cursor; pan with the middle button or Space + drag.
-    let (scroll, zoom_delta, space) = ui.input(|i| {
+    // A mouse wheel zooms about the cursor in fine steps, and so do Ctrl + wheel and a pinch; a
+    // trackpad's two-finger scroll pans; the right or middle button, or Space + drag, pans too.
+    let (wheel, zoom_delta, space) = ui.input(|i| {
         (
-            i.smooth_scroll_delta.y,
+            wheel_input(&i.events),
             i.zoom_delta(),
             i.key_down(egui::Key::Space),
         )
     });
     if let Some(hover) = response.hover_pos() {
-        let factor = (scroll / 200.0).exp() * zoom_delta;
+        let factor = WHEEL_ZOOM_PER_LINE.powf(wheel.lines) * zoom_delta;
         if (factor - 1.0).abs() > 1e-4 {
             app.view
                 .zoom_about(factor, hover, &transform, (size.width, size.height), ppp);
         }
+        if wheel.pan != Vec2::ZERO {
+            app.view.pan_by(wheel.pan);
+        }
     }
     let panning = response.dragged_by(egui::PointerButton::Middle)
+        || response.dragged_by(egui::PointerButton::Secondary)
         || (space && response.dragged_by(egui::PointerButton::Primary));
     if panning {
         app.view.pan_by(response.drag_delta());
@@ -94,48 +95,123 @@ pub(super) fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         ndvi_legend(&painter, rect);
     }
 
-    // Tool input.
+    // Tool input: every press and release of this UI frame is its own step, so that two clicks
+    // that fall into one frame (a slow frame, a fast hand) are two edits.
     let hover = response.hover_pos();
     app.pointer_in_image = hover.map(|p| transform.image_from_ui(p));
-    let (pressed, down, released, keys) = ui.input(|i| {
+    let (steps, down, keys) = ui.input(|i| {
         (
-            i.pointer.primary_pressed(),
+            pointer_steps(&i.events),
             i.pointer.primary_down(),
-            i.pointer.primary_released(),
-            (
-                i.key_pressed(egui::Key::Enter),
-                i.key_pressed(egui::Key::Backspace),
-                i.key_pressed(egui::Key::Escape),
-                i.modifiers.shift,
-            ),
+            ToolInput {
+                enter: i.key_pressed(egui::Key::Enter),
+                backspace: i.key_pressed(egui::Key::Backspace),
+                escape: i.key_pressed(egui::Key::Escape),
+                shift: i.modifiers.shift,
+                ..ToolInput::default()
+            },
         )
     });
     let typing = ui.ctx().egui_wants_keyboard_input();
+    let canvas_layer = ui.layer_id();
+    // On the canvas, not under a window or a popup over it (panels are no areas: `None`).
+    let on_canvas = |pos: Pos2| {
+        rect.contains(pos)
+            && ui
+                .ctx()
+                .layer_id_at(pos)
+                .is_none_or(|layer| layer == canvas_layer)
+    };
     let pointer_on_canvas = hover.is_some() && response.contains_pointer();
-    if !panning && !space && (pointer_on_canvas || app.tools.is_dragging()) {
-        let input = ToolInput {
+    let pick_radius_px = transform.image_len(8.0);
+    let base = ToolInput {
+        pick_radius_px,
+        enter: keys.enter && !typing,
+        backspace: keys.backspace && !typing,
+        escape: keys.escape && !typing,
+        shift: keys.shift,
+        ..ToolInput::default()
+    };
+    let mut inputs = Vec::new();
+    if let Some(first) = steps.iter().find_map(|s| s.pressed) {
+        // Down at the start of the frame when the frame's first button event is a release.
+        let mut is_down = !first;
+        for step in &steps {
+            let pointer = Some(transform.image_from_ui(step.pos));
+            match step.pressed {
+                None if is_down => inputs.push(ToolInput {
+                    pointer,
+                    down: true,
+                    ..ToolInput::default()
+                }),
+                None => {}
+                Some(true) => {
+                    is_down = true;
+                    inputs.push(ToolInput {
+                        pointer,
+                        pressed: on_canvas(step.pos),
+                        down: true,
+                        shift: step.shift,
+                        ..ToolInput::default()
+                    });
+                }
+                Some(false) => {
+                    is_down = false;
+                    inputs.push(ToolInput {
+                        pointer,
+                        released: true,
+                        shift: step.shift,
+                        ..ToolInput::default()
+                    });
+                }
+            }
+        }
+        // The keys of the frame go with its first step.
+        if let Some(first) = inputs.first_mut() {
+            first.pick_radius_px = pick_radius_px;
+            first.enter = base.enter;
+            first.backspace = base.backspace;
+            first.escape = base.escape;
+        }
+        for input in &mut inputs {
+            input.pick_radius_px = pick_radius_px;
+        }
+    } else {
+        inputs.push(ToolInput {
             pointer: app.pointer_in_image,
-            pressed: pressed && pointer_on_canvas,
             down,
-            released,
-            pick_radius_px: transform.image_len(8.0),
-            enter: keys.0 && !typing,
-            backspace: keys.1 && !typing,
-            escape: keys.2 && !typing,
-            delete: false,
-            shift: keys.3,
-        };
-        let proposal_hit = pressed
-            && pointer_on_canvas
-            && app.tool() == ToolKind::Select
-            && proposal_at(app, input.pointer, input.pick_radius_px);
-        if !proposal_hit {
-            let class = app
-                .current_class()
-                .map(|c| c.name.clone())
-                .unwrap_or_default();
-            let ann = app.current_annotation().cloned();
+            ..base
+        });
+    }
+    // Nothing reaches the tools behind the modal help window.
+    if !app.help_open
+        && !panning
+        && !space
+        && (pointer_on_canvas || app.tools.is_dragging() || inputs.len() > 1)
+    {
+        let class = app
+            .current_class()
+            .map(|c| c.name.clone())
+            .unwrap_or_default();
+        // The tools see the edits of this frame's earlier steps (applied after the frame), so
+        // a second click on a plant the first one placed grabs it instead of adding another.
+        let mut ann = app.current_annotation().cloned();
+        let meta = app.document().map(|d| d.dataset.meta.clone());
+        for input in inputs {
+            let proposal_hit = input.pressed
+                && app.tool() == ToolKind::Select
+                && proposal_at(app, input.pointer, input.pick_radius_px);
+            if proposal_hit {
+                continue;
+            }
             let effects = app.tools.handle(&input, ann.as_ref(), &class);
+            if let (Some(ann), Some(meta)) = (ann.as_mut(), meta.as_ref()) {
+                for effect in &effects {
+                    if let ToolEffect::Edit(edit) = effect {
+                        let _ = crate::annotate::apply(ann, meta, edit);
+                    }
+                }
+            }
             app.actions.extend(effects.into_iter().map(Action::Tool));
         }
     }
@@ -143,6 +219,76 @@ pub(super) fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     paint_plants(app, &painter, &transform);
     super::super::predict::paint_seps(app, &painter, &transform);
     paint_canvas_message(app, &painter, rect);
+}
+
+/// Zoom factor of one notch of a mouse wheel (finer than egui's scroll-to-zoom).
+const WHEEL_ZOOM_PER_LINE: f32 = 1.12;
+
+/// What the wheel did in one UI frame: notches of a mouse wheel (zoom), points scrolled on a
+/// trackpad (pan). Ctrl + wheel is left to egui, which turns it into a zoom.
+struct Wheel {
+    lines: f32,
+    pan: Vec2,
+}
+
+fn wheel_input(events: &[egui::Event]) -> Wheel {
+    let mut wheel = Wheel {
+        lines: 0.0,
+        pan: Vec2::ZERO,
+    };
+    for event in events {
+        let egui::Event::MouseWheel {
+            unit,
+            delta,
+            modifiers,
+            ..
+        } = event
+        else {
+            continue;
+        };
+        if modifiers.command || modifiers.ctrl {
+            continue;
+        }
+        match unit {
+            egui::MouseWheelUnit::Point => wheel.pan += *delta,
+            egui::MouseWheelUnit::Line => wheel.lines += delta.y,
+            egui::MouseWheelUnit::Page => wheel.lines += delta.y * 10.0,
+        }
+    }
+    wheel
+}
+
+/// One pointer event of a UI frame: a move (`pressed` is `None`) or a press or release of the
+/// primary button.
+struct PointerStep {
+    pos: Pos2,
+    pressed: Option<bool>,
+    shift: bool,
+}
+
+/// The frame's pointer moves and primary-button events, in the order they came.
+fn pointer_steps(events: &[egui::Event]) -> Vec<PointerStep> {
+    events
+        .iter()
+        .filter_map(|event| match event {
+            egui::Event::PointerMoved(pos) => Some(PointerStep {
+                pos: *pos,
+                pressed: None,
+                shift: false,
+            }),
+            egui::Event::PointerButton {
+                pos,
+                button: egui::PointerButton::Primary,
+                pressed,
+                modifiers,
+            } => Some(PointerStep {
+                pos: *pos,
+                pressed: Some(*pressed),
+                shift: modifiers.shift,
+            }),
+            _ => None,
+        })
+        .collect()
 }
 
 /// With the select tool, a click on a proposal accepts it.
@@ -169,7 +315,7 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::super::canv
     let classes = app.classes();
     let color_of = |name: &str| {
         let i = classes.iter().position(|c| c.name == name).unwrap_or(0);
-        theme::class_color(classes.get(i), i)
+        theme::class_color_in(classes.get(i), i, app.markers.safe_palette)
     };
     let outline = Stroke::new(1.5, theme::MARKER_OUTLINE);
     let clip = painter.clip_rect().expand(20.0);
@@ -211,12 +357,16 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::super::canv
         } else if !clip.contains(sep) {
             continue;
         }
-        let radius = 5.0;
+        let radius = app.markers.radius_ui;
+        // A light halo outside the dark outline: the marker reads on pale soil (NDVI), dark
+        // soil (NIR) and leaves alike.
+        painter.circle_stroke(sep, radius + 1.5, Stroke::new(1.5, theme::MARKER_HALO));
         if plant.uncertain {
             painter.circle_stroke(sep, radius + 2.0, Stroke::new(2.0, theme::UNCERTAIN));
-            painter.circle_stroke(sep, radius - 1.0, Stroke::new(2.0, color));
+            painter.circle_stroke(sep, radius + 3.5, Stroke::new(1.0, theme::MARKER_OUTLINE));
+            painter.circle_stroke(sep, (radius - 1.0).max(1.0), Stroke::new(2.0, color));
             painter.text(
-                sep + Vec2::new(8.0, -8.0),
+                sep + Vec2::new(radius + 3.0, -radius - 3.0),
                 Align2::LEFT_BOTTOM,
                 "?",
                 FontId::proportional(14.0),
@@ -237,6 +387,7 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::super::canv
         }
         if selected {
             painter.circle_stroke(sep, radius + 4.0, Stroke::new(2.0, theme::SELECTION));
+            painter.circle_stroke(sep, radius + 5.5, Stroke::new(1.0, theme::MARKER_OUTLINE));
         }
     }
     // Proposals: hollow, dashed, in their own colour.
@@ -296,13 +447,11 @@ fn paint_canvas_message(app: &Workbench, painter: &egui::Painter, rect: Rect) {
     let Some(message) = app.messages.canvas() else {
         return;
     };
-    // Information fades after a few seconds; refusals and errors stay until the next edit.
-    if message.level == Level::Info && message.at.elapsed() > INFO_MESSAGE_DURATION {
-        return;
-    }
+    // Hints fade after a few seconds, refusals and errors a little later (or at the next edit).
+    let shown_for = message.level.canvas_duration();
     painter
         .ctx()
-        .request_repaint_after(INFO_MESSAGE_DURATION.saturating_sub(message.at.elapsed()));
+        .request_repaint_after(shown_for.saturating_sub(message.at.elapsed()));
     let color = theme::level_color(message.level);
     let pos = rect.center_top() + Vec2::new(0.0, 16.0);
     let galley = painter.layout(

@@ -7,10 +7,7 @@ use super::super::tools::ToolKind;
 use super::command_button;
 
 fn menu_item(app: &mut Workbench, ui: &mut egui::Ui, command: Command) {
-    let shortcut = command
-        .shortcut()
-        .map(|s| ui.ctx().format_shortcut(&s))
-        .unwrap_or_default();
+    let shortcut = command.shortcut_text(ui.ctx()).unwrap_or_default();
     let button = egui::Button::new(command.label()).shortcut_text(shortcut);
     if ui.add(button).on_hover_text(command.tooltip()).clicked() {
         app.actions.push(Action::Command(command));
@@ -27,6 +24,8 @@ pub(super) fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             menu_item(app, ui, Command::Import);
             menu_item(app, ui, Command::Export);
             menu_item(app, ui, Command::ExportSplit);
+            ui.separator();
+            menu_item(app, ui, Command::Quit);
         });
         ui.menu_button("Edit", |ui| {
             for c in [
@@ -97,8 +96,9 @@ pub(super) fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     });
 }
 
+/// The tool bar; it wraps onto a second line where the window is narrow.
 pub(super) fn toolbar_ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    ui.horizontal(|ui| {
+    ui.horizontal_wrapped(|ui| {
         for (command, kind) in [
             (Command::PointTool, ToolKind::Point),
             (Command::PolygonTool, ToolKind::Polygon),
@@ -107,10 +107,7 @@ pub(super) fn toolbar_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             let tip = format!(
                 "{} ({})",
                 command.tooltip(),
-                command
-                    .shortcut()
-                    .map(|s| ui.ctx().format_shortcut(&s))
-                    .unwrap_or_default()
+                command.shortcut_text(ui.ctx()).unwrap_or_default()
             );
             if ui
                 .selectable_label(app.tool() == kind, command.label())

@@ -40,8 +40,8 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
 /// A button for a command, with its tooltip and shortcut.
 pub(crate) fn command_button(app: &mut Workbench, ui: &mut egui::Ui, command: Command) {
     let mut tip = command.tooltip();
-    if let Some(s) = command.shortcut() {
-        tip = format!("{tip} ({})", ui.ctx().format_shortcut(&s));
+    if let Some(keys) = command.shortcut_text(ui.ctx()) {
+        tip = format!("{tip} ({keys})");
     }
     if ui.button(command.label()).on_hover_text(tip).clicked() {
         app.actions.push(Action::Command(command));
@@ -53,9 +53,6 @@ pub(super) fn color_dot(ui: &mut egui::Ui, color: Color32) {
     let (rect, _) = ui.allocate_exact_size(Vec2::splat(12.0), Sense::hover());
     ui.painter().circle_filled(rect.center(), 5.0, color);
 }
-
-/// A sequence of the browser: index, header, frames with their status.
-pub(super) type SequenceRow = (usize, String, Vec<(String, Option<FrameStatus>)>);
 
 pub(super) fn status_name(status: Option<FrameStatus>) -> &'static str {
     match status {

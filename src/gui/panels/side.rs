@@ -9,6 +9,7 @@ use crate::dataset::GeometryKind;
 use super::super::actions::Action;
 use super::super::app::Workbench;
 use super::super::command::Command;
+use super::super::messages::count;
 use super::super::overlay::SIGMA_RANGE_PX;
 use super::super::theme;
 use super::super::tools::ToolEffect;
@@ -27,7 +28,7 @@ pub(super) fn side_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     i,
                     c.name.clone(),
                     c.geometry,
-                    theme::class_color(Some(c), i),
+                    theme::class_color_in(Some(c), i, app.markers.safe_palette),
                 )
             })
             .collect();
@@ -65,6 +66,18 @@ pub(super) fn side_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         if ui.button("Reset view adjustments").clicked() {
             app.adjust = super::super::view::Adjust::default();
         }
+        ui.add(
+            egui::Slider::new(
+                &mut app.markers.radius_ui,
+                super::super::view::MarkerStyle::RADIUS_RANGE_UI,
+            )
+            .text("Marker size"),
+        );
+        ui.checkbox(&mut app.markers.safe_palette, "Colour-blind-safe colours")
+            .on_hover_text(
+                "Class colours that read with every common colour-vision deficiency and apart \
+                 from leaves (off: the dataset's own colours)",
+            );
         ui.separator();
 
         ui.heading("Ground truth");
@@ -98,8 +111,8 @@ fn selection_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     };
     ui.heading("Plants");
     ui.label(format!(
-        "{} plants, {} selected, {} uncertain",
-        ann.plants.len(),
+        "{}, {} selected, {} uncertain",
+        count(ann.plants.len(), "plant", "plants"),
         app.selection().len(),
         ann.plants.iter().filter(|p| p.uncertain).count()
     ));
@@ -204,11 +217,24 @@ fn conflicts_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     for key in conflicts {
         ui.label(format!("{key} was changed by another program"));
         ui.horizontal(|ui| {
-            for (label, resolution) in [
-                ("Keep mine", Resolution::KeepMine),
-                ("Reload from disk", Resolution::Reload),
+            for (label, resolution, tooltip) in [
+                (
+                    "Keep mine",
+                    Resolution::KeepMine,
+                    "Write the version on screen over the file",
+                ),
+                (
+                    "Reload from disk",
+                    Resolution::Reload,
+                    "Show the file's version; this frame's edits and undo history go",
+                ),
+                (
+                    "Keep both",
+                    Resolution::KeepBoth,
+                    "Add the file's plants to yours (plants within 1 px of each other are one)",
+                ),
             ] {
-                if ui.button(label).clicked() {
+                if ui.button(label).on_hover_text(tooltip).clicked() {
                     app.actions.push(Action::ResolveConflict {
                         key: key.clone(),
                         resolution,

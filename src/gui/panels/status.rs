@@ -3,10 +3,15 @@
 
 use super::super::app::Workbench;
 use super::super::command::Command;
+use super::super::messages::{Level, count};
+use super::super::theme;
 use super::status_name;
 
+/// How to move about the frame, for whoever has not read the help.
+const NAVIGATION_HINT: &str = "Wheel or pinch zooms · right-drag or two-finger scroll pans";
+
 pub(super) fn status_ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    ui.horizontal(|ui| {
+    ui.horizontal_wrapped(|ui| {
         match app.pointer_in_image {
             Some(p) => {
                 let mut text = format!("x {:.1} y {:.1} px", p.x, p.y);
@@ -50,21 +55,32 @@ pub(super) fn status_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             ui.label(format!("Frame {}", status_name(Some(ann.status))));
         }
         ui.separator();
-        let saved = if app.document().is_some_and(|d| d.read_only.is_some()) {
-            "Read-only".to_owned()
-        } else if app.all_saved() {
-            "All changes saved".to_owned()
+        if let Some(problem) = app.messages.save_status() {
+            ui.colored_label(theme::level_color(Level::Error), problem);
         } else {
-            "Saving…".to_owned()
-        };
-        ui.label(saved);
+            let saved = if app.document().is_some_and(|d| d.read_only.is_some()) {
+                "Read-only"
+            } else if app.all_saved() {
+                "All changes saved"
+            } else {
+                "Saving…"
+            };
+            ui.label(saved);
+        }
         if let Some(ms) = app.last_switch().and_then(|s| s.on_screen_ms) {
             ui.separator();
             ui.label(format!("Frame shown in {ms:.0} ms"));
         }
         let (bytes, frames) = app.cache_usage();
         ui.separator();
-        ui.label(format!("Cache {frames} frames, {} MiB", bytes >> 20));
+        ui.label(format!(
+            "Cache {}, {} MiB",
+            count(frames, "frame", "frames"),
+            bytes >> 20
+        ));
+        ui.separator();
+        ui.weak(NAVIGATION_HINT)
+            .on_hover_text("F1 lists every shortcut");
         for job in app.running_jobs() {
             ui.separator();
             ui.spinner();
@@ -77,43 +93,64 @@ pub(super) fn status_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     });
 }
 
+/// The shortcuts, in a modal window: it scrolls, Esc (or F1, or a click beside it) closes it,
+/// and no key or click reaches the workbench behind it meanwhile.
 pub(super) fn help_ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    let mut open = app.help_open;
-    egui::Window::new("Shortcuts")
-        .open(&mut open)
-        .collapsible(false)
-        .default_width(420.0)
-        .show(ui.ctx(), |ui| {
-            egui::Grid::new("shortcuts").striped(true).show(ui, |ui| {
-                for command in Command::all().into_iter().filter(|c| c.is_listed()) {
-                    let mut keys = command
-                        .shortcut()
-                        .map(|s| ui.ctx().format_shortcut(&s))
-                        .unwrap_or_default();
-                    if command == Command::Redo
-                        && let Some(alt) = Command::RedoAlt.shortcut()
-                    {
-                        keys = format!("{keys} or {}", ui.ctx().format_shortcut(&alt));
+    if !app.help_open {
+        return;
+    }
+    let height = ui.ctx().content_rect().height();
+    let modal = egui::Modal::new(egui::Id::unique("shortcuts")).show(ui.ctx(), |ui| {
+        ui.set_max_width(620.0);
+        ui.heading("Shortcuts");
+        egui::ScrollArea::vertical()
+            .max_height((height - 140.0).max(120.0))
+            .show(ui, |ui| {
+                egui::Grid::new("shortcuts").striped(true).show(ui, |ui| {
+                    for command in Command::all().into_iter().filter(|c| c.is_listed()) {
+                        let mut keys = command.shortcut_text(ui.ctx()).unwrap_or_default();
+                        if command == Command::Redo
+                            && let Some(alt) = Command::RedoAlt.shortcut_text(ui.ctx())
+                        {
+                            keys = format!("{keys} or {alt}");
+                        }
+                        ui.label(keys);
+                        ui.label(command.label());
+                        ui.label(command.tooltip());
+                        ui.end_row();
                     }
-                    ui.label(keys);
-                    ui.label(command.label());
-                    ui.label(command.tooltip());
-                    ui.end_row();
-                }
-                for (keys, what) in [
-                    ("Enter", "Close the polygon being drawn"),
-                    ("Backspace", "Remove the polygon's last vertex"),
-                    ("Esc", "Cancel the polygon, or clear the selection"),
-                    ("Mouse wheel", "Zoom about the cursor"),
-                    ("Middle drag or Space + drag", "Pan"),
-                    ("Shift + click", "Add to or remove from the selection"),
-                ] {
-                    ui.label(keys);
-                    ui.label(what);
-                    ui.label("");
-                    ui.end_row();
-                }
+                    for (keys, what) in [
+                        ("Enter", "Close the polygon being drawn"),
+                        ("Backspace", "Remove the polygon's last vertex"),
+                        ("Esc", "Cancel the polygon, or clear the selection"),
+                        (
+                            "Mouse wheel, Ctrl + wheel or pinch",
+                            "Zoom about the cursor",
+                        ),
+                        (
+                            "Right drag, middle drag, Space + drag, or two-finger scroll",
+                            "Pan",
+                        ),
+                        ("Drag on empty canvas (select tool)", "Select with a box"),
+                        ("Shift + click", "Add to or remove from the selection"),
+                    ] {
+                        ui.label(keys);
+                        ui.label(what);
+                        ui.label("");
+                        ui.end_row();
+                    }
+                });
             });
-        });
-    app.help_open = open;
+        ui.separator();
+        if ui
+            .button("Close")
+            .on_hover_text("Esc or F1 close it too")
+            .clicked()
+        {
+            ui.close();
+        }
+    });
+    if modal.should_close() {
+        app.help_open = false;
+    }
 }

@@ -14,7 +14,7 @@ use crate::interop::{
 use super::super::actions::Action;
 use super::super::app::Workbench;
 use super::super::jobs::{Job, take_finished};
-use super::super::messages::Level;
+use super::super::messages::{Level, count};
 use super::{PickFor, dialog_origin, format_label, outcome_ui};
 
 /// Import or export of annotations.
@@ -171,7 +171,9 @@ impl Workbench {
         self.tools.selection.clear();
         self.proposals = None;
         Ok(format!(
-            "Imported {plants} plants into {frames} frames from {} (Ctrl+Z undoes a frame's import)",
+            "Imported {} into {} from {} (Ctrl+Z undoes a frame's import)",
+            count(plants, "plant", "plants"),
+            count(frames, "frame", "frames"),
             input.display()
         ))
     }
@@ -219,11 +221,11 @@ fn export_annotations(
         .map_err(|e| format!("Not exported: {e}"))?;
     let frames: usize = sequences.iter().map(|s| s.frames.len()).sum();
     Ok(format!(
-        "Exported {frames} frames as {} into {} ({} file{})",
+        "Exported {} as {} into {} ({})",
+        count(frames, "frame", "frames"),
         format_label(format),
         out.display(),
-        files.len(),
-        if files.len() == 1 { "" } else { "s" }
+        count(files.len(), "file", "files")
     ))
 }
 

@@ -14,7 +14,7 @@ use crate::export::{
 use super::super::actions::Action;
 use super::super::app::Workbench;
 use super::super::jobs::Job;
-use super::super::messages::Level;
+use super::super::messages::{Level, count};
 use super::{PickFor, dialog_origin, human_bytes, outcome_ui};
 
 /// One split's line of the plan preview.
@@ -427,7 +427,7 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 ui.label("Whole sequences go into one split each (no frame of a sequence is in two splits).");
                 egui::Grid::new("split_assignment").striped(true).show(ui, |ui| {
                     ui.strong("Sequence");
-                    ui.strong("Frames");
+                    ui.strong("Week, frames done");
                     ui.strong("Split");
                     ui.end_row();
                     for (i, (name, split)) in d.assignment.iter_mut().enumerate() {
@@ -506,15 +506,15 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
                         for s in &p.splits {
                             ui.strong(s.split.name());
                             ui.label(s.sequences.join(", "));
-                            ui.label(format!("{} frames", s.frames));
-                            ui.label(format!("{} samples", s.samples));
+                            ui.label(count(s.frames, "frame", "frames"));
+                            ui.label(count(s.samples, "sample", "samples"));
                             ui.label(human_bytes(s.bytes));
                             ui.end_row();
                         }
                         ui.strong("total");
                         ui.label("");
                         ui.label("");
-                        ui.label(format!("{} samples", p.samples));
+                        ui.label(count(p.samples, "sample", "samples"));
                         ui.label(human_bytes(p.bytes));
                         ui.end_row();
                     });
