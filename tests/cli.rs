@@ -51,6 +51,9 @@ fn every_subcommand_has_help() {
         "demo",
         "landmarks",
         "compare-maps",
+        "new",
+        "add-sequence",
+        "convert",
     ] {
         stemmark()
             .args([sub, "--help"])
