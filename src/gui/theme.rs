@@ -120,6 +120,17 @@ pub fn status_color(status: crate::dataset::FrameStatus) -> Color32 {
     }
 }
 
+// Review mode: outcomes at the chosen threshold and cut-off, told apart by shape as well as by
+// colour (Okabe–Ito colours, which colour-blind readers tell apart), each with a dark outline.
+/// A predicted SEP matched to an annotated one (diamond, with a line to its SEP).
+pub const REVIEW_TP: Color32 = Color32::from_rgb(86, 180, 233);
+/// A predicted SEP that matches nothing (a cross).
+pub const REVIEW_FP: Color32 = Color32::from_rgb(230, 159, 0);
+/// An annotated SEP no prediction found (a ring).
+pub const REVIEW_FN: Color32 = Color32::from_rgb(240, 228, 66);
+/// A prediction near an uncertain annotation: neither counted nor missed (a small grey diamond).
+pub const REVIEW_IGNORED: Color32 = Color32::from_rgb(170, 170, 170);
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -136,14 +147,3 @@ mod tests {
         assert_eq!(class_color(None, 1), CLASS_FALLBACK[1]);
     }
 }
-
-// Review mode: outcomes at the chosen threshold and cut-off, told apart by shape as well as by
-// colour (Okabe–Ito colours, which colour-blind readers tell apart), each with a dark outline.
-/// A predicted SEP matched to an annotated one (diamond, with a line to its SEP).
-pub const REVIEW_TP: Color32 = Color32::from_rgb(86, 180, 233);
-/// A predicted SEP that matches nothing (a cross).
-pub const REVIEW_FP: Color32 = Color32::from_rgb(230, 159, 0);
-/// An annotated SEP no prediction found (a ring).
-pub const REVIEW_FN: Color32 = Color32::from_rgb(240, 228, 66);
-/// A prediction near an uncertain annotation: neither counted nor missed (a small grey diamond).
-pub const REVIEW_IGNORED: Color32 = Color32::from_rgb(170, 170, 170);
