@@ -695,3 +695,29 @@ fn checked_bytes(
     bytes.push(b'\n');
     Ok(bytes)
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)] // Tests may panic.
+mod tests {
+    use super::SaveProblem;
+
+    /// A write to a full device (Linux's /dev/full answers every write with ENOSPC) is told
+    /// as "disk full", which the status bar keeps until a save succeeds.
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_full_device_is_told_as_disk_full() {
+        use std::io::Write;
+        let mut device = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .expect("Linux has /dev/full");
+        let e = device
+            .write_all(&[0u8; 4096])
+            .and_then(|()| device.flush())
+            .expect_err("the device is full");
+        assert_eq!(SaveProblem::of_io(&e), SaveProblem::DiskFull);
+        assert_eq!(SaveProblem::of_io(&e).to_string(), "disk full");
+        let other = std::io::Error::other("something else");
+        assert_eq!(SaveProblem::of_io(&other), SaveProblem::Other);
+    }
+}
