@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Takes the README screenshots of the workbench under Xvfb: the annotation view, the NDVI view
-# and the ground-truth overlay, on the demo dataset, into OUT (default assets/screenshots/).
+# Takes the README screenshots of the workbench under Xvfb: the annotation view, the NDVI view,
+# the ground-truth overlay, the split dialog, review mode and its error gallery, on the demo
+# dataset, into OUT (default assets/screenshots/).
 #
 # Usage: tests/e2e/screenshots.sh BINARY [OUT]   (BINARY opens the demo with no arguments)
 set -euo pipefail
@@ -59,6 +60,20 @@ key F5
 key o
 shot ground-truth-overlay
 key o
+
+# Review mode: the built-in model over the first sequence, then its errors and the gallery.
+key Home
+key shift+r
+for _ in $(seq 900); do grep -q "Ran the model on" "$LOG" && break; sleep 0.2; done
+sleep 2
+key e
+key shift+b
+shot review-view
+key shift+e
+sleep 8
+shot review-gallery
+key shift+e
+key e
 
 # The Export split… dialog, with splits kept in the demo's splits.json.
 printf '{"train": ["A-W4", "C-W6", "D-W8"], "test": ["B-W5"]}\n' \

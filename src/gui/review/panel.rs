@@ -2,7 +2,7 @@
 //! sliders, the counts, the frames by errors, the precision-recall curves and Table I.
 
 use egui::RichText;
-use egui_plot::{Legend, Line, MarkerShape, Plot, PlotPoints, Points};
+use egui_plot::{Corner, Legend, Line, MarkerShape, Plot, PlotPoints, Points};
 
 use super::super::actions::Action;
 use super::super::app::Workbench;
@@ -235,7 +235,7 @@ fn curves_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         theme::rgb(204, 121, 167),
     ];
     let clicked_at = Plot::new("review_pr")
-        .legend(Legend::default())
+        .legend(Legend::default().position(Corner::LeftBottom))
         .x_axis_label("Recall")
         .y_axis_label("Precision")
         .include_x(0.0)
@@ -249,16 +249,23 @@ fn curves_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .show(ui, |plot| {
             for (i, c) in out.curves.iter().enumerate() {
                 let color = palette.get(i % palette.len()).copied().unwrap_or_default();
+                // The cut-off mark shares its curve's name: one legend entry for both.
                 let name = format!("{} · AP {:.3}", c.label, c.evaluation.ap);
                 let width = if c.threshold_px == chosen { 3.0 } else { 1.5 };
                 plot.line(
-                    Line::new(name, PlotPoints::from(decimated(&c.evaluation.curve)))
-                        .color(color)
-                        .width(width),
+                    Line::new(
+                        name.clone(),
+                        PlotPoints::from(decimated(&c.evaluation.curve)),
+                    )
+                    .color(color)
+                    .width(width)
+                    // A PR curve drops vertically where false positives pile up at one
+                    // recall: draw it as a line, never as a filled band.
+                    .allow_band(false),
                 );
                 if let Some(p) = at_cut_off(&c.evaluation.curve, min_score) {
                     plot.points(
-                        Points::new(format!("{} cut-off", c.label), [p.recall, p.precision])
+                        Points::new(name, [p.recall, p.precision])
                             .shape(MarkerShape::Circle)
                             .radius(5.0)
                             .filled(true)
