@@ -16,26 +16,10 @@ use stemmark::dataset::{
 use stemmark::geometry::Point;
 
 mod support;
+use support::snapshot;
 
 fn stemmark() -> Command {
     Command::cargo_bin("stemmark").unwrap()
-}
-
-/// Every file under `dir` with its bytes, to prove a command changed nothing.
-fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    fn walk(dir: &Path, out: &mut BTreeMap<PathBuf, Vec<u8>>) {
-        for entry in std::fs::read_dir(dir).unwrap() {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                walk(&path, out);
-            } else {
-                out.insert(path.clone(), std::fs::read(&path).unwrap());
-            }
-        }
-    }
-    let mut out = BTreeMap::new();
-    walk(dir, &mut out);
-    out
 }
 
 #[test]

@@ -3,8 +3,10 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may unwrap.
 
-use std::collections::{BTreeMap, HashMap};
+mod support;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
+use support::snapshot;
 
 use image::{ImageBuffer, Luma, Rgb};
 use stemmark::dataset::{
@@ -275,23 +277,6 @@ fn unknown_class_and_cvat_box_are_refused() {
     .unwrap();
     let err = read_annotations(InteropFormat::Cvat, &xml, None, &target.meta).unwrap_err();
     assert!(err.to_string().contains("maize"), "{err}");
-}
-
-/// Every file under `dir` with its bytes.
-fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    let mut files = BTreeMap::new();
-    let mut pending = vec![dir.to_owned()];
-    while let Some(folder) = pending.pop() {
-        for entry in std::fs::read_dir(&folder).unwrap() {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                pending.push(path);
-            } else {
-                files.insert(path.clone(), std::fs::read(&path).unwrap());
-            }
-        }
-    }
-    files
 }
 
 /// A case of `tests/bad/export/`: its folder, its format (from the name's prefix), its one input

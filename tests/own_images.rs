@@ -4,8 +4,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may unwrap.
 
-use std::collections::BTreeMap;
+mod support;
 use std::path::{Path, PathBuf};
+use support::snapshot;
 
 use assert_cmd::Command;
 use image::{ImageBuffer, Luma, Rgb, Rgba};
@@ -13,23 +14,6 @@ use stemmark::dataset::{Dataset, FrameStatus, load_frame_image};
 
 fn stemmark() -> Command {
     Command::cargo_bin("stemmark").unwrap()
-}
-
-/// Every file under `dir` with its bytes (symbolic links as their targets' bytes).
-fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
-    let mut files = BTreeMap::new();
-    let mut pending = vec![dir.to_owned()];
-    while let Some(folder) = pending.pop() {
-        for entry in std::fs::read_dir(&folder).unwrap() {
-            let path = entry.unwrap().path();
-            if path.is_dir() {
-                pending.push(path);
-            } else {
-                files.insert(path.clone(), std::fs::read(&path).unwrap_or_default());
-            }
-        }
-    }
-    files
 }
 
 fn run(args: &[&str]) -> (i32, String, String) {

@@ -1,8 +1,10 @@
 //! Helpers shared by the integration tests that need a dataset of plain images on disk.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may unwrap.
+#![allow(dead_code)] // Each test binary uses a part of these.
 
-use std::path::Path;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 use stemmark::dataset::{
     Dataset, DatasetMeta, SequenceMeta, save_dataset_meta, save_sequence_meta,
@@ -35,4 +37,23 @@ pub fn blank_dataset(root: &Path, name: &str, frames: &[&str], width: u32, heigh
             .unwrap();
     }
     Dataset::open(root).unwrap()
+}
+
+/// Every file under `dir` with its bytes (links read through), to prove that a command changed
+/// nothing.
+pub fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    let mut files = BTreeMap::new();
+    let mut pending = vec![dir.to_owned()];
+    while let Some(folder) = pending.pop() {
+        for entry in std::fs::read_dir(&folder).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                pending.push(path);
+            } else {
+                let bytes = std::fs::read(&path).unwrap();
+                files.insert(path, bytes);
+            }
+        }
+    }
+    files
 }
