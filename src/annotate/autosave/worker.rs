@@ -1,0 +1,392 @@
+//! The autosave worker's thread: per-frame state, the debounce, the conflict check before each
+//! write, and the change state kept up to date with what it writes.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender};
+use std::time::Instant;
+
+use super::{AutosaveOptions, Command, FlushReport, PathOf, SaveEvent, SaveProblem, Target};
+use crate::annotate::FrameKey;
+use crate::annotate::changes::{ChangeState, Fingerprint};
+use crate::dataset::error::Violations;
+use crate::dataset::io::write_atomic;
+use crate::dataset::schema::{FileKind, to_checked_value};
+use crate::dataset::{DatasetMeta, FrameAnnotation, check_annotation};
+
+#[derive(Default)]
+struct FrameState {
+    /// What the file held when last loaded or written by us, or at the start of the session;
+    /// `None` inside: no file. `None` outside: not known (the first write takes what is there).
+    baseline: Option<Option<Fingerprint>>,
+    pending: Option<Pending>,
+    last_write: Option<Instant>,
+    retry_at: Option<Instant>,
+    in_conflict: bool,
+    /// Write once over a conflicting file.
+    force: bool,
+}
+
+struct Pending {
+    ann: Box<FrameAnnotation>,
+    since: Instant,
+}
+
+pub(super) struct Worker {
+    root: PathBuf,
+    meta: Option<DatasetMeta>,
+    path_of: PathOf,
+    options: AutosaveOptions,
+    frames: HashMap<FrameKey, FrameState>,
+    change_state: Option<ChangeState>,
+    change_state_dirty: bool,
+    events: Sender<SaveEvent>,
+}
+
+enum WriteOutcome {
+    Written,
+    Failed,
+    Conflict,
+}
+
+impl Worker {
+    pub(super) fn new(
+        target: Target,
+        change_state: Option<ChangeState>,
+        options: AutosaveOptions,
+        events: Sender<SaveEvent>,
+    ) -> Self {
+        Self {
+            root: target.root,
+            meta: target.meta,
+            path_of: target.path_of,
+            options,
+            frames: HashMap::new(),
+            change_state,
+            change_state_dirty: true,
+            events,
+        }
+    }
+
+    pub(super) fn run(&mut self, commands: &Receiver<Command>) {
+        self.write_change_state();
+        loop {
+            let due = self.next_due();
+            if due.is_none() && self.change_state_dirty {
+                // Idle: settle the state file (written files back to one fingerprint).
+                self.write_change_state();
+            }
+            let command = match due {
+                Some(due) => {
+                    let wait = due.saturating_duration_since(Instant::now());
+                    match commands.recv_timeout(wait) {
+                        Ok(command) => Some(command),
+                        Err(RecvTimeoutError::Timeout) => None,
+                        Err(RecvTimeoutError::Disconnected) => break,
+                    }
+                }
+                None => match commands.recv() {
+                    Ok(command) => Some(command),
+                    Err(_) => break,
+                },
+            };
+            if let Some(command) = command {
+                self.handle(command);
+            }
+            self.write_due(Instant::now(), false);
+        }
+        // The UI has gone: write what is pending (once; a failure now cannot be retried).
+        self.write_due(Instant::now(), true);
+        for (key, frame) in &self.frames {
+            if frame.pending.is_some() {
+                let path = (self.path_of)(key);
+                tracing::warn!(
+                    "frame {key} was not saved (failed or in conflict) when autosave stopped: {}",
+                    path.display()
+                );
+            }
+        }
+    }
+
+    fn handle(&mut self, command: Command) {
+        match command {
+            Command::Save(key, ann) => {
+                let frame = self.frame(key);
+                let since = frame
+                    .pending
+                    .as_ref()
+                    .map_or_else(Instant::now, |p| p.since);
+                frame.pending = Some(Pending { ann, since });
+            }
+            Command::Loaded(key, fingerprint) => {
+                // What the session loaded is accepted: a file reloaded after another program
+                // changed it is not reported again at the next start.
+                if let (Some(state), Some(fingerprint)) = (&mut self.change_state, fingerprint) {
+                    let path = (self.path_of)(&key);
+                    if state.fingerprint(&self.root, &path) != Some(fingerprint) {
+                        state.record(&self.root, &path, fingerprint);
+                        self.change_state_dirty = true;
+                    }
+                }
+                let frame = self.frame(key);
+                *frame = FrameState {
+                    baseline: Some(fingerprint),
+                    last_write: frame.last_write,
+                    ..FrameState::default()
+                };
+            }
+            Command::Overwrite(key) => {
+                let frame = self.frame(key);
+                if frame.in_conflict {
+                    frame.in_conflict = false;
+                    frame.force = true;
+                    frame.retry_at = None;
+                }
+            }
+            Command::Discard(key) => {
+                let frame = self.frame(key);
+                frame.pending = None;
+                frame.in_conflict = false;
+                frame.force = false;
+                frame.retry_at = None;
+                // The UI reloads and reports the new baseline; until then, nothing to compare.
+                frame.baseline = None;
+            }
+            Command::Check(key) => {
+                let path = (self.path_of)(&key);
+                let frame = self.frame(key.clone());
+                let Some(baseline) = frame.baseline else {
+                    return;
+                };
+                if frame.in_conflict {
+                    return;
+                }
+                if let Ok(on_disk) = Fingerprint::of_file(&path)
+                    && on_disk != baseline
+                {
+                    frame.in_conflict = true;
+                    let _ = self.events.send(SaveEvent::Conflict { key, path });
+                }
+            }
+            Command::Flush(reply) => {
+                self.write_due(Instant::now(), true);
+                let mut report = FlushReport::default();
+                for (key, frame) in &self.frames {
+                    if frame.pending.is_none() {
+                        continue;
+                    }
+                    if frame.in_conflict {
+                        report.conflicts.push(key.clone());
+                    } else {
+                        report.failed.push(key.clone());
+                    }
+                }
+                report.conflicts.sort();
+                report.failed.sort();
+                let _ = reply.send(report);
+            }
+        }
+    }
+
+    /// The state of a frame, created on first use with the baseline this session recorded for
+    /// its file, if any (taken now, before any write of this frame changes the change state).
+    fn frame(&mut self, key: FrameKey) -> &mut FrameState {
+        let (root, path_of, change_state) = (&self.root, &self.path_of, &self.change_state);
+        self.frames.entry(key).or_insert_with_key(|key| {
+            let recorded = change_state
+                .as_ref()
+                .and_then(|s| s.fingerprint(root, &path_of(key)));
+            FrameState {
+                baseline: recorded.map(Some),
+                ..FrameState::default()
+            }
+        })
+    }
+
+    /// When the next pending frame falls due, if any.
+    fn next_due(&self) -> Option<Instant> {
+        self.frames.values().filter_map(|f| self.due(f)).min()
+    }
+
+    fn due(&self, frame: &FrameState) -> Option<Instant> {
+        let pending = frame.pending.as_ref()?;
+        if frame.in_conflict {
+            return None;
+        }
+        let mut due = pending.since + self.options.quiet;
+        if let Some(last) = frame.last_write {
+            due = due.max(last + self.options.quiet);
+        }
+        if let Some(retry) = frame.retry_at {
+            due = due.max(retry);
+        }
+        Some(due)
+    }
+
+    /// Writes the frames due by `now` (all pending ones with `all`).
+    fn write_due(&mut self, now: Instant, all: bool) {
+        let mut keys: Vec<FrameKey> = self
+            .frames
+            .iter()
+            .filter(|(_, f)| {
+                f.pending.is_some()
+                    && !f.in_conflict
+                    && (all || self.due(f).is_some_and(|d| d <= now))
+            })
+            .map(|(k, _)| k.clone())
+            .collect();
+        if keys.is_empty() {
+            return;
+        }
+        keys.sort();
+        // Record the new contents as accepted before writing them (see `changes`), in one
+        // write of the state file for the whole batch.
+        let mut batch: Vec<(FrameKey, PathBuf, Vec<u8>)> = Vec::with_capacity(keys.len());
+        for key in keys {
+            let Some(frame) = self.frames.get_mut(&key) else {
+                continue;
+            };
+            let Some(pending) = frame.pending.as_ref() else {
+                continue;
+            };
+            let path = (self.path_of)(&key);
+            match checked_bytes(&path, &pending.ann, self.meta.as_ref()) {
+                Ok(bytes) => batch.push((key, path, bytes)),
+                Err(message) => {
+                    // A bug upstream (edits are validated); never write it, keep it, retry.
+                    frame.retry_at = Some(now + self.options.retry_after);
+                    let _ = self.events.send(SaveEvent::Failed {
+                        key,
+                        path,
+                        message,
+                        problem: SaveProblem::Other,
+                    });
+                }
+            }
+        }
+        if let Some(state) = &mut self.change_state {
+            for (_, path, bytes) in &batch {
+                state.record_pending(&self.root, path, Fingerprint::of_bytes(bytes));
+            }
+            self.change_state_dirty = true;
+            self.write_change_state();
+        }
+        for (key, path, bytes) in batch {
+            match self.write_frame(&key, &path, &bytes) {
+                WriteOutcome::Written => {
+                    if let Some(state) = &mut self.change_state {
+                        state.record(&self.root, &path, Fingerprint::of_bytes(&bytes));
+                        self.change_state_dirty = true;
+                    }
+                }
+                WriteOutcome::Failed | WriteOutcome::Conflict => {}
+            }
+        }
+        // The entries of written files now hold one fingerprint; the state file is brought up to
+        // date with the next batch or when the worker goes idle (the two-fingerprint state on
+        // disk is safe meanwhile).
+    }
+
+    fn write_frame(&mut self, key: &FrameKey, path: &Path, bytes: &[u8]) -> WriteOutcome {
+        let now = Instant::now();
+        let Some(frame) = self.frames.get_mut(key) else {
+            return WriteOutcome::Failed;
+        };
+        let on_disk = match Fingerprint::of_file(path) {
+            Ok(on_disk) => on_disk,
+            Err(e) => {
+                frame.retry_at = Some(now + self.options.retry_after);
+                let _ = self.events.send(SaveEvent::Failed {
+                    key: key.clone(),
+                    path: path.to_owned(),
+                    message: format!("cannot read the file to check it: {e}"),
+                    problem: SaveProblem::of_io(&e),
+                });
+                return WriteOutcome::Failed;
+            }
+        };
+        // A file the user made read-only is not replaced (a rename over it would succeed).
+        if std::fs::metadata(path).is_ok_and(|m| m.permissions().readonly()) {
+            frame.retry_at = Some(now + self.options.retry_after);
+            let _ = self.events.send(SaveEvent::Failed {
+                key: key.clone(),
+                path: path.to_owned(),
+                message: "the annotation file is read-only, so it is not written (make it \
+                          writable and the edits are saved)"
+                    .to_owned(),
+                problem: SaveProblem::ReadOnly,
+            });
+            return WriteOutcome::Failed;
+        }
+        // Not told what was loaded, nor recorded at the start of the session: what is there now.
+        let baseline = frame.baseline.unwrap_or(on_disk);
+        if on_disk != baseline && !frame.force {
+            frame.in_conflict = true;
+            let _ = self.events.send(SaveEvent::Conflict {
+                key: key.clone(),
+                path: path.to_owned(),
+            });
+            return WriteOutcome::Conflict;
+        }
+        let written = path
+            .parent()
+            .map_or(Ok(()), std::fs::create_dir_all)
+            .and_then(|()| write_atomic(path, bytes));
+        match written {
+            Ok(()) => {
+                frame.baseline = Some(Some(Fingerprint::of_bytes(bytes)));
+                frame.pending = None;
+                frame.last_write = Some(now);
+                frame.retry_at = None;
+                frame.force = false;
+                let _ = self.events.send(SaveEvent::Saved {
+                    key: key.clone(),
+                    path: path.to_owned(),
+                });
+                WriteOutcome::Written
+            }
+            Err(e) => {
+                frame.retry_at = Some(now + self.options.retry_after);
+                let _ = self.events.send(SaveEvent::Failed {
+                    key: key.clone(),
+                    path: path.to_owned(),
+                    message: e.to_string(),
+                    problem: SaveProblem::of_io(&e),
+                });
+                WriteOutcome::Failed
+            }
+        }
+    }
+
+    fn write_change_state(&mut self) {
+        let Some(state) = &self.change_state else {
+            return;
+        };
+        match state.save(&self.root) {
+            Ok(()) => self.change_state_dirty = false,
+            Err(e) => tracing::warn!("{e}"),
+        }
+    }
+}
+
+/// The bytes of an annotation file after the checks of the dataset's own save
+/// (`crate::dataset::save_annotation_file`: frame checks with `meta`, polygon SEPs re-derived,
+/// schema), serialised as `crate::dataset::io::write_json_atomic` writes them.
+fn checked_bytes(
+    path: &Path,
+    ann: &FrameAnnotation,
+    meta: Option<&DatasetMeta>,
+) -> Result<Vec<u8>, String> {
+    let mut ann = ann.clone();
+    let violations = check_annotation(&mut ann, meta, None);
+    if !violations.is_empty() {
+        return Err(format!(
+            "the annotation is not valid, not written: {}",
+            Violations(violations)
+        ));
+    }
+    let value = to_checked_value(FileKind::Frame, path, &ann).map_err(|e| e.to_string())?;
+    let mut bytes = serde_json::to_vec_pretty(&value).map_err(|e| e.to_string())?;
+    bytes.push(b'\n');
+    Ok(bytes)
+}
