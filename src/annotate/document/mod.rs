@@ -5,8 +5,14 @@
 //! [`Document::redo`] or [`Document::replace`]: each checks that the dataset is editable and the
 //! frame's file loaded, records one undo step, hands the result to the autosave worker and marks
 //! the frame unsaved until the worker confirms it ([`Document::poll_saves`]). No GUI toolkit
-//! here: the workbench and its import dialog are thin callers, and the unit tests below drive it
-//! alone.
+//! here: the workbench and its import dialog are thin callers, and the unit tests (`tests.rs`)
+//! drive it alone. Conflicts with files changed on disk are resolved in `conflict.rs`; the
+//! snapshot jobs read is in `snapshot.rs`.
+
+mod conflict;
+mod snapshot;
+#[cfg(test)]
+mod tests;
 
 use std::collections::{BTreeSet, HashMap};
 use std::path::{Path, PathBuf};
@@ -16,7 +22,10 @@ use super::{
     Applied, Autosave, AutosaveOptions, ChangeState, DatasetLock, Edit, EditError, Fingerprint,
     FlushReport, FrameKey, LockError, SaveEvent, Session, Target, changed_files,
 };
-use crate::dataset::{Dataset, DatasetError, Frame, FrameAnnotation, FrameStatus, Sequence};
+use crate::dataset::{Dataset, DatasetError, FrameAnnotation, FrameStatus};
+
+pub use conflict::{KEEP_BOTH_MERGE_PX, Resolution, union_of_plants};
+pub use snapshot::Snapshot;
 
 /// Why the service did not change an annotation, or could not open a dataset.
 #[derive(Debug, thiserror::Error)]
@@ -36,42 +45,6 @@ pub enum DocumentError {
     /// The edit itself was refused (unknown class, outside the image, invalid polygon, …).
     #[error(transparent)]
     Refused(#[from] EditError),
-}
-
-/// How a save conflict (the file changed on disk by another program) is resolved.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Resolution {
-    /// Keep the version in memory and overwrite the file.
-    KeepMine,
-    /// Drop the version in memory and read the file again (its undo history goes too).
-    Reload,
-    /// The union of both: every plant of the version in memory, and every plant of the file
-    /// with no plant of the memory's within [`KEEP_BOTH_MERGE_PX`] (one undo step), written
-    /// over the file.
-    KeepBoth,
-}
-
-/// Plants of the two versions whose SEPs are this close (full-resolution pixels) are one plant
-/// in [`Resolution::KeepBoth`].
-pub const KEEP_BOTH_MERGE_PX: f64 = 1.0;
-
-/// `mine` with the plants of `theirs` that it lacks (no SEP of `mine` within
-/// [`KEEP_BOTH_MERGE_PX`]), those given new ids after `mine`'s.
-pub fn union_of_plants(mine: &FrameAnnotation, theirs: &FrameAnnotation) -> FrameAnnotation {
-    let mut union = mine.clone();
-    for plant in &theirs.plants {
-        let sep = plant.sep_point();
-        let known = mine
-            .plants
-            .iter()
-            .any(|p| p.sep_point().distance(sep) <= KEEP_BOTH_MERGE_PX);
-        if !known {
-            let mut plant = plant.clone();
-            plant.id = union.next_plant_id();
-            union.plants.push(plant);
-        }
-    }
-    union
 }
 
 /// One opened dataset.
@@ -298,15 +271,6 @@ impl Document {
             })
     }
 
-    /// A copy of the dataset and of every annotation as held, for work on another thread
-    /// (Save as…, exports) that must write what the user sees.
-    pub fn snapshot(&self) -> Snapshot {
-        Snapshot {
-            dataset: self.dataset.clone(),
-            annotations: self.annotations.clone(),
-        }
-    }
-
     /// The annotation file of a frame.
     pub fn annotation_path(&self, key: &FrameKey) -> Option<PathBuf> {
         self.dataset
@@ -457,64 +421,6 @@ impl Document {
         events
     }
 
-    /// Resolves a conflict: keep this session's version (overwrite the file) or reload the file.
-    pub fn resolve_conflict(&mut self, key: &FrameKey, resolution: Resolution) {
-        self.conflicts.retain(|k| k != key);
-        if self.autosave.is_none() {
-            return;
-        }
-        if resolution == Resolution::KeepMine {
-            // Handed over again: a conflict found by a check has nothing pending to write.
-            self.changed(key);
-            if let Some(autosave) = &self.autosave {
-                autosave.overwrite(key);
-            }
-            return;
-        }
-        if resolution == Resolution::KeepBoth {
-            let theirs = self
-                .dataset
-                .sequence(&key.sequence)
-                .and_then(|s| Some((s, s.frame(&key.frame)?)))
-                .map(|(s, f)| self.dataset.load_annotation(s, f));
-            let Some(Ok(mine)) = self.annotations.get(key).cloned() else {
-                return;
-            };
-            let union = match theirs {
-                Some(Ok(theirs)) => union_of_plants(&mine, &theirs),
-                // The file does not load (or is gone): there is nothing of theirs to keep.
-                _ => mine,
-            };
-            if !matches!(self.replace(key, union), Ok(true)) {
-                self.changed(key);
-            }
-            if let Some(autosave) = &self.autosave {
-                autosave.overwrite(key);
-            }
-            return;
-        }
-        let Some(autosave) = &self.autosave else {
-            return;
-        };
-        autosave.discard(key);
-        let Some(sequence) = self.dataset.sequence(&key.sequence) else {
-            return;
-        };
-        let Some(frame) = sequence.frame(&key.frame) else {
-            return;
-        };
-        let fingerprint = Fingerprint::of_file(&frame.annotation).ok().flatten();
-        let ann = self
-            .dataset
-            .load_annotation(sequence, frame)
-            .map_err(|e| e.to_string());
-        autosave.loaded(key, fingerprint);
-        self.annotations.insert(key.clone(), ann);
-        self.session.forget(key);
-        self.unsaved.remove(key);
-        self.revision += 1;
-    }
-
     /// A number that grows with every change to the annotations held (an edit, undo, redo,
     /// replace or reload): what is computed from them is current while it stays the same.
     pub fn revision(&self) -> u64 {
@@ -596,52 +502,6 @@ pub fn remove_leftover_temporaries(dataset: &Dataset) -> Vec<PathBuf> {
     removed
 }
 
-/// The dataset and its annotations as they were held at one moment ([`Document::snapshot`]).
-#[derive(Clone)]
-pub struct Snapshot {
-    pub dataset: Dataset,
-    annotations: HashMap<FrameKey, Result<FrameAnnotation, String>>,
-}
-
-impl Snapshot {
-    /// A frame's annotation as it was held, or why its file did not load.
-    pub fn annotation(&self, key: &FrameKey) -> Option<Result<&FrameAnnotation, &str>> {
-        self.annotations
-            .get(key)
-            .map(|a| a.as_ref().map_err(String::as_str))
-    }
-
-    /// A frame's annotation as it was held (read from its file when it was not), or why there is
-    /// none.
-    pub fn held_annotation(
-        &self,
-        seq: &Sequence,
-        frame: &Frame,
-    ) -> Result<FrameAnnotation, String> {
-        held(&self.dataset, &self.annotations, seq, frame)
-    }
-}
-
-/// A frame's annotation from `annotations`, else from its file.
-fn held(
-    dataset: &Dataset,
-    annotations: &HashMap<FrameKey, Result<FrameAnnotation, String>>,
-    seq: &Sequence,
-    frame: &Frame,
-) -> Result<FrameAnnotation, String> {
-    match annotations.get(&FrameKey::new(seq.id(), &frame.name)) {
-        Some(Ok(ann)) => Ok(ann.clone()),
-        Some(Err(e)) => Err(format!(
-            "the annotation of {}/{} did not load: {e}",
-            seq.id(),
-            frame.name
-        )),
-        None => dataset
-            .load_annotation(seq, frame)
-            .map_err(|e| e.to_string()),
-    }
-}
-
 /// The notice for annotation files changed since stemmark last saw the dataset.
 fn changed_notice(root: &Path, changed: &[PathBuf]) -> String {
     let shown: Vec<String> = changed
@@ -657,232 +517,4 @@ fn changed_notice(root: &Path, changed: &[PathBuf]) -> String {
         shown.join(", "),
         if changed.len() > 5 { ", …" } else { "" }
     )
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::dataset::Plant;
-    use crate::geometry::Point;
-    use crate::synthetic::{SynthConfig, generate_dataset};
-
-    /// A small generated dataset of one sequence of two frames.
-    fn dataset(dir: &Path) -> PathBuf {
-        let root = dir.join("data");
-        let config = SynthConfig {
-            seed: 5,
-            frames: 2,
-            sequences: vec!["A-W4".into()],
-            width: 320,
-            height: 240,
-            fields: Default::default(),
-            ..SynthConfig::default()
-        };
-        generate_dataset(&config, &root, &|_, _| {}).unwrap();
-        root
-    }
-
-    fn open(root: &Path) -> Document {
-        Document::open(root, &AtomicUsize::new(0)).unwrap()
-    }
-
-    fn add_point(doc: &mut Document, key: &FrameKey, x: f64) -> Result<Applied, DocumentError> {
-        doc.apply(
-            key,
-            &Edit::AddPoint {
-                class: "sugar_beet".into(),
-                sep: Point::new(x, 10.0),
-            },
-        )
-    }
-
-    fn wait_saved(doc: &mut Document) {
-        for _ in 0..400 {
-            doc.poll_saves();
-            if doc.all_saved() {
-                return;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(10));
-        }
-        panic!("edits not saved: {:?}", doc.unsaved());
-    }
-
-    #[test]
-    fn temporary_files_a_kill_left_are_removed_at_the_next_open() {
-        let dir = tempfile::tempdir().unwrap();
-        let root = dataset(dir.path());
-        let annotations = root.join("sequences/A-W4/annotations");
-        let left = annotations.join(".stemmark-AbC123.tmp");
-        std::fs::write(&left, b"{\"schema_version\": 1, \"ima").unwrap();
-        let kept = annotations.join("notes.tmp");
-        std::fs::write(&kept, b"someone else's").unwrap();
-        let doc = open(&root);
-        assert!(!left.exists());
-        assert!(kept.exists(), "only stemmark's own temporary files go");
-        drop(doc);
-        // A read-only opening (another instance holds the lock) removes nothing.
-        let _holder = DatasetLock::acquire(&root).unwrap();
-        std::fs::write(&left, b"half").unwrap();
-        let doc = open(&root);
-        assert!(doc.read_only.is_some());
-        assert!(left.exists());
-    }
-
-    #[cfg(target_os = "linux")]
-    #[test]
-    fn a_stale_lock_taken_over_is_a_notice_for_the_user() {
-        let dir = tempfile::tempdir().unwrap();
-        let root = dataset(dir.path());
-        let gone = super::super::LockHolder {
-            // Above the kernel's pid limit: a process that cannot be running.
-            pid: 4_194_304 + 17,
-            ..super::super::LockHolder::this_process()
-        };
-        std::fs::write(
-            root.join(super::super::LOCK_FILE_NAME),
-            serde_json::to_vec(&gone).unwrap(),
-        )
-        .unwrap();
-        let doc = open(&root);
-        assert!(doc.read_only.is_none());
-        assert!(
-            doc.notices()
-                .iter()
-                .any(|n| n.starts_with("Took over the dataset's lock from process 4194321")),
-            "{:?}",
-            doc.notices()
-        );
-    }
-
-    fn plants(doc: &Document, key: &FrameKey) -> Vec<Plant> {
-        doc.loaded_annotation(key).unwrap().plants.clone()
-    }
-
-    #[test]
-    fn an_edit_is_one_undo_step_and_reaches_the_disk() {
-        let dir = tempfile::tempdir().unwrap();
-        let root = dataset(dir.path());
-        let mut doc = open(&root);
-        let key = doc.key(0, 0).unwrap();
-        let before = plants(&doc, &key).len();
-        let applied = add_point(&mut doc, &key, 20.0).unwrap();
-        assert!(applied.changed);
-        assert!(doc.unsaved().contains(&key));
-        assert_eq!(doc.undo_redo_steps(&key), (1, 0));
-        wait_saved(&mut doc);
-        let reopened = Dataset::open(&root).unwrap();
-        let seq = &reopened.sequences[0];
-        let on_disk = reopened.load_annotation(seq, &seq.frames[0]).unwrap();
-        assert_eq!(on_disk.plants.len(), before + 1);
-
-        assert!(doc.undo(&key).unwrap());
-        assert_eq!(plants(&doc, &key).len(), before);
-        assert!(doc.redo(&key).unwrap());
-        assert_eq!(plants(&doc, &key).len(), before + 1);
-        assert!(!doc.redo(&key).unwrap(), "nothing left to redo");
-        wait_saved(&mut doc);
-    }
-
-    #[test]
-    fn a_refused_edit_changes_nothing() {
-        let dir = tempfile::tempdir().unwrap();
-        let root = dataset(dir.path());
-        let mut doc = open(&root);
-        let key = doc.key(0, 0).unwrap();
-        let before = plants(&doc, &key);
-        let err = add_point(&mut doc, &key, -5.0).unwrap_err();
-        assert!(matches!(err, DocumentError::Refused(_)), "{err}");
-        assert_eq!(plants(&doc, &key), before);
-        assert!(doc.all_saved());
-        assert_eq!(doc.undo_redo_steps(&key), (0, 0));
-        let unknown = FrameKey::new("A-W4", "no-such-frame");
-        assert!(matches!(
-            add_point(&mut doc, &unknown, 5.0),
-            Err(DocumentError::UnknownFrame(_))
-        ));
-    }
-
-    #[test]
-    fn an_interaction_is_one_undo_step() {
-        let dir = tempfile::tempdir().unwrap();
-        let root = dataset(dir.path());
-        let mut doc = open(&root);
-        let key = doc.key(0, 0).unwrap();
-        let id = add_point(&mut doc, &key, 20.0)
-            .unwrap()
-            .new_plant_id()
-            .unwrap();
-        doc.begin_interaction(&key);
-        for note in ["a", "ab", "abc"] {
-            doc.apply(
-                &key,
-                &Edit::SetNote {
-                    plant_id: id,
-                    note: Some(note.into()),
-                },
-            )
-            .unwrap();
-        }
-        doc.end_interaction(&key);
-        assert_eq!(doc.undo_redo_steps(&key), (2, 0));
-        assert!(doc.undo(&key).unwrap());
-        let plant = plants(&doc, &key).into_iter().find(|p| p.id == id).unwrap();
-        assert_eq!(plant.note, None, "one undo takes the whole note back");
-    }
-
-    #[test]
-    fn replace_is_one_step_and_skips_an_equal_annotation() {
-        let dir = tempfile::tempdir().unwrap();
-        let root = dataset(dir.path());
-        let mut doc = open(&root);
-        let key = doc.key(0, 1).unwrap();
-        let held = doc.loaded_annotation(&key).unwrap().clone();
-        assert!(!doc.replace(&key, held.clone()).unwrap());
-        let empty = FrameAnnotation::new(held.image);
-        assert!(doc.replace(&key, empty).unwrap());
-        assert!(plants(&doc, &key).is_empty());
-        assert!(doc.undo(&key).unwrap());
-        assert_eq!(plants(&doc, &key), held.plants);
-        wait_saved(&mut doc);
-    }
-
-    #[test]
-    fn a_second_document_is_read_only_and_refuses_every_change() {
-        let dir = tempfile::tempdir().unwrap();
-        let root = dataset(dir.path());
-        let _first = open(&root);
-        let mut second = open(&root);
-        let reason = second.read_only.clone().unwrap();
-        assert!(reason.contains("another stemmark"), "{reason}");
-        let key = second.key(0, 0).unwrap();
-        let held = second.loaded_annotation(&key).unwrap().clone();
-        for result in [
-            add_point(&mut second, &key, 20.0).map(|_| ()),
-            second.undo(&key).map(|_| ()),
-            second
-                .replace(&key, FrameAnnotation::new(held.image))
-                .map(|_| ()),
-        ] {
-            assert!(matches!(result, Err(DocumentError::ReadOnly { .. })));
-        }
-        assert_eq!(second.loaded_annotation(&key), Some(&held));
-        assert!(second.flush().is_none(), "no autosave when read-only");
-    }
-
-    #[test]
-    fn a_frame_whose_file_did_not_load_is_not_edited() {
-        let dir = tempfile::tempdir().unwrap();
-        let root = dataset(dir.path());
-        let path = {
-            let doc = open(&root);
-            doc.annotation_path(&doc.key(0, 0).unwrap()).unwrap()
-        };
-        std::fs::write(&path, b"{ truncated").unwrap();
-        let mut doc = open(&root);
-        let key = doc.key(0, 0).unwrap();
-        assert!(doc.annotation(&key).unwrap().is_err());
-        let err = add_point(&mut doc, &key, 20.0).unwrap_err();
-        assert!(matches!(err, DocumentError::NotLoaded { .. }), "{err}");
-        assert_eq!(std::fs::read(&path).unwrap(), b"{ truncated");
-    }
 }
