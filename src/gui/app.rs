@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use egui::TextureHandle;
 
-use crate::annotate::{Document, FrameKey, SaveEvent};
+use crate::annotate::{Document, FrameKey};
 use crate::dataset::{ClassDef, FrameAnnotation, FrameImage, GeometryKind, Plant};
 use crate::geometry::Point;
 use crate::registration::Shift;
@@ -17,12 +17,12 @@ use crate::registration::Shift;
 use super::actions::Action;
 use super::canvas::{CanvasView, Transform};
 use super::command::Command;
-use super::jobs::{Job, JobSummary, take_finished};
+use super::jobs::{Job, JobSummary};
 use super::loader::{DEFAULT_CACHE_BYTES, Loader};
 use super::messages::{Level, Message, Messages};
 use super::opening::{Progress, Source, open_dataset};
 use super::overlay::OverlayWorker;
-use super::predict::{ModelSource, ModelState};
+use super::predict::ModelState;
 use super::review::ReviewState;
 use super::tools::{ToolKind, Tools};
 use super::transfer::{InterchangeDialog, PickFor, SplitDialog};
@@ -54,7 +54,7 @@ impl Repaint {
 pub struct Opening {
     pub source: Source,
     pub progress: Arc<Progress>,
-    job: Job<Result<Document, String>>,
+    pub(super) job: Job<Result<Document, String>>,
 }
 
 /// State of the ground-truth overlay.
@@ -421,159 +421,7 @@ impl Workbench {
         }
     }
 
-    /// Collects what the background work finished since the last frame.
-    fn poll_background(&mut self) {
-        if let Some(opening) = &mut self.opening {
-            let what = opening.source.describe();
-            let source = opening.source.clone();
-            if let Some(outcome) = opening.job.finished() {
-                let outcome = outcome.and_then(|r| r);
-                self.opening = None;
-                match outcome {
-                    Ok(doc) => {
-                        self.install(doc);
-                        self.complete_demo_if_needed(&source);
-                    }
-                    Err(e) => self.message(Level::Error, format!("cannot open {what}: {e}")),
-                }
-            }
-        }
-        let events = self
-            .doc
-            .as_mut()
-            .map(Document::poll_saves)
-            .unwrap_or_default();
-        for event in events {
-            match &event {
-                SaveEvent::Saved { key, .. } => self.messages.saved(key),
-                SaveEvent::Failed { key, problem, .. } => {
-                    self.messages.save_failed(key, *problem, event.to_string());
-                }
-                SaveEvent::Conflict { .. } => self.message(Level::Error, event.to_string()),
-            }
-        }
-        if let Some(message) = self.loader.restart_if_dead() {
-            self.message(Level::Error, message);
-        }
-        for key in self.loader.poll() {
-            if self.current_key().as_ref() == Some(&key) {
-                self.repaint.request();
-            }
-        }
-        match take_finished(&mut self.proposal_job) {
-            Some(Ok(proposals)) => self.show_proposals(proposals),
-            Some(Err(e)) => self.message(Level::Error, e),
-            None => {}
-        }
-        self.poll_picker();
-        match take_finished(&mut self.save_as_job) {
-            Some(Ok(Ok((n, target)))) => {
-                self.message(
-                    Level::Info,
-                    format!(
-                        "Wrote {n} frames in stemmark's format into {}; opening it",
-                        target.display()
-                    ),
-                );
-                self.open(Source::Path(target));
-            }
-            Some(Ok(Err(e)) | Err(e)) => self.message(Level::Error, e),
-            None => {}
-        }
-        self.poll_demo();
-        self.poll_interchange();
-        self.poll_split_export();
-        self.poll_model();
-    }
-
-    /// The demo opened with only its first frames: the rest is generated in a job.
-    fn complete_demo_if_needed(&mut self, source: &Source) {
-        let Source::Demo(dir) = source else {
-            return;
-        };
-        if !super::opening::demo_incomplete(dir) || self.demo_job.is_some() {
-            return;
-        }
-        let dir = dir.clone();
-        let job = Job::spawn("Generating the demo", &self.repaint, move |progress| {
-            super::opening::complete_demo(&dir, &|done, total| progress.set(done, total))
-                .map(|added| (dir, added))
-        });
-        match job {
-            Ok(job) => {
-                self.message(
-                    Level::Info,
-                    "The demo's first frames are ready; the other frames and sequences are being \
-                     generated (see the status bar) and appear when done"
-                        .into(),
-                );
-                self.demo_job = Some(job);
-            }
-            Err(e) => self.message(Level::Error, e),
-        }
-    }
-
-    /// The rest of the demo is on disk: the document takes in its frames.
-    fn poll_demo(&mut self) {
-        let outcome = match take_finished(&mut self.demo_job) {
-            Some(Ok(outcome)) => outcome,
-            Some(Err(e)) => Err(e),
-            None => return,
-        };
-        // Only into the demo: the user may have opened another dataset meanwhile.
-        let rescanned = outcome.and_then(|(dir, _)| match self.doc.as_mut() {
-            Some(doc) if doc.dataset.root == std::fs::canonicalize(&dir).unwrap_or(dir) => {
-                doc.rescan().map_err(|e| e.to_string())
-            }
-            _ => Ok(0),
-        });
-        match rescanned {
-            Ok(added) => {
-                let sequences = self.doc.as_ref().map_or(0, |d| d.dataset.sequences.len());
-                self.message(
-                    Level::Info,
-                    format!(
-                        "The demo is complete: {}, {} added",
-                        super::messages::count(sequences, "sequence", "sequences"),
-                        super::messages::count(added, "frame", "frames")
-                    ),
-                );
-            }
-            Err(e) => self.message(
-                Level::Error,
-                format!("Cannot generate the rest of the demo dataset (restart to try again): {e}"),
-            ),
-        }
-    }
-
-    /// Whether the rest of the demo is still being generated.
-    pub fn is_completing_demo(&self) -> bool {
-        self.demo_job.is_some()
-    }
-
-    /// The path a file dialog gave goes where it was asked for.
-    fn poll_picker(&mut self) {
-        let Some((purpose, job)) = &mut self.picker else {
-            return;
-        };
-        let purpose = *purpose;
-        let Some(outcome) = job.finished() else {
-            return;
-        };
-        self.picker = None;
-        match outcome {
-            Ok(Some(path)) => self.picked(purpose, path),
-            Ok(None) => self.message(
-                Level::Info,
-                "Nothing picked (where no file dialog is available, type the path into the \
-                 field, or drop a dataset folder on the window)"
-                    .into(),
-            ),
-            Err(e) => self.message(Level::Error, e),
-        }
-    }
-
-    fn install(&mut self, doc: Document) {
+    pub(super) fn install(&mut self, doc: Document) {
         // Dropping the old document flushes its autosave and releases its lock.
         self.doc = None;
         let notices = doc.notices().to_vec();
@@ -667,23 +515,6 @@ impl Workbench {
         if title != self.title {
             ctx.send_viewport_cmd(egui::ViewportCommand::Title(title.clone()));
             self.title = title;
-        }
-    }
-
-    /// Puts a path picked in a file dialog where it was asked for.
-    fn picked(&mut self, purpose: PickFor, path: PathBuf) {
-        match purpose {
-            PickFor::Dataset => self.open(Source::Path(path)),
-            PickFor::SplitOutput => self.split_dialog.out = path.display().to_string(),
-            PickFor::Interchange => self.interchange.path = path.display().to_string(),
-            PickFor::Predictions => {
-                self.review.folder_input = path.display().to_string();
-                self.open_predictions_folder(path);
-            }
-            PickFor::Model => {
-                self.model.path_input = path.display().to_string();
-                self.use_model(ModelSource::File(path));
-            }
         }
     }
 }

@@ -14,6 +14,7 @@
 
 pub mod actions;
 pub mod app;
+mod background;
 pub mod canvas;
 pub mod command;
 pub mod convert;
