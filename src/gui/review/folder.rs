@@ -1,10 +1,16 @@
-//! A predictions folder opened for review: the SEPs of every frame it has, read in a job.
+//! A predictions folder opened for review: the SEPs of every frame it has, read in a job, and
+//! the job that reads it.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use crate::annotate::FrameKey;
 use crate::dataset::{Dataset, ScoredSep};
+
+use super::super::app::Workbench;
+use super::super::jobs::{Job, take_finished};
+use super::super::messages::Level;
+use super::SourceChoice;
 
 /// The predictions of one folder, by frame.
 pub struct PredictionSet {
@@ -55,4 +61,39 @@ pub fn read(dataset: &Dataset, dir: &Path) -> Result<PredictionSet, String> {
         dir: dir.to_owned(),
         seps,
     })
+}
+
+impl Workbench {
+    /// Opens the predictions folder typed in the panel (or picked) in a job.
+    pub(in crate::gui) fn open_predictions_folder(&mut self, dir: PathBuf) {
+        let Some(doc) = &self.doc else {
+            self.message(Level::Info, "Open a dataset first".into());
+            return;
+        };
+        let dataset = doc.dataset.clone();
+        match Job::spawn("Reading predictions", &self.repaint, move |_| {
+            read(&dataset, &dir)
+        }) {
+            Ok(job) => self.review.folder_job = Some(job),
+            Err(e) => self.message(Level::Error, e),
+        }
+    }
+
+    pub(super) fn poll_review_folder(&mut self) {
+        match take_finished(&mut self.review.folder_job) {
+            Some(Ok(Ok(set))) => {
+                let text = format!(
+                    "Read {} predictions files from {}",
+                    set.seps.len(),
+                    set.dir.display()
+                );
+                self.review.folders.push(set);
+                self.review.source = SourceChoice::Folder(self.review.folders.len() - 1);
+                self.review.open = true;
+                self.message(Level::Info, text);
+            }
+            Some(Ok(Err(e)) | Err(e)) => self.message(Level::Error, e),
+            None => {}
+        }
+    }
 }

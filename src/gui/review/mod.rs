@@ -11,6 +11,7 @@
 
 mod accept;
 mod canvas;
+mod current;
 mod folder;
 mod gallery;
 mod panel;
@@ -20,16 +21,11 @@ use std::path::PathBuf;
 
 use crate::annotate::FrameKey;
 use crate::dataset::ScoredSep;
-use crate::evaluation::{
-    Distance, Evaluation, FrameCounts, FrameInput, Outcome, Review, default_curve_thresholds,
-    default_table_threshold,
-};
+use crate::evaluation::{Evaluation, FrameCounts, FrameInput, Outcome, Review};
 use crate::geometry::Point;
-use crate::report::{ReportInput, SequenceInput, build_report};
 
 use super::app::Workbench;
-use super::jobs::{Job, take_finished};
-use super::messages::Level;
+use super::jobs::Job;
 
 pub(super) use canvas::paint_review;
 pub(super) use folder::PredictionSet;
@@ -337,191 +333,6 @@ impl Workbench {
         list.sort_by_key(|&(f, c)| (std::cmp::Reverse(c.errors()), f));
         list
     }
-
-    // ---- Keeping the review current ----
-
-    /// Sets the thresholds of a newly opened dataset, and recomputes what is stale. Called once
-    /// per UI frame, after the actions.
-    pub(super) fn update_review(&mut self) {
-        self.poll_review_folder();
-        let Some(doc) = &self.doc else {
-            return;
-        };
-        if self.review.defaults_for.as_ref() != Some(&doc.dataset.root) {
-            let gsd = doc.dataset.meta.gsd_mm_per_px;
-            self.review.threshold_px = default_table_threshold(gsd).to_px(gsd).unwrap_or(40.0);
-            self.review.defaults_for = Some(doc.dataset.root.clone());
-        }
-        if !self.review.open {
-            return;
-        }
-        let key = InputKey {
-            source: self.review.source,
-            source_revision: self.source_revision(),
-            sequence: self.current.0,
-            annotations_revision: doc.revision(),
-            all_frames: self.review.all_frames,
-        };
-        if self.review.sequence.as_ref().is_none_or(|s| s.key != key) {
-            self.review.sequence = self.rank_sequence(key.clone());
-            self.review.walk = None;
-        }
-        let at = (self.review.threshold_px, self.review.min_score);
-        let stale = self
-            .review
-            .outcomes
-            .as_ref()
-            .is_none_or(|o| o.at != at || o.key != key);
-        if stale {
-            self.review.outcomes = self.review.sequence.as_ref().and_then(|seq| {
-                let gsd = self.doc.as_ref()?.dataset.meta.gsd_mm_per_px;
-                outcomes_of(seq, at, gsd)
-            });
-        }
-        let table_key = (
-            key.source,
-            key.source_revision,
-            key.annotations_revision,
-            key.all_frames,
-        );
-        if self
-            .review
-            .table
-            .as_ref()
-            .is_none_or(|t| t.key != table_key)
-        {
-            self.review.table = Some(self.table(table_key));
-        }
-        self.update_gallery();
-    }
-
-    fn source_revision(&self) -> u64 {
-        match self.review.source {
-            SourceChoice::Model => self.model.revision(),
-            SourceChoice::Folder(i) => i as u64,
-        }
-    }
-
-    /// The frames of a sequence that count (annotated, unless all frames; predicted by the
-    /// source), ranked.
-    fn rank_sequence(&self, key: InputKey) -> Option<SequenceReview> {
-        let doc = self.doc.as_ref()?;
-        let sequence = doc.dataset.sequences.get(key.sequence)?;
-        let counted = self.counted_frames(key.sequence, key.all_frames);
-        let (frames, inputs) = counted.frames.into_iter().unzip();
-        let review = Review::new(inputs)
-            .map_err(|e| tracing::warn!("review of {}: {e}", sequence.id()))
-            .ok()?;
-        Some(SequenceReview {
-            key,
-            review,
-            frames,
-            n_frames: sequence.frames.len(),
-            not_annotated: counted.not_annotated,
-            not_predicted: counted.not_predicted,
-        })
-    }
-
-    /// The frames of sequence `seq` that the review counts, with their evaluation input: loaded
-    /// and annotated (done or reviewed, unless `all_frames`), and predicted by the source. The
-    /// sequence review and the table select frames alike through this.
-    fn counted_frames(&self, seq: usize, all_frames: bool) -> CountedFrames {
-        let mut counted = CountedFrames::default();
-        let Some(sequence) = self.doc.as_ref().and_then(|d| d.dataset.sequences.get(seq)) else {
-            return counted;
-        };
-        for (i, frame) in sequence.frames.iter().enumerate() {
-            let fk = FrameKey::new(sequence.id(), &frame.name);
-            let annotation = self
-                .doc
-                .as_ref()
-                .and_then(|d| d.loaded_annotation(&fk))
-                .filter(|a| all_frames || a.status.is_annotated());
-            let Some(annotation) = annotation else {
-                counted.not_annotated += 1;
-                continue;
-            };
-            let Some(seps) = self.review_seps(&fk) else {
-                counted.not_predicted += 1;
-                continue;
-            };
-            counted
-                .frames
-                .push((i, FrameInput::from_annotation(annotation, seps)));
-        }
-        counted
-    }
-
-    /// Table I over every sequence with predicted, counted frames, by `stemmark eval`'s code.
-    fn table(&self, key: (SourceChoice, u64, u64, bool)) -> Table {
-        let Some(doc) = &self.doc else {
-            return Table {
-                key,
-                rows: Ok(Vec::new()),
-                threshold: String::new(),
-            };
-        };
-        let gsd = doc.dataset.meta.gsd_mm_per_px;
-        let mut sequences = Vec::new();
-        for (s, sequence) in doc.dataset.sequences.iter().enumerate() {
-            let (frame_names, frames) = self
-                .counted_frames(s, key.3)
-                .frames
-                .into_iter()
-                .map(|(i, input)| {
-                    let name = sequence.frames.get(i).map(|f| f.name.clone());
-                    (name.unwrap_or_default(), input)
-                })
-                .unzip();
-            let input = SequenceInput {
-                id: sequence.id().to_owned(),
-                frame_names,
-                frames,
-            };
-            if !input.frames.is_empty() {
-                sequences.push(input);
-            }
-        }
-        let table_threshold = default_table_threshold(gsd);
-        let threshold = table_threshold.to_string();
-        if sequences.is_empty() {
-            return Table {
-                key,
-                rows: Ok(Vec::new()),
-                threshold,
-            };
-        }
-        let input = ReportInput {
-            dataset_name: doc.name().to_owned(),
-            gsd_mm_per_px: gsd,
-            sequences,
-            curve_thresholds: Vec::new(),
-            table_threshold,
-        };
-        let rows = build_report(&input)
-            .map_err(|e| e.to_string())
-            .map(|report| {
-                report
-                    .sequences
-                    .iter()
-                    .chain(std::iter::once(&report.overall))
-                    .map(|s| TableRow {
-                        sequence: s.sequence.clone(),
-                        n_frames: s.n_frames,
-                        n_gt: s.n_gt,
-                        ap: s.table.ap,
-                        mad_px: s.table.mad_px,
-                        mad_mm: s.table.mad_mm,
-                    })
-                    .collect()
-            });
-        Table {
-            key,
-            rows,
-            threshold,
-        }
-    }
-
     // ---- Commands ----
 
     /// "Open predictions…": the folder typed in the review panel, else a folder dialog.
@@ -592,85 +403,6 @@ impl Workbench {
             .max_by(|a, b| f1(a).total_cmp(&f1(b)).then(a.score.total_cmp(&b.score)))
         {
             self.review.min_score = best.score;
-        }
-    }
-}
-
-/// The outcomes of a ranked sequence at (threshold, cut-off), and its curves: the default
-/// thresholds and the chosen one.
-fn outcomes_of(seq: &SequenceReview, at: (f64, f64), gsd: Option<f64>) -> Option<Outcomes> {
-    let (threshold_px, min_score) = at;
-    let mut labelled: Vec<(String, f64)> = default_curve_thresholds(gsd)
-        .into_iter()
-        .filter_map(|d: Distance| Some((d.to_string(), d.to_px(gsd).ok()?)))
-        .collect();
-    if !labelled.iter().any(|(_, px)| *px == threshold_px) {
-        let label = match gsd.filter(|g| g.is_finite() && *g > 0.0) {
-            Some(g) => format!("{:.1}mm (chosen)", threshold_px * g),
-            None => format!("{threshold_px:.0}px (chosen)"),
-        };
-        labelled.push((label, threshold_px));
-    }
-    let thresholds: Vec<f64> = labelled.iter().map(|(_, px)| *px).collect();
-    let slid = seq
-        .review
-        .slide(threshold_px, min_score, &thresholds)
-        .ok()?;
-    let counts = slid
-        .counts
-        .into_iter()
-        .zip(&seq.frames)
-        .map(|(c, &f)| (f, c))
-        .collect();
-    let curves = labelled
-        .into_iter()
-        .zip(slid.curves)
-        .map(|((label, threshold_px), evaluation)| CurveAt {
-            label,
-            threshold_px,
-            evaluation,
-        })
-        .collect();
-    Some(Outcomes {
-        at,
-        key: seq.key.clone(),
-        evaluation: slid.evaluation,
-        counts,
-        curves,
-    })
-}
-
-impl Workbench {
-    /// Opens the predictions folder typed in the panel (or picked) in a job.
-    pub(super) fn open_predictions_folder(&mut self, dir: PathBuf) {
-        let Some(doc) = &self.doc else {
-            self.message(Level::Info, "Open a dataset first".into());
-            return;
-        };
-        let dataset = doc.dataset.clone();
-        match Job::spawn("Reading predictions", &self.repaint, move |_| {
-            folder::read(&dataset, &dir)
-        }) {
-            Ok(job) => self.review.folder_job = Some(job),
-            Err(e) => self.message(Level::Error, e),
-        }
-    }
-
-    fn poll_review_folder(&mut self) {
-        match take_finished(&mut self.review.folder_job) {
-            Some(Ok(Ok(set))) => {
-                let text = format!(
-                    "Read {} predictions files from {}",
-                    set.seps.len(),
-                    set.dir.display()
-                );
-                self.review.folders.push(set);
-                self.review.source = SourceChoice::Folder(self.review.folders.len() - 1);
-                self.review.open = true;
-                self.message(Level::Info, text);
-            }
-            Some(Ok(Err(e)) | Err(e)) => self.message(Level::Error, e),
-            None => {}
         }
     }
 }
