@@ -906,6 +906,10 @@ fn a_frame_changed_on_disk_off_screen_is_offered_for_reload_and_keep_both_merges
     });
     h.get_by_label("Keep both").click();
     h.step();
+    // The file is read in a job; the union is applied when it is in.
+    wait(&mut h, "keep both", |a| {
+        a.document().is_some_and(|d| !d.conflicts().contains(&key))
+    });
     let both = annotation(&h);
     let seps: Vec<Point> = both.plants.iter().map(|p| p.sep_point()).collect();
     assert_eq!(seps.len(), 2, "the 0.5 px apart plants are one: {seps:?}");
@@ -925,6 +929,9 @@ fn a_frame_changed_on_disk_off_screen_is_offered_for_reload_and_keep_both_merges
     });
     h.get_by_label("Reload from disk").click();
     h.step();
+    wait(&mut h, "the reload", |a| {
+        a.document().is_some_and(|d| !d.conflicts().contains(&key))
+    });
     assert!(annotation(&h).plants.is_empty());
     drop(h);
     let doc = stemmark::annotate::Document::open(&root, &Default::default()).unwrap();

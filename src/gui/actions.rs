@@ -76,11 +76,7 @@ impl Workbench {
             }
             Action::Tool(effect) => self.apply_effect(effect),
             Action::AcceptProposal(index) => self.accept_proposals(index),
-            Action::ResolveConflict { key, resolution } => {
-                if let Some(doc) = &mut self.doc {
-                    doc.resolve_conflict(&key, resolution);
-                }
-            }
+            Action::ResolveConflict { key, resolution } => self.resolve_conflict(key, resolution),
             Action::PickPath {
                 purpose,
                 folder,

@@ -17,6 +17,7 @@ use crate::registration::Shift;
 use super::actions::Action;
 use super::canvas::{CanvasView, Transform};
 use super::command::Command;
+use super::editing::ConflictRead;
 use super::jobs::{Job, JobSummary};
 use super::loader::{DEFAULT_CACHE_BYTES, Loader};
 use super::messages::{Level, Message, Messages};
@@ -144,6 +145,8 @@ pub struct Workbench {
     pub(super) proposal_job: Option<Job<Proposals>>,
     /// A native file dialog open in a job, and what its path is for.
     pub(super) picker: Option<(PickFor, Job<Option<PathBuf>>)>,
+    /// A save conflict's file being read before its resolution is applied.
+    pub(super) conflict_read: Option<ConflictRead>,
     /// Save as… writing the dataset into a new folder.
     pub(super) save_as_job: Option<Job<Result<(usize, PathBuf), String>>>,
     pub(super) split_dialog: SplitDialog,
@@ -200,6 +203,7 @@ impl Workbench {
             proposals: None,
             proposal_job: None,
             picker: None,
+            conflict_read: None,
             save_as_job: None,
             split_dialog: SplitDialog::default(),
             interchange: InterchangeDialog::default(),
@@ -331,6 +335,7 @@ impl Workbench {
             self.opening.as_ref().map(|o| o.job.summary()),
             self.proposal_job.as_ref().map(Job::summary),
             self.picker.as_ref().map(|(_, job)| job.summary()),
+            self.conflict_read.as_ref().map(|read| read.job.summary()),
             self.save_as_job.as_ref().map(Job::summary),
             self.demo_job.as_ref().map(Job::summary),
             self.interchange.job.as_ref().map(Job::summary),
@@ -444,6 +449,7 @@ impl Workbench {
         self.tools = Tools::new();
         self.texture = None;
         self.proposals = None;
+        self.conflict_read = None;
         self.model.forget_dataset();
         self.review.forget_dataset();
         self.view = CanvasView::default();

@@ -59,6 +59,7 @@ impl Workbench {
             None => {}
         }
         self.poll_picker();
+        self.poll_conflict_read();
         match take_finished(&mut self.save_as_job) {
             Some(Ok(Ok((n, target)))) => {
                 self.message(

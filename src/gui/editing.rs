@@ -1,10 +1,14 @@
-//! Where a click becomes an edit: tool effects, edits, undo and redo, classes and tools, and the
-//! proposals copied from the previous frame. Every change goes to the editing service
-//! ([`crate::annotate::Document`]); a refusal is shown over the canvas.
+//! Where a click becomes an edit: tool effects, edits, undo and redo, classes and tools, the
+//! proposals copied from the previous frame, and the resolution of save conflicts. Every change
+//! goes to the editing service ([`crate::annotate::Document`]); a refusal is shown over the
+//! canvas.
 
 use std::collections::BTreeSet;
 
-use crate::annotate::{Applied, DocumentError, Edit, proposals_from_previous, without_duplicates};
+use crate::annotate::{
+    Applied, DiskVersion, DocumentError, Edit, FrameKey, Resolution, proposals_from_previous,
+    without_duplicates,
+};
 use crate::dataset::{GeometryKind, Plant};
 use crate::registration::{Shift, estimate_shift};
 
@@ -12,6 +16,13 @@ use super::app::{Proposals, Workbench};
 use super::jobs::Job;
 use super::messages::Level;
 use super::tools::{ToolEffect, ToolKind};
+
+/// A conflict's file being read in a job, and what to do with it once read.
+pub struct ConflictRead {
+    pub key: FrameKey,
+    pub resolution: Resolution,
+    pub job: Job<Option<DiskVersion>>,
+}
 
 /// How a refusal of the editing service reads on the canvas.
 fn refusal(e: &DocumentError) -> String {
@@ -247,6 +258,63 @@ impl Workbench {
         }
         if !plants.is_empty() {
             self.apply_edit(&Edit::AddPlants(plants));
+        }
+    }
+
+    /// Resolves a save conflict. Keeping mine is applied at once; reloading and keeping both read
+    /// the file on disk in a job first, and are applied when it is read.
+    pub(super) fn resolve_conflict(&mut self, key: FrameKey, resolution: Resolution) {
+        let Some(doc) = &mut self.doc else { return };
+        if !resolution.reads_the_file() {
+            doc.resolve_conflict_with(&key, resolution, None);
+            return;
+        }
+        if self.conflict_read.is_some() {
+            return;
+        }
+        let dataset = doc.dataset.clone();
+        let thread_key = key.clone();
+        let job = Job::spawn(
+            &format!("Reading {key} from disk"),
+            &self.repaint,
+            move |_| DiskVersion::read(&dataset, &thread_key),
+        );
+        match job {
+            Ok(job) => {
+                self.conflict_read = Some(ConflictRead {
+                    key,
+                    resolution,
+                    job,
+                })
+            }
+            Err(e) => self.message(Level::Error, e),
+        }
+    }
+
+    /// Applies a conflict's resolution once its file is read (if the frame is still in conflict:
+    /// another dataset may have been opened meanwhile).
+    pub(super) fn poll_conflict_read(&mut self) {
+        let Some(read) = &mut self.conflict_read else {
+            return;
+        };
+        let Some(outcome) = read.job.finished() else {
+            return;
+        };
+        let Some(ConflictRead {
+            key, resolution, ..
+        }) = self.conflict_read.take()
+        else {
+            return;
+        };
+        match outcome {
+            Ok(disk) => {
+                if let Some(doc) = &mut self.doc
+                    && doc.conflicts().contains(&key)
+                {
+                    doc.resolve_conflict_with(&key, resolution, disk);
+                }
+            }
+            Err(e) => self.message(Level::Error, e),
         }
     }
 }

@@ -3,7 +3,7 @@
 
 use super::Document;
 use crate::annotate::{Fingerprint, FrameKey};
-use crate::dataset::FrameAnnotation;
+use crate::dataset::{Dataset, FrameAnnotation};
 
 /// How a save conflict (the file changed on disk by another program) is resolved.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -41,62 +41,102 @@ pub fn union_of_plants(mine: &FrameAnnotation, theirs: &FrameAnnotation) -> Fram
     union
 }
 
+impl Resolution {
+    /// Whether resolving reads the frame's file ([`DiskVersion`]): reloading and keeping both do.
+    pub fn reads_the_file(self) -> bool {
+        !matches!(self, Self::KeepMine)
+    }
+}
+
+/// A frame's file as it is on disk, read for [`Resolution::Reload`] and [`Resolution::KeepBoth`]:
+/// its fingerprint (taken first, so a file changed between the two reads shows up as a conflict
+/// again rather than being overwritten) and its annotation, or why it did not load. Reading it
+/// touches the disk: a front end reads it on another thread ([`DiskVersion::read`]) and resolves
+/// with [`Document::resolve_conflict_with`].
+#[derive(Clone, Debug)]
+pub struct DiskVersion {
+    fingerprint: Option<Fingerprint>,
+    annotation: Result<FrameAnnotation, String>,
+}
+
+impl DiskVersion {
+    /// Reads the file of `key` in `dataset`; `None` when the dataset has no such frame.
+    pub fn read(dataset: &Dataset, key: &FrameKey) -> Option<Self> {
+        let sequence = dataset.sequence(&key.sequence)?;
+        let frame = sequence.frame(&key.frame)?;
+        let fingerprint = Fingerprint::of_file(&frame.annotation).ok().flatten();
+        let annotation = dataset
+            .load_annotation(sequence, frame)
+            .map_err(|e| e.to_string());
+        Some(Self {
+            fingerprint,
+            annotation,
+        })
+    }
+}
+
 impl Document {
-    /// Resolves a conflict: keep this session's version (overwrite the file) or reload the file.
+    /// Resolves a conflict: keep this session's version (overwrite the file), reload the file, or
+    /// keep both; the file is read here when the resolution needs it.
     pub fn resolve_conflict(&mut self, key: &FrameKey, resolution: Resolution) {
+        let disk = if resolution.reads_the_file() {
+            DiskVersion::read(&self.dataset, key)
+        } else {
+            None
+        };
+        self.resolve_conflict_with(key, resolution, disk);
+    }
+
+    /// [`Self::resolve_conflict`] with the file as read elsewhere (`None`: the dataset has no
+    /// such frame, or the resolution reads nothing); it touches no file itself.
+    pub fn resolve_conflict_with(
+        &mut self,
+        key: &FrameKey,
+        resolution: Resolution,
+        disk: Option<DiskVersion>,
+    ) {
         self.conflicts.retain(|k| k != key);
         if self.autosave.is_none() {
             return;
         }
-        if resolution == Resolution::KeepMine {
-            // Handed over again: a conflict found by a check has nothing pending to write.
-            self.changed(key);
-            if let Some(autosave) = &self.autosave {
-                autosave.overwrite(key);
-            }
-            return;
-        }
-        if resolution == Resolution::KeepBoth {
-            let theirs = self
-                .dataset
-                .sequence(&key.sequence)
-                .and_then(|s| Some((s, s.frame(&key.frame)?)))
-                .map(|(s, f)| self.dataset.load_annotation(s, f));
-            let Some(Ok(mine)) = self.annotations.get(key).cloned() else {
-                return;
-            };
-            let union = match theirs {
-                Some(Ok(theirs)) => union_of_plants(&mine, &theirs),
-                // The file does not load (or is gone): there is nothing of theirs to keep.
-                _ => mine,
-            };
-            if !matches!(self.replace(key, union), Ok(true)) {
+        match resolution {
+            Resolution::KeepMine => {
+                // Handed over again: a conflict found by a check has nothing pending to write.
                 self.changed(key);
+                if let Some(autosave) = &self.autosave {
+                    autosave.overwrite(key);
+                }
             }
-            if let Some(autosave) = &self.autosave {
-                autosave.overwrite(key);
+            Resolution::KeepBoth => {
+                let Some(Ok(mine)) = self.annotations.get(key).cloned() else {
+                    return;
+                };
+                let union = match disk.map(|d| d.annotation) {
+                    Some(Ok(theirs)) => union_of_plants(&mine, &theirs),
+                    // The file does not load (or is gone): there is nothing of theirs to keep.
+                    _ => mine,
+                };
+                if !matches!(self.replace(key, union), Ok(true)) {
+                    self.changed(key);
+                }
+                if let Some(autosave) = &self.autosave {
+                    autosave.overwrite(key);
+                }
             }
-            return;
+            Resolution::Reload => {
+                let Some(autosave) = &self.autosave else {
+                    return;
+                };
+                autosave.discard(key);
+                let Some(disk) = disk else {
+                    return;
+                };
+                autosave.loaded(key, disk.fingerprint);
+                self.annotations.insert(key.clone(), disk.annotation);
+                self.session.forget(key);
+                self.unsaved.remove(key);
+                self.revision += 1;
+            }
         }
-        let Some(autosave) = &self.autosave else {
-            return;
-        };
-        autosave.discard(key);
-        let Some(sequence) = self.dataset.sequence(&key.sequence) else {
-            return;
-        };
-        let Some(frame) = sequence.frame(&key.frame) else {
-            return;
-        };
-        let fingerprint = Fingerprint::of_file(&frame.annotation).ok().flatten();
-        let ann = self
-            .dataset
-            .load_annotation(sequence, frame)
-            .map_err(|e| e.to_string());
-        autosave.loaded(key, fingerprint);
-        self.annotations.insert(key.clone(), ann);
-        self.session.forget(key);
-        self.unsaved.remove(key);
-        self.revision += 1;
     }
 }

@@ -24,7 +24,7 @@ use super::{
 };
 use crate::dataset::{Dataset, DatasetError, FrameAnnotation, FrameStatus};
 
-pub use conflict::{KEEP_BOTH_MERGE_PX, Resolution, union_of_plants};
+pub use conflict::{DiskVersion, KEEP_BOTH_MERGE_PX, Resolution, union_of_plants};
 pub use snapshot::Snapshot;
 
 /// Why the service did not change an annotation, or could not open a dataset.

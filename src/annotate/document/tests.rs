@@ -25,6 +25,14 @@ fn open(root: &Path) -> Document {
     Document::open(root, &AtomicUsize::new(0)).unwrap()
 }
 
+/// The dataset of [`dataset`] in `dir`, opened, and its first frame.
+fn first_frame(dir: &Path) -> (PathBuf, Document, FrameKey) {
+    let root = dataset(dir);
+    let doc = open(&root);
+    let key = doc.key(0, 0).unwrap();
+    (root, doc, key)
+}
+
 fn add_point(doc: &mut Document, key: &FrameKey, x: f64) -> Result<Applied, DocumentError> {
     doc.apply(
         key,
@@ -100,9 +108,7 @@ fn plants(doc: &Document, key: &FrameKey) -> Vec<Plant> {
 #[test]
 fn an_edit_is_one_undo_step_and_reaches_the_disk() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dataset(dir.path());
-    let mut doc = open(&root);
-    let key = doc.key(0, 0).unwrap();
+    let (root, mut doc, key) = first_frame(dir.path());
     let before = plants(&doc, &key).len();
     let applied = add_point(&mut doc, &key, 20.0).unwrap();
     assert!(applied.changed);
@@ -125,9 +131,7 @@ fn an_edit_is_one_undo_step_and_reaches_the_disk() {
 #[test]
 fn a_refused_edit_changes_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dataset(dir.path());
-    let mut doc = open(&root);
-    let key = doc.key(0, 0).unwrap();
+    let (_, mut doc, key) = first_frame(dir.path());
     let before = plants(&doc, &key);
     let err = add_point(&mut doc, &key, -5.0).unwrap_err();
     assert!(matches!(err, DocumentError::Refused(_)), "{err}");
@@ -144,9 +148,7 @@ fn a_refused_edit_changes_nothing() {
 #[test]
 fn an_interaction_is_one_undo_step() {
     let dir = tempfile::tempdir().unwrap();
-    let root = dataset(dir.path());
-    let mut doc = open(&root);
-    let key = doc.key(0, 0).unwrap();
+    let (_, mut doc, key) = first_frame(dir.path());
     let id = add_point(&mut doc, &key, 20.0)
         .unwrap()
         .new_plant_id()
@@ -223,4 +225,40 @@ fn a_frame_whose_file_did_not_load_is_not_edited() {
     let err = add_point(&mut doc, &key, 20.0).unwrap_err();
     assert!(matches!(err, DocumentError::NotLoaded { .. }), "{err}");
     assert_eq!(std::fs::read(&path).unwrap(), b"{ truncated");
+}
+
+#[test]
+fn a_reload_read_on_another_thread_takes_the_files_version_and_its_history_goes() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, mut doc, key) = first_frame(dir.path());
+    add_point(&mut doc, &key, 20.0).unwrap();
+    wait_saved(&mut doc);
+    // Another program empties the file.
+    let path = doc.annotation_path(&key).unwrap();
+    let mut theirs = doc.loaded_annotation(&key).unwrap().clone();
+    theirs.plants.clear();
+    crate::dataset::save_annotation_file(&path, &theirs, Some(&doc.dataset.meta), None).unwrap();
+    doc.check_on_disk(&key);
+    for _ in 0..400 {
+        doc.poll_saves();
+        if doc.conflicts().contains(&key) {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    assert_eq!(doc.conflicts(), std::slice::from_ref(&key));
+
+    let dataset = doc.dataset.clone();
+    let thread_key = key.clone();
+    let disk = std::thread::spawn(move || DiskVersion::read(&dataset, &thread_key))
+        .join()
+        .unwrap();
+    assert!(disk.is_some());
+    let revision = doc.revision();
+    doc.resolve_conflict_with(&key, Resolution::Reload, disk);
+    assert!(doc.conflicts().is_empty());
+    assert!(plants(&doc, &key).is_empty());
+    assert_eq!(doc.undo_redo_steps(&key), (0, 0));
+    assert!(doc.revision() > revision);
+    assert!(doc.all_saved());
 }

@@ -214,33 +214,37 @@ fn conflicts_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         return;
     }
     ui.heading(RichText::new("Changed on disk").color(theme::ERROR_TEXT));
+    // One resolution at a time: the file of the one chosen is being read.
+    let reading = app.conflict_read.is_some();
     for key in conflicts {
         ui.label(format!("{key} was changed by another program"));
-        ui.horizontal(|ui| {
-            for (label, resolution, tooltip) in [
-                (
-                    "Keep mine",
-                    Resolution::KeepMine,
-                    "Write the version on screen over the file",
-                ),
-                (
-                    "Reload from disk",
-                    Resolution::Reload,
-                    "Show the file's version; this frame's edits and undo history go",
-                ),
-                (
-                    "Keep both",
-                    Resolution::KeepBoth,
-                    "Add the file's plants to yours (plants within 1 px of each other are one)",
-                ),
-            ] {
-                if ui.button(label).on_hover_text(tooltip).clicked() {
-                    app.actions.push(Action::ResolveConflict {
-                        key: key.clone(),
-                        resolution,
-                    });
+        ui.add_enabled_ui(!reading, |ui| {
+            ui.horizontal(|ui| {
+                for (label, resolution, tooltip) in [
+                    (
+                        "Keep mine",
+                        Resolution::KeepMine,
+                        "Write the version on screen over the file",
+                    ),
+                    (
+                        "Reload from disk",
+                        Resolution::Reload,
+                        "Show the file's version; this frame's edits and undo history go",
+                    ),
+                    (
+                        "Keep both",
+                        Resolution::KeepBoth,
+                        "Add the file's plants to yours (plants within 1 px of each other are one)",
+                    ),
+                ] {
+                    if ui.button(label).on_hover_text(tooltip).clicked() {
+                        app.actions.push(Action::ResolveConflict {
+                            key: key.clone(),
+                            resolution,
+                        });
+                    }
                 }
-            }
+            })
         });
     }
     ui.separator();
