@@ -489,6 +489,14 @@ fn file_menu(h: &mut Harness<'_, Workbench>, entry: &str) {
     }
 }
 
+/// Waits until the split dialog has read the dataset's `splits.json` (in a job) into its
+/// assignment.
+fn wait_splits_read(h: &mut Harness<'_, Workbench>) {
+    wait(h, "splits.json to be read", |a| {
+        !a.split_dialog().is_reading_splits()
+    });
+}
+
 fn wait_export(h: &mut Harness<'_, Workbench>) -> String {
     wait(h, "the export to finish", |a| {
         !a.split_dialog().is_running()
@@ -516,6 +524,7 @@ fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
 
     file_menu(&mut h, "Export split…");
     assert!(h.state().split_dialog().open);
+    wait_splits_read(&mut h);
     // Every sequence starts unassigned (the dataset has no splits.json): nothing to export.
     let preview = h.state().split_dialog().preview().cloned().unwrap();
     let error = preview.unwrap_err();
@@ -580,6 +589,14 @@ fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
     // The splits can be kept with the dataset for `stemmark export --from-splits`.
     h.get_by_label("Save to splits.json").click();
     h.step();
+    wait(&mut h, "splits.json to be written", |a| {
+        !a.split_dialog().is_saving_splits()
+    });
+    let outcome = h.state().split_dialog().outcome.clone().unwrap();
+    assert!(
+        outcome.1.starts_with("Saved the splits into"),
+        "{outcome:?}"
+    );
     let splits: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(root.join("splits.json")).unwrap()).unwrap();
     assert_eq!(splits["train"], serde_json::json!(["A-W4"]));
@@ -595,12 +612,44 @@ fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
 }
 
 #[test]
+fn the_split_dialog_reads_the_datasets_splits_json() {
+    let dir = tempfile::tempdir().unwrap();
+    let (root, mut h) = open_app(dir.path());
+    std::fs::write(
+        root.join("splits.json"),
+        r#"{"train": ["B-W5"], "test": ["A-W4", "Z-W9"]}"#,
+    )
+    .unwrap();
+
+    file_menu(&mut h, "Export split…");
+    wait_splits_read(&mut h);
+    let d = h.state().split_dialog();
+    use stemmark::export::Split;
+    assert_eq!(
+        d.assignment,
+        vec![
+            ("A-W4".to_owned(), Some(Split::Test)),
+            ("B-W5".to_owned(), Some(Split::Train)),
+        ]
+    );
+    // A sequence the dataset does not have is left out, and the dialog says so.
+    let (level, text) = d.outcome.clone().unwrap();
+    assert_eq!(level, stemmark::gui::messages::Level::Warning);
+    assert!(text.contains("Z-W9"), "{text}");
+    // The preview follows the splits read.
+    h.step();
+    let preview = plan_preview(&h);
+    assert_eq!(preview.splits.len(), 2, "{preview:?}");
+}
+
+#[test]
 fn a_cancelled_export_resumes_when_run_again() {
     let dir = tempfile::tempdir().unwrap();
     let (_root, mut h) = open_app(dir.path());
     h.key_press_modifiers(Modifiers::COMMAND, egui::Key::E);
     h.step();
     assert!(h.state().split_dialog().open);
+    wait_splits_read(&mut h);
     let out = dir.path().join("export");
     {
         let d = h.state_mut().split_dialog_mut();

@@ -339,12 +339,12 @@ impl Workbench {
             self.save_as_job.as_ref().map(Job::summary),
             self.demo_job.as_ref().map(Job::summary),
             self.interchange.job.as_ref().map(Job::summary),
-            self.split_dialog.job.as_ref().map(|e| e.summary()),
             self.review.folder_job.as_ref().map(Job::summary),
             self.review.gallery.job().map(Job::summary),
         ]
         .into_iter()
         .flatten()
+        .chain(self.split_dialog.jobs())
         .collect();
         if let Some(run) = self.model.run.as_ref() {
             jobs.push(JobSummary {

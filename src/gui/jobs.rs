@@ -1,5 +1,6 @@
 //! Named background jobs: every piece of work that would block the UI thread (opening a dataset,
-//! copy from the previous frame, Save as…, importing and exporting annotations, a file dialog)
+//! copy from the previous frame, Save as…, importing and exporting annotations, reading and
+//! saving `splits.json`, reading a file changed on disk to resolve a conflict, a file dialog)
 //! runs as a [`Job`] on a thread of its own, with a name, progress, a cancel flag and a result,
 //! and is reported when its thread dies without one. The UI polls each job once per frame and
 //! the status bar lists the running ones.

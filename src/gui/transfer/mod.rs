@@ -57,7 +57,7 @@ impl Workbench {
         if self.split_dialog.open {
             // Another dataset may have been opened since the dialog was: start over for it.
             if let Some(doc) = &self.doc {
-                self.split_dialog.prepare(&doc.dataset);
+                self.split_dialog.prepare(&doc.dataset, &self.repaint);
             }
             self.refresh_split_preview();
         }

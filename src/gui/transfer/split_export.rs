@@ -1,8 +1,9 @@
 //! The "Export split…" dialog: whole sequences into train, validation and test splits, the
 //! augmentation options, a preview of what would be written (planned from the annotations in
-//! memory), and the export itself as a background job with progress and cancel.
+//! memory), and the export itself as a background job with progress and cancel. The dataset's
+//! `splits.json` is read into the dialog and written from it in jobs too.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use crate::annotate::FrameKey;
 use crate::dataset::{Dataset, Frame, FrameStatus, Sequence};
@@ -12,8 +13,8 @@ use crate::export::{
 };
 
 use super::super::actions::Action;
-use super::super::app::Workbench;
-use super::super::jobs::Job;
+use super::super::app::{Repaint, Workbench};
+use super::super::jobs::{Job, JobSummary, take_finished};
 use super::super::messages::{Level, count};
 use super::{PickFor, dialog_origin, human_bytes, outcome_ui};
 
@@ -90,7 +91,7 @@ impl ExportJob {
         self.job.progress().is_cancelled()
     }
 
-    pub fn summary(&self) -> super::super::jobs::JobSummary {
+    pub fn summary(&self) -> JobSummary {
         self.job.summary()
     }
 }
@@ -114,6 +115,10 @@ pub struct SplitDialog {
     pub out: String,
     preview: Option<(PreviewKey, Result<PlanPreview, String>)>,
     pub job: Option<ExportJob>,
+    /// `splits.json` being read for the dataset (`None` in the result: the dataset has none).
+    splits_read: Option<Job<Result<Option<SplitSpec>, String>>>,
+    /// The splits being written into `splits.json`: the outcome line.
+    splits_save: Option<Job<(Level, String)>>,
     /// The outcome of the last run.
     pub outcome: Option<(Level, String)>,
 }
@@ -142,62 +147,38 @@ impl SplitDialog {
         self.job.is_some()
     }
 
-    /// Sets up the dialog for `dataset` (once per dataset): splits from `splits.json` when the
-    /// dataset has one, the dataset's σ, and an output folder next to the dataset.
-    pub(super) fn prepare(&mut self, dataset: &Dataset) {
+    /// Whether the dataset's `splits.json` is being read into the dialog.
+    pub fn is_reading_splits(&self) -> bool {
+        self.splits_read.is_some()
+    }
+
+    /// Whether the splits are being written into `splits.json`.
+    pub fn is_saving_splits(&self) -> bool {
+        self.splits_save.is_some()
+    }
+
+    /// The jobs of the dialog as the status bar lists them.
+    pub fn jobs(&self) -> impl Iterator<Item = JobSummary> {
+        [
+            self.job.as_ref().map(ExportJob::summary),
+            self.splits_read.as_ref().map(Job::summary),
+            self.splits_save.as_ref().map(Job::summary),
+        ]
+        .into_iter()
+        .flatten()
+    }
+
+    /// Sets up the dialog for `dataset` (once per dataset): every sequence unassigned until the
+    /// splits of `splits.json` are read (in a job) when the dataset has one, the dataset's σ, and
+    /// an output folder next to the dataset.
+    pub(super) fn prepare(&mut self, dataset: &Dataset, repaint: &Repaint) {
         if self.root.as_deref() == Some(dataset.root.as_path()) {
             return;
         }
         self.root = Some(dataset.root.clone());
         self.preview = None;
         self.outcome = None;
-        let path = dataset.root.join("splits.json");
-        let from_file = if path.is_file() {
-            match read_splits_file(&dataset.root) {
-                Ok(spec) => {
-                    let unknown: Vec<&str> = spec
-                        .splits
-                        .iter()
-                        .flat_map(|(_, names)| names.iter())
-                        .filter(|n| dataset.sequence(n).is_none())
-                        .map(String::as_str)
-                        .collect();
-                    if !unknown.is_empty() {
-                        self.outcome = Some((
-                            Level::Warning,
-                            format!(
-                                "splits.json names sequences the dataset does not have ({}), left \
-                                 out: {}",
-                                unknown.join(", "),
-                                path.display()
-                            ),
-                        ));
-                    }
-                    Some(spec)
-                }
-                Err(e) => {
-                    self.outcome = Some((Level::Warning, e.to_string()));
-                    None
-                }
-            }
-        } else {
-            None
-        };
-        self.assignment = dataset
-            .sequences
-            .iter()
-            .map(|seq| {
-                let split = from_file.as_ref().and_then(|spec| {
-                    spec.splits.iter().find_map(|(split, names)| {
-                        names
-                            .iter()
-                            .any(|n| crate::dataset::sequence_ids_match(n, seq.id()))
-                            .then_some(*split)
-                    })
-                });
-                (seq.id().to_owned(), split)
-            })
-            .collect();
+        self.assignment = assignment_of(dataset, None);
         self.options = ExportOptions {
             augment: AugmentParams {
                 sigma_px: dataset.meta.default_sigma_px,
@@ -208,6 +189,102 @@ impl SplitDialog {
         let parent = dataset.root.parent().unwrap_or(&dataset.root);
         let name = crate::dataset::load::folder_name(&dataset.root);
         self.out = parent.join(format!("{name}-export")).display().to_string();
+        let root = dataset.root.clone();
+        self.splits_read = None;
+        match Job::spawn("Reading splits.json", repaint, move |_| read_splits(&root)) {
+            Ok(job) => self.splits_read = Some(job),
+            Err(e) => self.outcome = Some((Level::Error, e)),
+        }
+    }
+
+    /// Takes the splits read from `dataset`'s `splits.json` into the assignment; names of
+    /// sequences the dataset does not have are left out with a warning.
+    fn take_splits(&mut self, dataset: &Dataset, read: Result<Option<SplitSpec>, String>) {
+        let from_file = match read {
+            Ok(spec) => spec,
+            Err(e) => {
+                self.outcome = Some((Level::Warning, e));
+                None
+            }
+        };
+        if let Some(spec) = &from_file {
+            let unknown: Vec<&str> = spec
+                .splits
+                .iter()
+                .flat_map(|(_, names)| names.iter())
+                .filter(|n| dataset.sequence(n).is_none())
+                .map(String::as_str)
+                .collect();
+            if !unknown.is_empty() {
+                self.outcome = Some((
+                    Level::Warning,
+                    format!(
+                        "splits.json names sequences the dataset does not have ({}), left out: {}",
+                        unknown.join(", "),
+                        dataset.root.join(SPLITS_FILE).display()
+                    ),
+                ));
+            }
+        }
+        self.assignment = assignment_of(dataset, from_file.as_ref());
+    }
+}
+
+/// The splits file of a dataset, in its root folder.
+const SPLITS_FILE: &str = "splits.json";
+
+/// Every sequence of `dataset`, in order, with its split in `spec` (`None`: not exported).
+fn assignment_of(dataset: &Dataset, spec: Option<&SplitSpec>) -> Vec<(String, Option<Split>)> {
+    dataset
+        .sequences
+        .iter()
+        .map(|seq| {
+            let split = spec.and_then(|spec| {
+                spec.splits.iter().find_map(|(split, names)| {
+                    names
+                        .iter()
+                        .any(|n| crate::dataset::sequence_ids_match(n, seq.id()))
+                        .then_some(*split)
+                })
+            });
+            (seq.id().to_owned(), split)
+        })
+        .collect()
+}
+
+/// Reads `<root>/splits.json` (on a job's thread): `None` when there is none.
+fn read_splits(root: &Path) -> Result<Option<SplitSpec>, String> {
+    if !root.join(SPLITS_FILE).is_file() {
+        return Ok(None);
+    }
+    read_splits_file(root).map(Some).map_err(|e| e.to_string())
+}
+
+/// Writes `spec` into `<root>/splits.json` (on a job's thread), unless a file there does not
+/// read: it is kept as it is. Returns the outcome line of the dialog.
+fn write_splits(root: &Path, spec: SplitSpec) -> (Level, String) {
+    let path = root.join(SPLITS_FILE);
+    if let Err(e) = read_splits(root) {
+        return (
+            Level::Error,
+            format!("Not saved, the file there does not read and is kept as it is: {e}"),
+        );
+    }
+    // Splits without a sequence are left out: an empty list would be an empty split.
+    let value: serde_json::Map<String, serde_json::Value> = spec
+        .splits
+        .into_iter()
+        .map(|(split, names)| (split.name().to_owned(), names.into()))
+        .collect();
+    match crate::dataset::io::write_json_atomic(&path, &value) {
+        Ok(()) => (
+            Level::Info,
+            format!("Saved the splits into {}", path.display()),
+        ),
+        Err(e) => (
+            Level::Error,
+            format!("cannot save the splits: {e}: {}", path.display()),
+        ),
     }
 }
 
@@ -218,7 +295,7 @@ impl Workbench {
             self.message(Level::Info, "Open a dataset first".into());
             return;
         };
-        self.split_dialog.prepare(&doc.dataset);
+        self.split_dialog.prepare(&doc.dataset, &self.repaint);
         self.split_dialog.open = true;
     }
 
@@ -252,6 +329,10 @@ impl Workbench {
     /// Recomputes the preview when the splits, the options or a frame's status changed.
     pub(in crate::gui) fn refresh_split_preview(&mut self) {
         let Some(doc) = &self.doc else { return };
+        if self.split_dialog.is_reading_splits() {
+            // The assignment is not the dataset's yet.
+            return;
+        }
         let statuses = doc
             .dataset
             .sequences
@@ -325,8 +406,24 @@ impl Workbench {
         }
     }
 
-    /// Collects the result of a finished export.
+    /// Collects the results of the dialog's finished jobs: the splits read or saved, the export.
     pub(in crate::gui) fn poll_split_export(&mut self) {
+        if let Some(read) = take_finished(&mut self.split_dialog.splits_read) {
+            // Only into the dataset it was read for: another may have been opened meanwhile (the
+            // dialog then starts over for it when it is shown).
+            match &self.doc {
+                Some(doc)
+                    if self.split_dialog.root.as_deref() == Some(doc.dataset.root.as_path()) =>
+                {
+                    self.split_dialog
+                        .take_splits(&doc.dataset, read.and_then(|r| r));
+                }
+                _ => self.split_dialog.root = None,
+            }
+        }
+        if let Some(saved) = take_finished(&mut self.split_dialog.splits_save) {
+            self.split_dialog.outcome = Some(saved.unwrap_or_else(|e| (Level::Error, e)));
+        }
         let Some(export) = &mut self.split_dialog.job else {
             return;
         };
@@ -354,48 +451,33 @@ impl Workbench {
     }
 
     /// Writes the dialog's splits into `<dataset>/splits.json` (read by `stemmark export
-    /// --from-splits` and by this dialog next time).
+    /// --from-splits` and by this dialog next time), in a job.
     pub(in crate::gui) fn save_splits_file(&mut self) {
         let Some(doc) = &self.doc else { return };
-        let path = doc.dataset.root.join("splits.json");
         if let Some(reason) = &doc.read_only {
             self.split_dialog.outcome = Some((Level::Error, format!("Not saved: {reason}")));
             return;
         }
-        if path.is_file()
-            && let Err(e) = read_splits_file(&doc.dataset.root)
-        {
-            self.split_dialog.outcome = Some((
-                Level::Error,
-                format!("Not saved, the file there does not read and is kept as it is: {e}"),
-            ));
+        if self.split_dialog.is_saving_splits() {
             return;
         }
-        // Splits without a sequence are left out: an empty list would be an empty split.
-        let value: serde_json::Map<String, serde_json::Value> = self
-            .split_dialog
-            .spec()
-            .splits
-            .into_iter()
-            .map(|(split, names)| (split.name().to_owned(), names.into()))
-            .collect();
-        let outcome = match crate::dataset::io::write_json_atomic(&path, &value) {
-            Ok(()) => (
-                Level::Info,
-                format!("Saved the splits into {}", path.display()),
-            ),
-            Err(e) => (
-                Level::Error,
-                format!("cannot save the splits: {e}: {}", path.display()),
-            ),
-        };
-        self.split_dialog.outcome = Some(outcome);
+        let root = doc.dataset.root.clone();
+        let spec = self.split_dialog.spec();
+        match Job::spawn("Saving splits.json", &self.repaint, move |_| {
+            write_splits(&root, spec)
+        }) {
+            Ok(job) => self.split_dialog.splits_save = Some(job),
+            Err(e) => self.split_dialog.outcome = Some((Level::Error, e)),
+        }
     }
 }
 
 pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     let mut open = app.split_dialog.open;
     let running = app.split_dialog.is_running();
+    // The assignment waits for splits.json to be read, and its save to be written.
+    let busy =
+        running || app.split_dialog.is_reading_splits() || app.split_dialog.is_saving_splits();
     let weeks: Vec<String> = app
         .doc
         .as_ref()
@@ -423,7 +505,7 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .default_width(560.0)
         .show(ui.ctx(), |ui| {
             let d = &mut app.split_dialog;
-            ui.add_enabled_ui(!running, |ui| {
+            ui.add_enabled_ui(!busy, |ui| {
                 ui.label("Whole sequences go into one split each (no frame of a sequence is in two splits).");
                 egui::Grid::new("split_assignment").striped(true).show(ui, |ui| {
                     ui.strong("Sequence");
