@@ -9,8 +9,9 @@
 //! (pixel conversion for the RGB, NIR, NDVI and blend views), [`loader`] (background frame
 //! loading with an LRU cache), [`overlay`] (the ground-truth overlay worker), [`predict`] (the
 //! model thread, its predictions and their overlay), [`jobs`] (named background jobs),
-//! [`messages`], [`opening`] (sources and the demo dataset), [`transfer`] (the export split,
-//! import and export dialogs), [`convert`] (Save as…) and [`theme`] (every colour).
+//! `background` (what they finished, collected once per frame), [`messages`], [`opening`]
+//! (sources and the demo dataset), [`transfer`] (the export split, import and export dialogs),
+//! [`convert`] (Save as…) and [`theme`] (every colour).
 
 pub mod actions;
 pub mod app;
