@@ -3,20 +3,23 @@
 //! memory), and the export itself as a background job with progress and cancel. The dataset's
 //! `splits.json` is read into the dialog and written from it in jobs too.
 
-use std::path::{Path, PathBuf};
+mod splits_file;
+
+use std::path::PathBuf;
 
 use crate::annotate::FrameKey;
 use crate::dataset::{Dataset, Frame, FrameStatus, Sequence};
 use crate::export::{
     AugmentParams, ExportError, ExportOptions, ExportPlan, ExportSummary, Format, InputDtype,
-    Split, SplitSpec, plan_with, read_splits_file, run_export,
+    Split, SplitSpec, plan_with, run_export,
 };
 
 use super::super::actions::Action;
 use super::super::app::{Repaint, Workbench};
-use super::super::jobs::{Job, JobSummary, take_finished};
+use super::super::jobs::{Job, JobSummary};
 use super::super::messages::{Level, count};
 use super::{PickFor, dialog_origin, human_bytes, outcome_ui};
+use splits_file::assignment_of;
 
 /// One split's line of the plan preview.
 #[derive(Clone, Debug, PartialEq)]
@@ -189,105 +192,9 @@ impl SplitDialog {
         let parent = dataset.root.parent().unwrap_or(&dataset.root);
         let name = crate::dataset::load::folder_name(&dataset.root);
         self.out = parent.join(format!("{name}-export")).display().to_string();
-        let root = dataset.root.clone();
-        self.splits_read = None;
-        match Job::spawn("Reading splits.json", repaint, move |_| read_splits(&root)) {
-            Ok(job) => self.splits_read = Some(job),
-            Err(e) => self.outcome = Some((Level::Error, e)),
-        }
-    }
-
-    /// Takes the splits read from `dataset`'s `splits.json` into the assignment; names of
-    /// sequences the dataset does not have are left out with a warning.
-    fn take_splits(&mut self, dataset: &Dataset, read: Result<Option<SplitSpec>, String>) {
-        let from_file = match read {
-            Ok(spec) => spec,
-            Err(e) => {
-                self.outcome = Some((Level::Warning, e));
-                None
-            }
-        };
-        if let Some(spec) = &from_file {
-            let unknown: Vec<&str> = spec
-                .splits
-                .iter()
-                .flat_map(|(_, names)| names.iter())
-                .filter(|n| dataset.sequence(n).is_none())
-                .map(String::as_str)
-                .collect();
-            if !unknown.is_empty() {
-                self.outcome = Some((
-                    Level::Warning,
-                    format!(
-                        "splits.json names sequences the dataset does not have ({}), left out: {}",
-                        unknown.join(", "),
-                        dataset.root.join(SPLITS_FILE).display()
-                    ),
-                ));
-            }
-        }
-        self.assignment = assignment_of(dataset, from_file.as_ref());
+        self.start_reading_splits(dataset.root.clone(), repaint);
     }
 }
-
-/// The splits file of a dataset, in its root folder.
-const SPLITS_FILE: &str = "splits.json";
-
-/// Every sequence of `dataset`, in order, with its split in `spec` (`None`: not exported).
-fn assignment_of(dataset: &Dataset, spec: Option<&SplitSpec>) -> Vec<(String, Option<Split>)> {
-    dataset
-        .sequences
-        .iter()
-        .map(|seq| {
-            let split = spec.and_then(|spec| {
-                spec.splits.iter().find_map(|(split, names)| {
-                    names
-                        .iter()
-                        .any(|n| crate::dataset::sequence_ids_match(n, seq.id()))
-                        .then_some(*split)
-                })
-            });
-            (seq.id().to_owned(), split)
-        })
-        .collect()
-}
-
-/// Reads `<root>/splits.json` (on a job's thread): `None` when there is none.
-fn read_splits(root: &Path) -> Result<Option<SplitSpec>, String> {
-    if !root.join(SPLITS_FILE).is_file() {
-        return Ok(None);
-    }
-    read_splits_file(root).map(Some).map_err(|e| e.to_string())
-}
-
-/// Writes `spec` into `<root>/splits.json` (on a job's thread), unless a file there does not
-/// read: it is kept as it is. Returns the outcome line of the dialog.
-fn write_splits(root: &Path, spec: SplitSpec) -> (Level, String) {
-    let path = root.join(SPLITS_FILE);
-    if let Err(e) = read_splits(root) {
-        return (
-            Level::Error,
-            format!("Not saved, the file there does not read and is kept as it is: {e}"),
-        );
-    }
-    // Splits without a sequence are left out: an empty list would be an empty split.
-    let value: serde_json::Map<String, serde_json::Value> = spec
-        .splits
-        .into_iter()
-        .map(|(split, names)| (split.name().to_owned(), names.into()))
-        .collect();
-    match crate::dataset::io::write_json_atomic(&path, &value) {
-        Ok(()) => (
-            Level::Info,
-            format!("Saved the splits into {}", path.display()),
-        ),
-        Err(e) => (
-            Level::Error,
-            format!("cannot save the splits: {e}: {}", path.display()),
-        ),
-    }
-}
-
 impl Workbench {
     /// Opens the "Export split…" dialog for the open dataset.
     pub(in crate::gui) fn open_split_dialog(&mut self) {
@@ -408,22 +315,7 @@ impl Workbench {
 
     /// Collects the results of the dialog's finished jobs: the splits read or saved, the export.
     pub(in crate::gui) fn poll_split_export(&mut self) {
-        if let Some(read) = take_finished(&mut self.split_dialog.splits_read) {
-            // Only into the dataset it was read for: another may have been opened meanwhile (the
-            // dialog then starts over for it when it is shown).
-            match &self.doc {
-                Some(doc)
-                    if self.split_dialog.root.as_deref() == Some(doc.dataset.root.as_path()) =>
-                {
-                    self.split_dialog
-                        .take_splits(&doc.dataset, read.and_then(|r| r));
-                }
-                _ => self.split_dialog.root = None,
-            }
-        }
-        if let Some(saved) = take_finished(&mut self.split_dialog.splits_save) {
-            self.split_dialog.outcome = Some(saved.unwrap_or_else(|e| (Level::Error, e)));
-        }
+        self.poll_splits_file();
         let Some(export) = &mut self.split_dialog.job else {
             return;
         };
@@ -448,27 +340,6 @@ impl Workbench {
         };
         self.message(level, text.clone());
         self.split_dialog.outcome = Some((level, text));
-    }
-
-    /// Writes the dialog's splits into `<dataset>/splits.json` (read by `stemmark export
-    /// --from-splits` and by this dialog next time), in a job.
-    pub(in crate::gui) fn save_splits_file(&mut self) {
-        let Some(doc) = &self.doc else { return };
-        if let Some(reason) = &doc.read_only {
-            self.split_dialog.outcome = Some((Level::Error, format!("Not saved: {reason}")));
-            return;
-        }
-        if self.split_dialog.is_saving_splits() {
-            return;
-        }
-        let root = doc.dataset.root.clone();
-        let spec = self.split_dialog.spec();
-        match Job::spawn("Saving splits.json", &self.repaint, move |_| {
-            write_splits(&root, spec)
-        }) {
-            Ok(job) => self.split_dialog.splits_save = Some(job),
-            Err(e) => self.split_dialog.outcome = Some((Level::Error, e)),
-        }
     }
 }
 
