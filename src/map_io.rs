@@ -63,17 +63,23 @@ pub fn read_map(path: &Path) -> Result<Array2<f32>, MapIoError> {
 /// Writes a map as float32 `.npy`, atomically.
 pub fn write_map(path: &Path, map: &Array2<f32>) -> Result<(), MapIoError> {
     let mut bytes = Vec::with_capacity(map.len() * 4 + 128);
-    let standard = map.as_standard_layout();
-    standard
-        .write_npy(&mut bytes)
-        .map_err(|e| MapIoError::Write {
-            path: path.to_owned(),
-            source: std::io::Error::other(e),
-        })?;
-    write_atomic(path, &bytes).map_err(|source| MapIoError::Write {
+    let encoded = map.as_standard_layout().write_npy(&mut bytes);
+    write_encoded(path, encoded, &bytes)
+}
+
+/// Writes bytes that were encoded (or failed to be) for `path`, atomically; either failure is
+/// a write error naming the file.
+fn write_encoded<E: std::error::Error + Send + Sync + 'static>(
+    path: &Path,
+    encoded: Result<(), E>,
+    bytes: &[u8],
+) -> Result<(), MapIoError> {
+    let write_error = |source| MapIoError::Write {
         path: path.to_owned(),
         source,
-    })
+    };
+    encoded.map_err(|e| write_error(std::io::Error::other(e)))?;
+    write_atomic(path, bytes).map_err(write_error)
 }
 
 /// Colours a map with viridis, `lo` → dark blue, `hi` → yellow.
@@ -93,15 +99,8 @@ pub fn false_colour(map: &Array2<f32>, lo: f32, hi: f32) -> image::RgbImage {
 pub fn write_preview_png(path: &Path, map: &Array2<f32>) -> Result<(), MapIoError> {
     let img = false_colour(map, 0.0, 1.0);
     let mut bytes = Vec::new();
-    img.write_to(&mut Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .map_err(|e| MapIoError::Write {
-            path: path.to_owned(),
-            source: std::io::Error::other(e),
-        })?;
-    write_atomic(path, &bytes).map_err(|source| MapIoError::Write {
-        path: path.to_owned(),
-        source,
-    })
+    let encoded = img.write_to(&mut Cursor::new(&mut bytes), image::ImageFormat::Png);
+    write_encoded(path, encoded, &bytes)
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::mpsc::{self, Receiver, TryRecvError};
+use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
 use std::thread::JoinHandle;
 use std::time::Instant;
 
@@ -164,6 +164,47 @@ impl<T> Job<T> {
                 };
                 Poll::Died(format!("{} stopped unexpectedly: {how}", self.name))
             }
+        }
+    }
+}
+
+/// A long-lived thread that serves requests (the overlay and the model workers): dropping it
+/// closes the request channel, which ends the thread's loop after the request in hand, and
+/// waits for the thread.
+pub struct ServingThread<R> {
+    requests: Option<Sender<R>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl<R: Send + 'static> ServingThread<R> {
+    /// Starts `serve` on a named thread with the receiving end of the request channel.
+    pub fn spawn(
+        name: &str,
+        serve: impl FnOnce(Receiver<R>) + Send + 'static,
+    ) -> std::io::Result<Self> {
+        let (requests, request_rx) = mpsc::channel::<R>();
+        let thread = std::thread::Builder::new()
+            .name(name.to_owned())
+            .spawn(move || serve(request_rx))?;
+        Ok(Self {
+            requests: Some(requests),
+            thread: Some(thread),
+        })
+    }
+
+    /// Sends a request; `false` when the thread has ended.
+    pub fn send(&self, request: R) -> bool {
+        self.requests
+            .as_ref()
+            .is_some_and(|r| r.send(request).is_ok())
+    }
+}
+
+impl<R> Drop for ServingThread<R> {
+    fn drop(&mut self) {
+        self.requests = None;
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
         }
     }
 }

@@ -5,12 +5,12 @@
 //! SEP ([`OverlayDistances`]) while the SEPs stay the same, so a σ change costs one exponential
 //! per pixel.
 
-use std::sync::mpsc::{self, Receiver, Sender};
-use std::thread::JoinHandle;
+use std::sync::mpsc::{self, Receiver};
 use std::time::Instant;
 
 use crate::annotate::OverlayDistances;
 use crate::geometry::Point;
+use crate::gui::jobs::ServingThread;
 
 /// Name of the overlay thread.
 pub const THREAD_NAME: &str = "stemmark-overlay";
@@ -110,18 +110,16 @@ pub fn render(request: &OverlayRequest, cache: &mut DistanceCache) -> Result<Ove
 
 /// The overlay worker.
 pub struct OverlayWorker {
-    requests: Option<Sender<OverlayRequest>>,
+    // Declared before `results`: dropping it ends and joins the thread first.
+    thread: ServingThread<OverlayRequest>,
     results: Receiver<Result<OverlayImage, String>>,
-    worker: Option<JoinHandle<()>>,
 }
 
 impl OverlayWorker {
     pub fn spawn(on_done: Box<dyn Fn() + Send>) -> std::io::Result<Self> {
-        let (requests, request_rx) = mpsc::channel::<OverlayRequest>();
         let (result_tx, results) = mpsc::channel();
-        let worker = std::thread::Builder::new()
-            .name(THREAD_NAME.to_owned())
-            .spawn(move || {
+        let thread =
+            ServingThread::spawn(THREAD_NAME, move |request_rx: Receiver<OverlayRequest>| {
                 let mut cache = DistanceCache::default();
                 while let Ok(first) = request_rx.recv() {
                     let request = request_rx.try_iter().last().unwrap_or(first);
@@ -131,31 +129,16 @@ impl OverlayWorker {
                     on_done();
                 }
             })?;
-        Ok(Self {
-            requests: Some(requests),
-            results,
-            worker: Some(worker),
-        })
+        Ok(Self { thread, results })
     }
 
     pub fn request(&self, request: OverlayRequest) {
-        if let Some(requests) = &self.requests {
-            let _ = requests.send(request);
-        }
+        self.thread.send(request);
     }
 
     /// The newest result since the last poll.
     pub fn poll(&self) -> Option<Result<OverlayImage, String>> {
         self.results.try_iter().last()
-    }
-}
-
-impl Drop for OverlayWorker {
-    fn drop(&mut self) {
-        self.requests = None;
-        if let Some(worker) = self.worker.take() {
-            let _ = worker.join();
-        }
     }
 }
 

@@ -9,7 +9,6 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender, SyncSender, TryRecvError};
-use std::thread::JoinHandle;
 use std::time::Instant;
 
 use crate::annotate::FrameKey;
@@ -19,6 +18,7 @@ use crate::geometry::Point;
 use crate::network::{FramePrediction, ModelInfo, Network, NetworkError};
 
 use crate::gui::app::Repaint;
+use crate::gui::jobs::ServingThread;
 use crate::gui::loader::LoadResult;
 
 /// Name of the model thread.
@@ -444,37 +444,29 @@ impl Worker {
 
 /// The handle of the model thread.
 pub struct ModelWorker {
-    requests: Option<Sender<Request>>,
+    /// Closing the window ends a sequence run after the frame in flight: dropping this closes
+    /// the requests and joins the thread (declared before `events`, so it is dropped first).
+    thread: ServingThread<Request>,
     events: Receiver<Event>,
-    worker: Option<JoinHandle<()>>,
 }
 
 impl ModelWorker {
     /// Starts the thread (it loads nothing until asked).
     pub fn spawn(repaint: Repaint) -> std::io::Result<Self> {
-        let (requests, request_rx) = mpsc::channel::<Request>();
         let (events_tx, events) = mpsc::channel();
-        let worker = std::thread::Builder::new()
-            .name(THREAD_NAME.to_owned())
-            .spawn(move || {
-                let worker = Worker {
-                    network: None,
-                    events: events_tx,
-                    repaint,
-                };
-                worker.serve(&request_rx);
-            })?;
-        Ok(Self {
-            requests: Some(requests),
-            events,
-            worker: Some(worker),
-        })
+        let thread = ServingThread::spawn(THREAD_NAME, move |request_rx: Receiver<Request>| {
+            let worker = Worker {
+                network: None,
+                events: events_tx,
+                repaint,
+            };
+            worker.serve(&request_rx);
+        })?;
+        Ok(Self { thread, events })
     }
 
     pub(super) fn send(&self, request: Request) -> bool {
-        self.requests
-            .as_ref()
-            .is_some_and(|r| r.send(request).is_ok())
+        self.thread.send(request)
     }
 
     /// The answers since the last poll, and whether the thread has ended (it never does
@@ -487,16 +479,6 @@ impl ModelWorker {
                 Err(TryRecvError::Empty) => return (events, false),
                 Err(TryRecvError::Disconnected) => return (events, true),
             }
-        }
-    }
-}
-
-impl Drop for ModelWorker {
-    /// Closing the window ends a sequence run after the frame in flight.
-    fn drop(&mut self) {
-        self.requests = None;
-        if let Some(worker) = self.worker.take() {
-            let _ = worker.join();
         }
     }
 }
