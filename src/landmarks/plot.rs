@@ -7,7 +7,7 @@ use plotters::prelude::*;
 use super::compare::Comparison;
 use super::map::LandmarkMap;
 pub use crate::report::plot::Drawn;
-use crate::report::plot::{FAMILY, Picture, render_both as render};
+use crate::report::plot::{FAMILY, Picture, legend, render_both as render};
 
 // Okabe–Ito: A blue, B orange, matches green, outliers vermilion.
 const A_COLOUR: RGBColor = RGBColor(0, 114, 178);
@@ -134,14 +134,7 @@ impl Picture for MapsPicture<'_> {
             .map_err(e)?
             .label("outlier")
             .legend(|(x, y)| Circle::new((x + 8, y), 6, OUTLIER_COLOUR.stroke_width(2)));
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font((FAMILY, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .draw()
-            .map_err(e)?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         root.present().map_err(e)
     }
 }

@@ -184,14 +184,7 @@ fn draw_curves<DB: DrawingBackend>(
                     PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
                 });
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerLeft)
-            .label_font((FAMILY, 13))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(160, 160, 160))
-            .draw()
-            .map_err(e)?;
+        legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
     }
     root.present().map_err(e)
 }
@@ -268,4 +261,19 @@ fn threshold_label(threshold: &super::Threshold) -> String {
         Some(mm) => format!("{} mm ({} px)", short(mm), short(threshold.px)),
         None => format!("{} px", short(threshold.px)),
     }
+}
+
+/// The legend of every plot of the reports: a light box with a grey border.
+pub(crate) fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+    position: SeriesLabelPosition,
+) -> Result<(), String> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .label_font((FAMILY, 13))
+        .background_style(WHITE.mix(0.85))
+        .border_style(RGBColor(160, 160, 160))
+        .draw()
+        .map_err(|e| e.to_string())
 }
