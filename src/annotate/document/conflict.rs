@@ -77,18 +77,8 @@ impl DiskVersion {
 
 impl Document {
     /// Resolves a conflict: keep this session's version (overwrite the file), reload the file, or
-    /// keep both; the file is read here when the resolution needs it.
-    pub fn resolve_conflict(&mut self, key: &FrameKey, resolution: Resolution) {
-        let disk = if resolution.reads_the_file() {
-            DiskVersion::read(&self.dataset, key)
-        } else {
-            None
-        };
-        self.resolve_conflict_with(key, resolution, disk);
-    }
-
-    /// [`Self::resolve_conflict`] with the file as read elsewhere (`None`: the dataset has no
-    /// such frame, or the resolution reads nothing); it touches no file itself.
+    /// keep both, with the file as [`DiskVersion::read`] read it on another thread (`None`: the
+    /// dataset has no such frame, or the resolution reads nothing); it touches no file itself.
     pub fn resolve_conflict_with(
         &mut self,
         key: &FrameKey,
