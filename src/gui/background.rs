@@ -90,8 +90,10 @@ impl Workbench {
         }
         let dir = dir.clone();
         let job = Job::spawn("Generating the demo", &self.repaint, move |progress| {
-            super::opening::complete_demo(&dir, &|done, total| progress.set(done, total))
-                .map(|added| (dir, added))
+            super::opening::complete_demo(&dir, &|done, total| progress.set(done, total)).map(
+                // Resolved here, off the UI thread, for comparing with the open dataset's root.
+                |added| (std::fs::canonicalize(&dir).unwrap_or(dir), added),
+            )
         });
         match job {
             Ok(job) => {
@@ -116,9 +118,7 @@ impl Workbench {
         };
         // Only into the demo: the user may have opened another dataset meanwhile.
         let rescanned = outcome.and_then(|(dir, _)| match self.doc.as_mut() {
-            Some(doc) if doc.dataset.root == std::fs::canonicalize(&dir).unwrap_or(dir) => {
-                doc.rescan().map_err(|e| e.to_string())
-            }
+            Some(doc) if doc.dataset.root == dir => doc.rescan().map_err(|e| e.to_string()),
             _ => Ok(0),
         });
         match rescanned {
