@@ -13,6 +13,7 @@ use assert_cmd::Command;
 use rand::SeedableRng;
 use serde_json::Value;
 use stemmark::landmarks::LandmarkMap;
+use stemmark::landmarks::comparison_schema;
 use stemmark::landmarks::io::map_schema;
 use stemmark::synthetic::{SynthConfig, generate_dataset, sample_pose_error};
 
@@ -96,7 +97,16 @@ fn compare(a: &Path, b: &Path, out: &Path) -> Value {
     ] {
         assert!(out.join(file).is_file(), "{file}");
     }
-    read_json(&out.join("report.json"))
+    let report = read_json(&out.join("report.json"));
+    let errors: Vec<String> = comparison_validator()
+        .iter_errors(&report)
+        .map(|e| format!("{} at {}", e, e.instance_path()))
+        .collect();
+    assert!(
+        errors.is_empty(),
+        "report.json against its schema: {errors:?}"
+    );
+    report
 }
 
 fn true_landmarks(path: &Path) -> HashMap<u64, [f64; 2]> {
@@ -249,21 +259,26 @@ fn two_runs_of_one_field_recover_the_pose_noise() {
     assert_eq!(geo["features"][0]["geometry"]["type"], "Point");
 }
 
-fn map_schema_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("dataset_schema/v1/map.schema.json")
+fn schema_path(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("dataset_schema/v1")
+        .join(name)
 }
 
 fn map_validator() -> jsonschema::Validator {
-    jsonschema::draft202012::new(&read_json(&map_schema_path())).unwrap()
+    jsonschema::draft202012::new(&read_json(&schema_path("map.schema.json"))).unwrap()
 }
 
-/// `dataset_schema/v1/map.schema.json` is generated from the map's types
-/// (`STEMMARK_REGENERATE=1 cargo test --test landmarks map_schema` rewrites it).
-#[test]
-fn the_committed_map_schema_matches_the_types() {
-    let mut generated = serde_json::to_string_pretty(&map_schema()).unwrap();
+fn comparison_validator() -> jsonschema::Validator {
+    jsonschema::draft202012::new(&read_json(&schema_path("map_comparison.schema.json"))).unwrap()
+}
+
+/// The committed schema `name` equals `generated` (`STEMMARK_REGENERATE=1` rewrites it) and is
+/// a valid draft 2020-12 schema of format version 1.
+fn check_committed_schema(name: &str, generated: &Value) -> Value {
+    let mut generated = serde_json::to_string_pretty(generated).unwrap();
     generated.push('\n');
-    let path = map_schema_path();
+    let path = schema_path(name);
     if std::env::var_os("STEMMARK_REGENERATE").is_some_and(|v| v == "1") {
         std::fs::write(&path, &generated).unwrap();
     }
@@ -276,8 +291,23 @@ fn the_committed_map_schema_matches_the_types() {
     let value: Value = serde_json::from_str(&committed).unwrap();
     jsonschema::meta::validate(&value).unwrap();
     assert_eq!(value["properties"]["schema_version"]["const"], 1);
+    value
+}
+
+/// `dataset_schema/v1/map.schema.json` is generated from the map's types
+/// (`STEMMARK_REGENERATE=1 cargo test --test landmarks committed` rewrites it).
+#[test]
+fn the_committed_map_schema_matches_the_types() {
+    check_committed_schema("map.schema.json", &map_schema());
     // The corpus's empty map is a valid version 1 map.
     assert!(map_validator().is_valid(&read_json(&corpus().join("maps/empty.json"))));
+}
+
+/// `dataset_schema/v1/map_comparison.schema.json` is generated from the report's types; every
+/// report `compare-maps` writes in these tests is checked against it.
+#[test]
+fn the_committed_comparison_schema_matches_the_types() {
+    check_committed_schema("map_comparison.schema.json", &comparison_schema());
 }
 
 #[test]

@@ -21,12 +21,13 @@ use pathfinding::kuhn_munkres::kuhn_munkres;
 use pathfinding::matrix::Matrix;
 use rstar::RTree;
 use rstar::primitives::GeomWithData;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use super::map::Landmark;
 
 /// One matched pair.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Match {
     pub a_id: u64,
     pub b_id: u64,
@@ -39,14 +40,14 @@ pub struct Match {
 }
 
 /// A landmark that is not in a match.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct Unmatched {
     pub id: u64,
     pub at_m: [f64; 2],
 }
 
 /// Mean and standard deviation (n − 1 in the denominator; 0 below two values).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct MeanStd {
     pub mean: f64,
     pub std: f64,
@@ -69,7 +70,7 @@ impl MeanStd {
 }
 
 /// The errors of the matches, millimetres.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ErrorStats {
     pub x_mm: MeanStd,
     pub y_mm: MeanStd,
@@ -80,7 +81,7 @@ pub struct ErrorStats {
 }
 
 /// The counts of one map.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct SideCounts {
     pub landmarks: usize,
     pub uncertain: usize,
@@ -168,25 +169,13 @@ pub fn compare_maps(a: &[Landmark], b: &[Landmark], match_radius_m: f64) -> Comp
     }
     let (ca, cb) = (certain(a), certain(b));
     let r2 = match_radius_m * match_radius_m;
-    let tree_b = tree_of(cb.iter().copied());
+    // Positions in compact arrays: the passes below read them in scattered order.
+    let at =
+        |side: &[&Landmark]| -> Vec<[f64; 2]> { side.iter().map(|l| [l.x_m, l.y_m]).collect() };
+    let (pa, pb) = (at(&ca), at(&cb));
+    let edges = pairs_within(&pa, &pb, match_radius_m);
 
-    // Candidate pairs (i in ca, j in cb) and their components (union–find over a ∪ b).
-    let mut edges: Vec<(usize, usize, f64)> = Vec::new();
-    for (i, la) in ca.iter().enumerate() {
-        if !(la.x_m.is_finite() && la.y_m.is_finite()) {
-            continue;
-        }
-        let mut near: Vec<usize> = tree_b
-            .locate_within_distance([la.x_m, la.y_m], r2)
-            .map(|g| g.data)
-            .collect();
-        near.sort_unstable();
-        for j in near {
-            if let Some(lb) = cb.get(j) {
-                edges.push((i, j, distance_m(la, lb)));
-            }
-        }
-    }
+    // Components of the graph of candidate pairs (union–find over a ∪ b), each solved alone.
     let n_a = ca.len();
     let mut parent: Vec<usize> = (0..n_a + cb.len()).collect();
     fn find(parent: &mut [usize], mut i: usize) -> usize {
@@ -210,22 +199,47 @@ pub fn compare_maps(a: &[Landmark], b: &[Landmark], match_radius_m: f64) -> Comp
             *p = ri.min(rj);
         }
     }
-    let mut components: std::collections::BTreeMap<usize, Vec<(usize, usize, f64)>> =
-        std::collections::BTreeMap::new();
-    for &(i, j, d) in &edges {
-        let root = find(&mut parent, i);
-        components.entry(root).or_default().push((i, j, d));
+    // The edges grouped by component (a counting sort on the root, stable, so each component's
+    // edges stay sorted by (i, j)).
+    let roots: Vec<usize> = edges.iter().map(|e| find(&mut parent, e.0)).collect();
+    let mut start = vec![0usize; parent.len() + 1];
+    for &root in &roots {
+        if let Some(c) = start.get_mut(root + 1) {
+            *c += 1;
+        }
     }
-    let mut pairs: Vec<(usize, usize, f64)> = Vec::new();
-    for component in components.values() {
-        pairs.extend(assign(component, match_radius_m));
+    for k in 1..start.len() {
+        start[k] += start[k - 1];
     }
+    let mut next = start.clone();
+    let mut grouped = vec![(0usize, 0usize, 0.0f64); edges.len()];
+    for (&root, &edge) in roots.iter().zip(&edges) {
+        if let Some(slot) = next.get_mut(root)
+            && let Some(g) = grouped.get_mut(*slot)
+        {
+            *g = edge;
+            *slot += 1;
+        }
+    }
+    let mut pairs: Vec<(usize, usize, f64)> = Vec::with_capacity(n_a.min(cb.len()));
+    for w in start.windows(2) {
+        if let [from, to] = *w
+            && let Some(component) = grouped.get(from..to)
+            && !component.is_empty()
+        {
+            pairs.extend(assign(component, match_radius_m));
+        }
+    }
+    // In A's order, which is A's id order.
+    pairs.sort_unstable_by_key(|p| p.0);
 
     let mut matched_a = vec![false; ca.len()];
     let mut matched_b = vec![false; cb.len()];
     let mut matches = Vec::with_capacity(pairs.len());
     for (i, j, _) in pairs {
-        let (Some(la), Some(lb)) = (ca.get(i), cb.get(j)) else {
+        let (Some(la), Some(lb), Some(a_m), Some(b_m)) =
+            (ca.get(i), cb.get(j), pa.get(i), pb.get(j))
+        else {
             continue;
         };
         if let Some(m) = matched_a.get_mut(i) {
@@ -234,19 +248,18 @@ pub fn compare_maps(a: &[Landmark], b: &[Landmark], match_radius_m: f64) -> Comp
         if let Some(m) = matched_b.get_mut(j) {
             *m = true;
         }
-        let dx_mm = (lb.x_m - la.x_m) * 1e3;
-        let dy_mm = (lb.y_m - la.y_m) * 1e3;
+        let dx_mm = (b_m[0] - a_m[0]) * 1e3;
+        let dy_mm = (b_m[1] - a_m[1]) * 1e3;
         matches.push(Match {
             a_id: la.id,
             b_id: lb.id,
-            a_m: [la.x_m, la.y_m],
-            b_m: [lb.x_m, lb.y_m],
+            a_m: *a_m,
+            b_m: *b_m,
             dx_mm,
             dy_mm,
             distance_mm: dx_mm.hypot(dy_mm),
         });
     }
-    matches.sort_by_key(|m| m.a_id);
 
     // Unmatched: ignored near an uncertain landmark of the other map, else outliers.
     let split = |side: &[&Landmark], matched: &[bool], other_uncertain: &[&Landmark]| {
@@ -318,8 +331,59 @@ pub fn compare_maps(a: &[Landmark], b: &[Landmark], match_radius_m: f64) -> Comp
     }
 }
 
-/// The optimal pairs of one component of candidate pairs: most pairs, then least total distance
-/// (whole micrometres).
+/// Every pair (i, j) of a point of `a` and one of `b` at most `radius_m` apart (borders
+/// included), with its distance, sorted by (i, j). Non-finite points take no part.
+///
+/// Written here rather than with an R-tree: a grid of cells a hair wider than the radius, its
+/// points sorted by cell once, finds each point's candidates in the 3 × 3 cells around it by
+/// binary search (one range per row of cells). Bulk-loading two R-trees and joining them took
+/// 40 % of the comparison of two 20,000-landmark maps (bench `landmarks`); sorting the cells costs
+/// a fraction of that.
+fn pairs_within(a: &[[f64; 2]], b: &[[f64; 2]], radius_m: f64) -> Vec<(usize, usize, f64)> {
+    // Wider than r by a millionth, so that rounding never puts two points within r more than one
+    // cell apart; at least a nanometre, so that a zero radius still divides. Float-to-integer
+    // casts saturate: points beyond ±9.2e18 cells share the edge cells, which costs time, not
+    // correctness, since every candidate's distance is checked.
+    let cell = (radius_m.max(0.0) * (1.0 + 1e-6)).max(1e-9);
+    let key = |p: &[f64; 2]| ((p[1] / cell).floor() as i64, (p[0] / cell).floor() as i64);
+    let r2 = radius_m * radius_m;
+    let finite = |p: &[f64; 2]| p[0].is_finite() && p[1].is_finite();
+    let mut cells_b: Vec<((i64, i64), usize)> = b
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| finite(p))
+        .map(|(j, p)| (key(p), j))
+        .collect();
+    cells_b.sort_unstable();
+    let mut edges = Vec::new();
+    let mut near: Vec<(usize, f64)> = Vec::new();
+    for (i, p) in a.iter().enumerate() {
+        if !finite(p) {
+            continue;
+        }
+        let (cy, cx) = key(p);
+        near.clear();
+        for row in [cy.saturating_sub(1), cy, cy.saturating_add(1)] {
+            let (lo, hi) = ((row, cx.saturating_sub(1)), (row, cx.saturating_add(1)));
+            let from = cells_b.partition_point(|&(k, _)| k < lo);
+            let to = cells_b.partition_point(|&(k, _)| k <= hi);
+            for &(_, j) in cells_b.get(from..to).unwrap_or_default() {
+                let Some(q) = b.get(j) else { continue };
+                let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+                if dx * dx + dy * dy <= r2 {
+                    near.push((j, dx.hypot(dy)));
+                }
+            }
+        }
+        near.sort_unstable_by_key(|&(j, _)| j);
+        near.dedup_by_key(|&mut (j, _)| j);
+        edges.extend(near.iter().map(|&(j, d)| (i, j, d)));
+    }
+    edges
+}
+
+/// The optimal pairs of one component of candidate pairs (sorted by `(i, j)`): most pairs, then
+/// least total distance (whole micrometres).
 fn assign(edges: &[(usize, usize, f64)], radius_m: f64) -> Vec<(usize, usize, f64)> {
     if let [single] = edges {
         return vec![*single];
@@ -361,7 +425,9 @@ fn assign(edges: &[(usize, usize, f64)], radius_m: f64) -> Vec<(usize, usize, f6
             continue;
         };
         let (i, j) = if transpose { (ci, ri) } else { (ri, ci) };
-        if let Some(e) = edges.iter().find(|e| e.0 == i && e.1 == j) {
+        if let Ok(k) = edges.binary_search_by_key(&(i, j), |e| (e.0, e.1))
+            && let Some(e) = edges.get(k)
+        {
             out.push(*e);
         }
     }

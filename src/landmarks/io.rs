@@ -18,22 +18,24 @@ pub const MAP_GEOJSON: &str = "map.geojson";
 /// The JSON Schema (draft 2020-12) of `map.json` version 1, generated from [`LandmarkMap`]; the
 /// committed copy is `dataset_schema/v1/map.schema.json`.
 pub fn map_schema() -> Value {
+    schema_for::<LandmarkMap>("stemmark landmark map (map.json)")
+}
+
+/// The JSON Schema (draft 2020-12) of `T`, with `$schema` and `title` first, then the
+/// generated keys in their order.
+pub(crate) fn schema_for<T: schemars::JsonSchema>(title: &str) -> Value {
     let schema = schemars::generate::SchemaSettings::draft2020_12()
         .into_generator()
-        .into_root_schema_for::<LandmarkMap>();
+        .into_root_schema_for::<T>();
     let body = match schema.to_value() {
         Value::Object(body) => body,
         other => return other,
     };
-    // `$schema` and `title` first, then the generated keys in their order.
     let mut head = serde_json::Map::new();
     if let Some(meta) = body.get("$schema") {
         head.insert("$schema".into(), meta.clone());
     }
-    head.insert(
-        "title".into(),
-        Value::from("stemmark landmark map (map.json)"),
-    );
+    head.insert("title".into(), Value::from(title));
     for (key, value) in body {
         if key != "$schema" && key != "title" {
             head.insert(key, value);
