@@ -16,7 +16,7 @@ use super::jobs::Job;
 use super::messages::Level;
 use super::opening::Source;
 use super::tools::{ToolEffect, ToolInput, ToolKind};
-use super::transfer::PickFor;
+use super::transfer::{OwnImagesStep, PickFor};
 use super::view::ViewMode;
 
 /// One thing a panel asks for.
@@ -56,6 +56,8 @@ pub enum Action {
     CancelSplitExport,
     /// Run the import or export of the interchange dialog.
     RunInterchange,
+    /// A step of the new dataset or add sequence dialog.
+    OwnImages(OwnImagesStep),
     /// Stop the model's sequence run.
     CancelModelRun,
     /// Show error `n` of the review (the gallery's order), zoomed on it.
@@ -86,6 +88,7 @@ impl Workbench {
             Action::StartSplitExport => self.start_split_export(),
             Action::CancelSplitExport => self.cancel_split_export(),
             Action::RunInterchange => self.run_interchange(),
+            Action::OwnImages(step) => self.own_images_step(step),
             Action::CancelModelRun => self.cancel_model_run(),
             Action::GoToError(index) => self.go_to_error(index),
             Action::CanvasError(text) => self.canvas_error(text),
@@ -108,6 +111,8 @@ impl Workbench {
             Command::Import => self.open_interchange(super::transfer::InterchangeMode::Import),
             Command::Export => self.open_interchange(super::transfer::InterchangeMode::Export),
             Command::ExportSplit => self.open_split_dialog(),
+            Command::NewDataset => self.open_new_dataset(),
+            Command::AddSequence => self.open_add_sequence(),
             Command::Undo => self.undo_redo(false),
             Command::Redo | Command::RedoAlt => self.undo_redo(true),
             Command::NextFrame => self.step_frame(1),

@@ -26,7 +26,9 @@ use super::overlay::OverlayWorker;
 use super::predict::ModelState;
 use super::review::ReviewState;
 use super::tools::{ToolKind, Tools};
-use super::transfer::{InterchangeDialog, PickFor, SplitDialog};
+use super::transfer::{
+    AddSequenceDialog, InterchangeDialog, NewDatasetDialog, PickFor, SplitDialog,
+};
 use super::view::{Adjust, MarkerStyle, ViewMode};
 
 /// A repaint handle that threads can use before the context exists (tests build the app first).
@@ -151,6 +153,8 @@ pub struct Workbench {
     pub(super) save_as_job: Option<Job<Result<(usize, PathBuf), String>>>,
     pub(super) split_dialog: SplitDialog,
     pub(super) interchange: InterchangeDialog,
+    pub(super) new_dataset: NewDatasetDialog,
+    pub(super) add_sequence: AddSequenceDialog,
     pub(super) title: String,
     pub(super) pan_grab: bool,
     /// The rest of the demo dataset being generated after its first frames are on screen.
@@ -207,6 +211,8 @@ impl Workbench {
             save_as_job: None,
             split_dialog: SplitDialog::default(),
             interchange: InterchangeDialog::default(),
+            new_dataset: NewDatasetDialog::default(),
+            add_sequence: AddSequenceDialog::default(),
             title: "stemmark".to_owned(),
             pan_grab: false,
             demo_job: None,
@@ -339,6 +345,8 @@ impl Workbench {
             self.save_as_job.as_ref().map(Job::summary),
             self.demo_job.as_ref().map(Job::summary),
             self.interchange.job.as_ref().map(Job::summary),
+            self.new_dataset.job.as_ref().map(Job::summary),
+            self.add_sequence.job.as_ref().map(Job::summary),
             self.review.folder_job.as_ref().map(Job::summary),
             self.review.gallery.job().map(Job::summary),
         ]

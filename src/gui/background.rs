@@ -76,6 +76,8 @@ impl Workbench {
         }
         self.poll_demo();
         self.poll_interchange();
+        self.poll_new_dataset();
+        self.poll_add_sequence();
         self.poll_split_export();
         self.poll_model();
     }
@@ -173,6 +175,7 @@ impl Workbench {
             PickFor::Dataset => self.open(Source::Path(path)),
             PickFor::SplitOutput => self.split_dialog.out = path.display().to_string(),
             PickFor::Interchange => self.interchange.path = path.display().to_string(),
+            PickFor::OwnImages(field) => self.own_images_picked(field, &path),
             PickFor::Predictions => {
                 self.review.folder_input = path.display().to_string();
                 self.open_predictions_folder(path);

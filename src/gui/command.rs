@@ -13,6 +13,8 @@ pub enum Command {
     Import,
     Export,
     ExportSplit,
+    NewDataset,
+    AddSequence,
     Undo,
     Redo,
     RedoAlt,
@@ -108,6 +110,8 @@ impl Command {
             Self::Import,
             Self::Export,
             Self::ExportSplit,
+            Self::NewDataset,
+            Self::AddSequence,
             Self::Undo,
             Self::Redo,
             Self::RedoAlt,
@@ -166,6 +170,8 @@ impl Command {
             Self::Import => "Import…".into(),
             Self::Export => "Export…".into(),
             Self::ExportSplit => "Export split…".into(),
+            Self::NewDataset => "New dataset…".into(),
+            Self::AddSequence => "Add sequence…".into(),
             Self::Undo => "Undo".into(),
             Self::Redo | Self::RedoAlt => "Redo".into(),
             Self::NextFrame => "Next frame".into(),
@@ -224,6 +230,16 @@ impl Command {
             Self::ExportSplit => {
                 "Export training, validation and test splits of whole sequences, augmented as in \
                  the paper"
+                    .into()
+            }
+            Self::NewDataset => {
+                "Make a dataset for your own images: a folder, classes and the ground sampling \
+                 distance"
+                    .into()
+            }
+            Self::AddSequence => {
+                "Add a sequence of your camera's RGB and NIR images to the open dataset, paired \
+                 by name (shown before anything is written)"
                     .into()
             }
             Self::Undo => "Undo the last edit of this frame".into(),
@@ -330,6 +346,8 @@ impl Command {
             Self::Import => cmd(Key::I),
             Self::Export => cmd_shift(Key::E),
             Self::ExportSplit => cmd(Key::E),
+            Self::NewDataset => cmd(Key::N),
+            Self::AddSequence => cmd_shift(Key::N),
             Self::Undo => cmd(Key::Z),
             Self::Redo => cmd_shift(Key::Z),
             Self::RedoAlt => cmd(Key::Y),

@@ -28,11 +28,18 @@ pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         if app.opening.is_none() {
             ui.label(
                 "No dataset open: use Open dataset… (Ctrl+O), type a path above, or drop a folder \
-                 here",
+                 here; or make one for your own images with File → New dataset (Ctrl+N)",
             );
         }
         return;
     };
+    if doc.dataset.sequences.is_empty() {
+        ui.heading(doc.name());
+        ui.label(
+            "No sequences yet: add your camera's images with File → Add sequence (Ctrl+Shift+N)",
+        );
+        return;
+    }
     ui.heading(doc.name());
     ui.horizontal(|ui| {
         let label = ui.label("Go to frame");

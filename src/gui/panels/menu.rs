@@ -21,6 +21,9 @@ pub(super) fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             menu_item(app, ui, Command::OpenDataset);
             menu_item(app, ui, Command::SaveAs);
             ui.separator();
+            menu_item(app, ui, Command::NewDataset);
+            menu_item(app, ui, Command::AddSequence);
+            ui.separator();
             menu_item(app, ui, Command::Import);
             menu_item(app, ui, Command::Export);
             menu_item(app, ui, Command::ExportSplit);

@@ -1,14 +1,16 @@
 //! The "Import…" / "Export…" dialog: annotations to and from LabelMe, COCO and CVAT 1.1. The
 //! files are read and checked (or written) in a background job; an import is then put into the
-//! frames through the editing service, one undo step per frame.
+//! frames through the editing service, one undo step per frame. A strict import refuses
+//! everything at the first shape it cannot take; otherwise those shapes are left out and listed
+//! in the dialog (file, shape, label, reason), and self-intersecting polygons can be repaired.
 
 use std::path::{Path, PathBuf};
 
 use crate::annotate::{FrameKey, Snapshot};
 use crate::dataset::{Frame, FrameStatus, Sequence};
 use crate::interop::{
-    InteropError, InteropFormat, PreparedFrame, collect_with, prepare_import, read_annotations,
-    write_sequences,
+    ImportOptions, InteropError, InteropFormat, Prepared, PreparedFrame, ShapeNote, collect_with,
+    prepare_import_with, read_annotations_with, write_sequences,
 };
 
 use super::super::actions::Action;
@@ -34,6 +36,13 @@ pub struct InterchangeDialog {
     pub sequence: String,
     /// Import: replace frames that already have plants or a status.
     pub overwrite: bool,
+    /// Import: refuse the whole import at the first shape that cannot be imported.
+    pub strict: bool,
+    /// Import: replace a self-intersecting polygon by its largest simple loop.
+    pub repair_polygons: bool,
+    /// The shapes the last import left out, and those it changed on the way in.
+    pub left_out: Vec<ShapeNote>,
+    pub changed: Vec<ShapeNote>,
     pub outcome: Option<(Level, String)>,
     /// The import or export running now.
     pub job: Option<Job<Transfer>>,
@@ -54,6 +63,10 @@ impl Default for InterchangeDialog {
             path: String::new(),
             sequence: String::new(),
             overwrite: false,
+            strict: true,
+            repair_polygons: false,
+            left_out: Vec::new(),
+            changed: Vec::new(),
             outcome: None,
             job: None,
         }
@@ -96,6 +109,11 @@ impl Workbench {
         let Some(doc) = &self.doc else { return };
         let d = &self.interchange;
         let (format, overwrite, mode) = (d.format, d.overwrite, d.mode);
+        let options = ImportOptions {
+            strict: d.strict,
+            repair_polygons: d.repair_polygons,
+            ..ImportOptions::default()
+        };
         let sequence = Some(d.sequence.trim().to_owned()).filter(|s| !s.is_empty());
         if mode == InterchangeMode::Import
             && let Some(reason) = &doc.read_only
@@ -110,7 +128,13 @@ impl Workbench {
                 Transfer::Exported(export_annotations(&snapshot, format, &path))
             }),
             InterchangeMode::Import => Job::spawn("Import annotations", &self.repaint, move |_| {
-                let prepared = prepare(&snapshot, format, overwrite, sequence.as_deref(), &path);
+                let read = Read {
+                    format,
+                    overwrite,
+                    sequence: sequence.as_deref(),
+                    options: &options,
+                };
+                let prepared = prepare(&snapshot, &read, &path);
                 Transfer::Read {
                     input: path,
                     prepared,
@@ -120,6 +144,8 @@ impl Workbench {
         match job {
             Ok(job) => {
                 self.interchange.outcome = None;
+                self.interchange.left_out.clear();
+                self.interchange.changed.clear();
                 self.interchange.job = Some(job);
             }
             Err(e) => self.interchange_outcome(Err(e)),
@@ -133,7 +159,7 @@ impl Workbench {
             Some(Err(died)) => Err(died),
             Some(Ok(Transfer::Exported(result))) => result,
             Some(Ok(Transfer::Read { input, prepared })) => {
-                prepared.and_then(|frames| self.import_frames(frames, &input))
+                prepared.and_then(|prepared| self.import_prepared(prepared, &input))
             }
         };
         self.interchange_outcome(outcome);
@@ -146,6 +172,28 @@ impl Workbench {
         };
         self.message(outcome.0, outcome.1.clone());
         self.interchange.outcome = Some(outcome);
+    }
+
+    /// Keeps the list of what was left out or changed, and imports the rest.
+    fn import_prepared(&mut self, prepared: Prepared, input: &Path) -> Result<String, String> {
+        let left = prepared.left_out.len();
+        self.interchange.left_out = prepared.left_out;
+        self.interchange.changed = prepared.notes;
+        if prepared.frames.is_empty() {
+            return Err(format!(
+                "Not imported: nothing in {} could be imported; {} left out (listed below)",
+                input.display(),
+                count(left, "shape or file", "shapes or files")
+            ));
+        }
+        let text = self.import_frames(prepared.frames, input)?;
+        Ok(match left {
+            0 => text,
+            _ => format!(
+                "{text}; {} left out (listed below)",
+                count(left, "shape or file", "shapes or files")
+            ),
+        })
     }
 
     /// Puts imported annotations into their frames, one undo step each; autosave writes them.
@@ -185,8 +233,16 @@ pub enum Transfer {
     /// The files read and checked against the dataset, ready to go into their frames.
     Read {
         input: PathBuf,
-        prepared: Result<Vec<PreparedFrame>, String>,
+        prepared: Result<Prepared, String>,
     },
+}
+
+/// How an import reads its files.
+struct Read<'a> {
+    format: InteropFormat,
+    overwrite: bool,
+    sequence: Option<&'a str>,
+    options: &'a ImportOptions,
 }
 
 /// Writes every frame's annotation, as held, in `format` into `out`.
@@ -229,21 +285,33 @@ fn export_annotations(
     ))
 }
 
-/// Reads annotations in `format` and checks them against the dataset and the frames as held:
-/// nothing is imported unless every file passes, and frames that already have annotations are
-/// only replaced when `overwrite` is set.
-fn prepare(
-    snapshot: &Snapshot,
-    format: InteropFormat,
-    overwrite: bool,
-    sequence: Option<&str>,
-    input: &Path,
-) -> Result<Vec<PreparedFrame>, String> {
-    let read = read_annotations(format, input, sequence, &snapshot.dataset.meta)
+/// Reads annotations and checks them against the dataset and the frames as held: a strict
+/// import takes nothing unless every shape passes, otherwise what cannot be taken is left out
+/// and listed; frames that already have annotations are only replaced when `overwrite` is set.
+fn prepare(snapshot: &Snapshot, how: &Read<'_>, input: &Path) -> Result<Prepared, String> {
+    let Read {
+        format,
+        overwrite,
+        sequence,
+        options,
+    } = *how;
+    let read = read_annotations_with(format, input, sequence, &snapshot.dataset.meta, options)
         .map_err(|e| format!("Not imported: {e}"))?;
-    let prepared = prepare_import(&snapshot.dataset, &read, input)
-        .map_err(|e| format!("Not imported: {e}"))?;
-    if prepared.is_empty() {
+    let mut prepared = prepare_import_with(
+        &snapshot.dataset,
+        &read.meta,
+        &read.sequences,
+        input,
+        options,
+    )
+    .map_err(|e| format!("Not imported: {e}"))?;
+    let mut left_out = read.left_out;
+    left_out.append(&mut prepared.left_out);
+    prepared.left_out = left_out;
+    let mut notes = read.notes;
+    notes.append(&mut prepared.notes);
+    prepared.notes = notes;
+    if prepared.frames.is_empty() && prepared.left_out.is_empty() {
         return Err(format!(
             "Not imported: no {} annotations found in {}",
             format_label(format),
@@ -251,7 +319,7 @@ fn prepare(
         ));
     }
     let mut occupied = Vec::new();
-    for f in &prepared {
+    for f in &prepared.frames {
         let key = FrameKey::new(&f.sequence, &f.frame);
         match snapshot.annotation(&key) {
             Some(Err(e)) => {
@@ -351,6 +419,15 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     .labelled_by(label.id);
                 });
                 ui.checkbox(&mut d.overwrite, "Replace existing annotations");
+                ui.checkbox(
+                    &mut d.strict,
+                    "Strict (refuse the whole import if any shape is left out)",
+                );
+                ui.checkbox(&mut d.repair_polygons, "Repair self-intersecting polygons")
+                    .on_hover_text(
+                        "Replace a self-intersecting outline by its largest simple loop and take \
+                         the SEP from that",
+                    );
             }
             let action = match d.mode {
                 InterchangeMode::Import => "Import",
@@ -362,6 +439,10 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 }
             });
             outcome_ui(ui, d.outcome.as_ref());
+            if d.mode == InterchangeMode::Import {
+                notes_ui(ui, "Left out", &d.left_out);
+                notes_ui(ui, "Changed on the way in", &d.changed);
+            }
         });
     app.interchange.open = open;
     if let Some(folder) = pick {
@@ -378,4 +459,34 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     if run {
         app.actions.push(Action::RunInterchange);
     }
+}
+
+/// A list of shapes (file, shape index, label, reason) under a heading, scrollable.
+fn notes_ui(ui: &mut egui::Ui, heading: &str, notes: &[ShapeNote]) {
+    if notes.is_empty() {
+        return;
+    }
+    ui.separator();
+    ui.label(format!("{heading} ({})", notes.len()));
+    egui::ScrollArea::both()
+        .id_salt(heading)
+        .max_height(160.0)
+        .show(ui, |ui| {
+            egui::Grid::new(heading).striped(true).show(ui, |ui| {
+                for title in ["File", "Shape", "Label", "Reason"] {
+                    ui.strong(title);
+                }
+                ui.end_row();
+                for note in notes {
+                    ui.label(note.source.display().to_string());
+                    ui.label(
+                        note.shape
+                            .map_or_else(|| "whole".to_owned(), |i| i.to_string()),
+                    );
+                    ui.label(note.label.as_str());
+                    ui.label(note.reason.as_str());
+                    ui.end_row();
+                }
+            });
+        });
 }

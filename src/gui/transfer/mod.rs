@@ -1,6 +1,7 @@
 //! The transfer dialogs: "Export split…" (training data with the paper's augmentation, DESIGN
-//! §4.5, in [`split_export`]) and "Import…" / "Export…" (annotations as LabelMe, COCO or CVAT
-//! 1.1, in [`interchange`]).
+//! §4.5, in [`split_export`]), "Import…" / "Export…" (annotations as LabelMe, COCO or CVAT
+//! 1.1, in [`interchange`]), and the user's own camera images: "New dataset…"
+//! ([`new_dataset`]) and "Add sequence…" ([`add_sequence`]).
 //!
 //! Both work from the annotations in memory, so what leaves the workbench is what the user sees,
 //! even in the second before autosave writes it; an import becomes one undoable step per frame
@@ -9,10 +10,14 @@
 //! in background jobs; a cancelled split export resumes when it is run again into the same
 //! folder.
 
+pub mod add_sequence;
 pub mod interchange;
+pub mod new_dataset;
 pub mod split_export;
 
+pub use add_sequence::{AddSequenceDialog, SourceKind};
 pub use interchange::{InterchangeDialog, InterchangeMode};
+pub use new_dataset::NewDatasetDialog;
 pub use split_export::{PlanPreview, SplitDialog, SplitPreview};
 
 use super::app::Workbench;
@@ -27,6 +32,29 @@ pub enum PickFor {
     Interchange,
     Model,
     Predictions,
+    /// A path field of the new dataset or add sequence dialog.
+    OwnImages(PathField),
+}
+
+/// The path fields of the new dataset and add sequence dialogs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PathField {
+    NewDatasetFolder,
+    Rgb,
+    Nir,
+    Rgbn,
+    Poses,
+}
+
+/// A step of the new dataset and add sequence dialogs, run after the frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OwnImagesStep {
+    /// Write the new dataset's `dataset.json` and open it.
+    CreateDataset,
+    /// Pair the camera folders' images and check them, writing nothing.
+    PlanSequence,
+    /// Write the planned sequence into the open dataset.
+    AddSequence,
 }
 
 /// The name of a format in the dialog.
@@ -71,6 +99,12 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     }
     if app.interchange.open {
         interchange::ui(app, ui);
+    }
+    if app.new_dataset.open {
+        new_dataset::ui(app, ui);
+    }
+    if app.add_sequence.open {
+        add_sequence::ui(app, ui);
     }
 }
 
