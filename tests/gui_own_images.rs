@@ -8,6 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use egui::accesskit::Role;
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use stemmark::annotate::FrameKey;
@@ -43,7 +44,9 @@ fn file_menu(h: &mut Harness<'_, Workbench>, entry: &str) {
     for _ in 0..4 {
         h.step();
     }
-    h.get_by_label_contains(entry).click();
+    // The menu's button, not a message that names the entry.
+    h.get_by(|n| n.role() == Role::Button && n.label().is_some_and(|l| l.contains(entry)))
+        .click();
     // The command runs after the frame; the dialog is laid out in the frame after that.
     for _ in 0..4 {
         h.step();
@@ -56,6 +59,11 @@ fn type_into(h: &mut Harness<'_, Workbench>, label: &str, text: &str) {
     h.step();
     h.get_by_label(label).type_text(text);
     h.step();
+}
+
+/// Whether some widget shows `text` (a label and its text run both match).
+fn shown(h: &Harness<'_, Workbench>, text: &str) -> bool {
+    h.query_all_by_label_contains(text).next().is_some()
 }
 
 fn messages(h: &Harness<'_, Workbench>) -> Vec<String> {
@@ -149,12 +157,9 @@ fn a_new_dataset_and_a_sequence_from_two_folders_through_the_dialogs() {
     let plan = plan.unwrap_or_else(|| panic!("{:?}", messages(&h)));
     assert_eq!(plan.frames.len(), 2);
     assert_eq!(plan.rgb_only, vec![rgb.join("IMG_0003_rgb.png")]);
-    assert!(h.query_by_label_contains("2 pairs").is_some());
-    assert!(h.query_by_label_contains("64×48 (2)").is_some());
-    assert!(
-        h.query_by_label_contains("IMG_0003_rgb.png").is_some(),
-        "the leftover is listed"
-    );
+    assert!(shown(&h, "2 pairs"));
+    assert!(shown(&h, "64×48 (2)"));
+    assert!(shown(&h, "IMG_0003_rgb.png"), "the leftover is listed");
     assert!(!root.join("sequences").exists(), "a preview writes nothing");
 
     h.get_by_label("Add").click();
@@ -284,9 +289,9 @@ fn a_strict_import_refuses_and_otherwise_the_left_out_shape_is_listed() {
     assert_eq!(left_out[0].shape, Some(1));
     assert_eq!(left_out[0].label, "grass_weed");
     assert_eq!(left_out[0].source, input.join("0001.json"));
-    assert!(h.query_by_label("Left out (1)").is_some());
+    assert!(shown(&h, "Left out (1)"));
     assert!(
-        h.query_by_label_contains("intersects itself").is_some(),
+        shown(&h, "intersects itself"),
         "the reason is shown in the dialog"
     );
     wait_on_disk(&mut h, &annotation_file, 1);
@@ -298,7 +303,7 @@ fn a_strict_import_refuses_and_otherwise_the_left_out_shape_is_listed() {
     let outcome = import_now(&mut h);
     assert_eq!(annotation(&h).plants.len(), 2, "{outcome}");
     assert!(h.state().interchange().left_out.is_empty());
-    assert!(h.query_by_label("Changed on the way in (1)").is_some());
-    assert!(h.query_by_label_contains("largest simple loop").is_some());
+    assert!(shown(&h, "Changed on the way in (1)"));
+    assert!(shown(&h, "largest simple loop"));
     wait_on_disk(&mut h, &annotation_file, 2);
 }

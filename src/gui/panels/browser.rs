@@ -28,7 +28,7 @@ pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         if app.opening.is_none() {
             ui.label(
                 "No dataset open: use Open dataset… (Ctrl+O), type a path above, or drop a folder \
-                 here; or make one for your own images with File → New dataset (Ctrl+N)",
+                 here; or make one for your own images with New dataset in the File menu (Ctrl+N)",
             );
         }
         return;
@@ -36,7 +36,7 @@ pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     if doc.dataset.sequences.is_empty() {
         ui.heading(doc.name());
         ui.label(
-            "No sequences yet: add your camera's images with File → Add sequence (Ctrl+Shift+N)",
+            "No sequences yet: add your camera's images with Add sequence in the File menu (Ctrl+Shift+N)",
         );
         return;
     }

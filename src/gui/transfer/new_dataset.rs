@@ -197,7 +197,7 @@ impl Workbench {
             }
         };
         self.new_dataset_outcome(Ok(format!(
-            "Created a dataset in {}; opening it (add its images with Add sequence…)",
+            "Created a dataset in {}; opening it (next: add a sequence of its images)",
             root.display()
         )));
         self.new_dataset.open = false;
