@@ -461,32 +461,34 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     }
 }
 
-/// A list of shapes (file, shape index, label, reason) under a heading, scrollable.
+/// A list of shapes (file, shape index, label, reason) under a heading, scrollable; only the
+/// rows in view are drawn, so a list of thousands stays fast.
 fn notes_ui(ui: &mut egui::Ui, heading: &str, notes: &[ShapeNote]) {
     if notes.is_empty() {
         return;
     }
     ui.separator();
     ui.label(format!("{heading} ({})", notes.len()));
+    ui.small("File · shape (its index in the file) · label · reason");
+    let row_height = ui.spacing().interact_size.y;
     egui::ScrollArea::both()
         .id_salt(heading)
         .max_height(160.0)
-        .show(ui, |ui| {
-            egui::Grid::new(heading).striped(true).show(ui, |ui| {
-                for title in ["File", "Shape", "Label", "Reason"] {
-                    ui.strong(title);
-                }
-                ui.end_row();
-                for note in notes {
+        .auto_shrink([false, true])
+        .show_rows(ui, row_height, notes.len(), |ui, rows| {
+            for note in rows.filter_map(|i| notes.get(i)) {
+                ui.horizontal(|ui| {
                     ui.label(note.source.display().to_string());
-                    ui.label(
-                        note.shape
-                            .map_or_else(|| "whole".to_owned(), |i| i.to_string()),
+                    let shape = note.shape.map_or_else(
+                        || "whole file or frame".to_owned(),
+                        |i| format!("shape {i}"),
                     );
-                    ui.label(note.label.as_str());
+                    ui.label(shape);
+                    if !note.label.is_empty() {
+                        ui.label(format!("{:?}", note.label));
+                    }
                     ui.label(note.reason.as_str());
-                    ui.end_row();
-                }
-            });
+                });
+            }
         });
 }
