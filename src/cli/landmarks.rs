@@ -10,11 +10,11 @@ use crate::dataset::frame_image::read_png_size;
 use crate::dataset::poses::{POSES_FILE, read_poses};
 use crate::dataset::{Dataset, Layout};
 use crate::landmarks::io::MAP_JSON;
-use crate::landmarks::map::{MAP_FORMAT, MAP_SCHEMA_VERSION, MapSource};
+use crate::landmarks::map::MapSource;
+use crate::landmarks::sequence::{seps_of_annotation, seps_of_predictions, sequence_map};
 use crate::landmarks::{
-    BuildOptions, CoordinateFrame, DEFAULT_MATCH_RADIUS_MM, DEFAULT_MERGE_RADIUS_MM, FrameInput,
-    LandmarkMap, SepInput, build_landmarks, check_comparable, compare_maps, read_map,
-    write_map_files, write_report,
+    BuildOptions, DEFAULT_MATCH_RADIUS_MM, DEFAULT_MERGE_RADIUS_MM, FrameInput, check_comparable,
+    compare_maps, read_map, write_map_files, write_report,
 };
 
 #[derive(Debug, Args)]
@@ -123,19 +123,7 @@ pub fn landmarks(args: &LandmarksArgs, ui: &Ui) -> Result<()> {
         let (seps, size) = match &index {
             Some(index) => {
                 let key = (sequence.meta.id.clone(), frame.name.clone());
-                let seps = index.get(&key).map(|p| {
-                    p.seps
-                        .iter()
-                        .map(|s| SepInput {
-                            u_px: s.x,
-                            v_px: s.y,
-                            score: Some(s.score),
-                            class: None,
-                            plant_id: None,
-                            uncertain: false,
-                        })
-                        .collect()
-                });
+                let seps = index.get(&key).map(|p| seps_of_predictions(&p.seps));
                 let size = read_png_size(&frame.rgb, "RGB image")
                     .ok()
                     .map(|s| (s.width, s.height));
@@ -143,18 +131,7 @@ pub fn landmarks(args: &LandmarksArgs, ui: &Ui) -> Result<()> {
             }
             None => {
                 let ann = dataset.load_annotation(sequence, frame)?;
-                let seps = ann
-                    .plants
-                    .iter()
-                    .map(|p| SepInput {
-                        u_px: p.sep[0],
-                        v_px: p.sep[1],
-                        score: None,
-                        class: Some(p.class.clone()),
-                        plant_id: Some(p.id),
-                        uncertain: p.uncertain,
-                    })
-                    .collect();
+                let seps = seps_of_annotation(&ann);
                 (Some(seps), Some((ann.image.width, ann.image.height)))
             }
         };
@@ -169,28 +146,16 @@ pub fn landmarks(args: &LandmarksArgs, ui: &Ui) -> Result<()> {
         merge_radius_m: args.merge_radius_mm * 1e-3,
         min_score: args.min_score,
     };
-    let (landmarks, counts) = build_landmarks(&frames, &camera, &options);
-    let map = LandmarkMap {
-        format: MAP_FORMAT.to_owned(),
-        schema_version: MAP_SCHEMA_VERSION,
-        coordinate_frame: CoordinateFrame::of_field(sequence.meta.field.as_deref()),
-        dataset: dataset.meta.name.clone(),
-        sequence: sequence.meta.id.clone(),
-        source: MapSource {
-            kind: if args.pred.is_some() {
-                "predictions"
-            } else {
-                "annotations"
-            }
-            .to_owned(),
-            path: args.pred.as_ref().map(|p| p.display().to_string()),
-        },
-        merge_radius_m: options.merge_radius_m,
-        min_score: args.min_score,
-        camera: Some(camera),
-        frames: counts,
-        landmarks,
+    let source = MapSource {
+        kind: if args.pred.is_some() {
+            "predictions"
+        } else {
+            "annotations"
+        }
+        .to_owned(),
+        path: args.pred.as_ref().map(|p| p.display().to_string()),
     };
+    let map = sequence_map(&dataset, sequence, &camera, &frames, &options, source);
     prepare_output_dir(&args.out, MAP_JSON, "landmarks")?;
     write_map_files(&args.out, &map)?;
     finish_output_dir(&args.out, "landmarks")?;

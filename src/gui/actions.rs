@@ -62,6 +62,8 @@ pub enum Action {
     GoToError(usize),
     /// An error to show over the canvas.
     CanvasError(String),
+    /// What the map view's widgets ask for.
+    Maps(super::maps::MapAction),
 }
 
 impl Workbench {
@@ -89,6 +91,7 @@ impl Workbench {
             Action::CancelModelRun => self.cancel_model_run(),
             Action::GoToError(index) => self.go_to_error(index),
             Action::CanvasError(text) => self.canvas_error(text),
+            Action::Maps(action) => self.apply_map_action(action),
         }
     }
 
@@ -197,6 +200,11 @@ impl Workbench {
                     );
                 }
             }
+            Command::ToggleMaps
+            | Command::OpenMapA
+            | Command::OpenMapB
+            | Command::BuildMapFromAnnotations
+            | Command::BuildMapFromPredictions => self.run_map_command(command),
             Command::ShowHelp => self.help_open = !self.help_open,
             // Closing runs `eframe::App::on_exit`, which writes every pending edit.
             Command::Quit => ctx.send_viewport_cmd(egui::ViewportCommand::Close),

@@ -20,6 +20,7 @@ use super::command::Command;
 use super::editing::ConflictRead;
 use super::jobs::{Job, JobSummary};
 use super::loader::{DEFAULT_CACHE_BYTES, Loader};
+use super::maps::MapsState;
 use super::messages::{Level, Message, Messages};
 use super::opening::{Progress, Source, open_dataset};
 use super::overlay::OverlayWorker;
@@ -122,6 +123,8 @@ pub struct Workbench {
     pub(super) model: ModelState,
     /// Review mode: the predictions' errors.
     pub(super) review: ReviewState,
+    /// The landmark map view.
+    pub(super) maps: MapsState,
     /// (sequence index, frame index) on screen.
     pub(super) current: (usize, usize),
     pub(super) tools: Tools,
@@ -184,6 +187,7 @@ impl Workbench {
             },
             model,
             review: ReviewState::default(),
+            maps: MapsState::default(),
             current: (0, 0),
             tools: Tools::new(),
             class_index: 0,
@@ -345,6 +349,7 @@ impl Workbench {
         .into_iter()
         .flatten()
         .chain(self.split_dialog.jobs())
+        .chain(self.maps.jobs())
         .collect();
         if let Some(run) = self.model.run.as_ref() {
             jobs.push(JobSummary {
@@ -417,6 +422,7 @@ impl Workbench {
         self.update_overlay(&ctx);
         self.update_prediction_overlay(&ctx);
         self.update_review();
+        self.update_maps();
         self.update_title(&ctx);
         if !self.running_jobs().is_empty()
             || self.model.is_busy()

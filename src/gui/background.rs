@@ -177,6 +177,7 @@ impl Workbench {
                 self.review.folder_input = path.display().to_string();
                 self.open_predictions_folder(path);
             }
+            PickFor::Map(slot) => self.read_map_file(slot, path),
             PickFor::Model => {
                 self.model.path_input = path.display().to_string();
                 self.use_model(ModelSource::File(path));

@@ -56,6 +56,11 @@ pub enum Command {
     ZoomOneToOne,
     ZoomIn,
     ZoomOut,
+    ToggleMaps,
+    OpenMapA,
+    OpenMapB,
+    BuildMapFromAnnotations,
+    BuildMapFromPredictions,
     ShowHelp,
     /// Closes the window (every edit is written first).
     Quit,
@@ -152,6 +157,11 @@ impl Command {
             Self::ZoomOneToOne,
             Self::ZoomIn,
             Self::ZoomOut,
+            Self::ToggleMaps,
+            Self::OpenMapA,
+            Self::OpenMapB,
+            Self::BuildMapFromAnnotations,
+            Self::BuildMapFromPredictions,
             Self::ShowHelp,
             Self::Quit,
         ]);
@@ -207,6 +217,11 @@ impl Command {
             Self::ZoomOneToOne => "Zoom 1:1".into(),
             Self::ZoomIn => "Zoom in".into(),
             Self::ZoomOut => "Zoom out".into(),
+            Self::ToggleMaps => "Map view".into(),
+            Self::OpenMapA => "Open map A…".into(),
+            Self::OpenMapB => "Open map B…".into(),
+            Self::BuildMapFromAnnotations => "Build map of this sequence".into(),
+            Self::BuildMapFromPredictions => "Build map from predictions".into(),
             Self::ShowHelp => "Shortcuts".into(),
             Self::Quit => "Quit".into(),
         }
@@ -317,6 +332,25 @@ impl Command {
             Self::ZoomOneToOne => "One image pixel per screen pixel".into(),
             Self::ZoomIn => "Zoom in about the canvas centre".into(),
             Self::ZoomOut => "Zoom out about the canvas centre".into(),
+            Self::ToggleMaps => {
+                "Show landmark maps in metres: two maps compared, matched pairs, outliers, the \
+                 footprint of the frame on screen; click a landmark to open its best frame"
+                    .into()
+            }
+            Self::OpenMapA => {
+                "Read the reference map A: a map.json written by stemmark landmarks (the path \
+                 typed in the map view, else a file dialog)"
+                    .into()
+            }
+            Self::OpenMapB => "Read map B, the map scored against map A".into(),
+            Self::BuildMapFromAnnotations => {
+                "Map the sequence on screen from its annotations into map A, as stemmark \
+                 landmarks does"
+                    .into()
+            }
+            Self::BuildMapFromPredictions => {
+                "Map the sequence on screen from the predictions the review shows into map B".into()
+            }
             Self::ShowHelp => "List every shortcut".into(),
             Self::Quit => "Close stemmark; every edit is saved first".into(),
         }
@@ -372,6 +406,11 @@ impl Command {
             Self::ZoomOneToOne => key(Key::Num0),
             Self::ZoomIn => key(Key::Equals),
             Self::ZoomOut => key(Key::Minus),
+            Self::ToggleMaps => shift(Key::M),
+            Self::OpenMapA => cmd(Key::K),
+            Self::OpenMapB => cmd_shift(Key::K),
+            Self::BuildMapFromAnnotations => key(Key::F9),
+            Self::BuildMapFromPredictions => shift(Key::F9),
             Self::ShowHelp => key(Key::F1),
             Self::Quit => cmd(Key::Q),
         })

@@ -11,7 +11,7 @@
 //! model thread, its predictions and their overlay), [`jobs`] (named background jobs),
 //! `background` (what they finished, collected once per frame), [`messages`], [`opening`]
 //! (sources and the demo dataset), [`transfer`] (the export split, import and export dialogs),
-//! [`convert`] (Save as…) and [`theme`] (every colour).
+//! [`convert`] (Save as…), [`maps`] (the landmark map view) and [`theme`] (every colour).
 
 pub mod actions;
 pub mod app;
@@ -23,6 +23,7 @@ pub mod editing;
 pub mod frames;
 pub mod jobs;
 pub mod loader;
+pub mod maps;
 pub mod messages;
 pub mod opening;
 pub mod overlay;

@@ -131,6 +131,21 @@ pub const REVIEW_FN: Color32 = Color32::from_rgb(240, 228, 66);
 /// A prediction near an uncertain annotation: neither counted nor missed (a small grey diamond).
 pub const REVIEW_IGNORED: Color32 = Color32::from_rgb(170, 170, 170);
 
+// The map view: maps A and B in two Okabe–Ito colours (and two marker shapes), the lines joining
+// matched pairs, the footprint of the frame on screen, and the landmark clicked.
+/// Landmarks of map A, the reference (circles).
+pub const MAP_A: Color32 = Color32::from_rgb(0, 114, 178);
+/// Landmarks of map B, the map scored against A (diamonds).
+pub const MAP_B: Color32 = Color32::from_rgb(213, 94, 0);
+/// The line joining a matched pair.
+pub const MAP_MATCH: Color32 = Color32::from_rgb(0, 158, 115);
+/// The ground footprint of the frame on screen.
+pub const MAP_FOOTPRINT: Color32 = Color32::from_rgb(204, 121, 167);
+/// Uncertain landmarks, left out of the comparison.
+pub const MAP_UNCERTAIN: Color32 = Color32::from_rgb(150, 150, 150);
+/// The landmark clicked in the map, and its SEP on the canvas.
+pub const MAP_HIGHLIGHT: Color32 = Color32::from_rgb(240, 228, 66);
+
 #[cfg(test)]
 mod tests {
     use super::*;

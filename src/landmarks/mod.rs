@@ -8,6 +8,7 @@
 //! - [`compare`]: optimal one-to-one matching of two maps, precision, recall, errors.
 //! - [`io`]: `map.json` (versioned), `map.csv`, `map.geojson`; reading maps and CSV files.
 //! - [`plot`]: the comparison's figures (the paper's Fig. 7 and 8), PNG and SVG.
+//! - [`sequence`]: a sequence's SEPs as the builder takes them, its map, a frame's footprint.
 
 pub mod compare;
 pub mod georef;
@@ -15,6 +16,7 @@ pub mod io;
 pub mod map;
 pub mod merge;
 pub mod plot;
+pub mod sequence;
 
 use std::path::{Path, PathBuf};
 

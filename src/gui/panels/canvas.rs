@@ -217,6 +217,7 @@ pub(super) fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     }
 
     paint_plants(app, &painter, &transform);
+    super::super::maps::paint_highlight(app, &painter, &transform);
     if app.review_open() {
         super::super::review::paint_review(app, &painter, &transform);
     } else {

@@ -92,6 +92,17 @@ pub(super) fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 menu_item(app, ui, c);
             }
         });
+        ui.menu_button("Maps", |ui| {
+            for c in [
+                Command::ToggleMaps,
+                Command::OpenMapA,
+                Command::OpenMapB,
+                Command::BuildMapFromAnnotations,
+                Command::BuildMapFromPredictions,
+            ] {
+                menu_item(app, ui, c);
+            }
+        });
         ui.menu_button("Help", |ui| menu_item(app, ui, Command::ShowHelp));
         ui.separator();
         ui.add(

@@ -36,6 +36,7 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .show(ui, |ui| canvas::canvas_ui(app, ui));
     status::help_ui(app, ui);
     super::review::gallery_window(app, ui);
+    super::maps::maps_window(app, ui);
     super::transfer::ui(app, ui);
 }
 

@@ -27,6 +27,8 @@ pub enum PickFor {
     Interchange,
     Model,
     Predictions,
+    /// A map file for the map view.
+    Map(super::maps::MapSlot),
 }
 
 /// The name of a format in the dialog.
