@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 use assert_cmd::Command as Cmd;
 use egui::{Event, Modifiers, PointerButton, Pos2};
 use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
 use serde_json::Value;
 use stemmark::dataset::poses::read_poses;
 use stemmark::dataset::{Dataset, Predictions, ScoredSep};
@@ -90,7 +91,7 @@ fn maps_menu(h: &mut Harness<'_, Workbench>, entry: &str) {
     for _ in 0..4 {
         h.step();
     }
-    h.get_by_label(entry).click();
+    h.get_by_label_contains(entry).click();
     for _ in 0..4 {
         h.step();
     }
@@ -144,7 +145,7 @@ fn expected_footprint(root: &Path, h: &Harness<'_, Workbench>) -> [[f64; 2]; 4] 
 fn two_maps_compared_in_the_view_agree_with_compare_maps_and_a_click_opens_the_best_frame() {
     let dir = tempfile::tempdir().unwrap();
     let root = dir.path().join("data");
-    two_runs(&root, 6);
+    two_runs(&root, 14);
     let (map_a, map_b) = (dir.path().join("map-a"), dir.path().join("map-b"));
     let a = cli_map(&root, "A-W4", None, &map_a);
     let b = cli_map(&root, "E-W5", None, &map_b);
