@@ -9,6 +9,7 @@
 //! - [`io`]: `map.json` (versioned), `map.csv`, `map.geojson`; reading maps and CSV files.
 //! - [`plot`]: the comparison's figures (the paper's Fig. 7 and 8), PNG and SVG.
 //! - [`report`]: the comparison report (`report.json`, versioned, with its schema; `report.csv`).
+//! - [`sequence`]: a sequence's SEPs as the builder takes them, its map, a frame's footprint.
 
 pub mod compare;
 pub mod georef;
@@ -17,6 +18,7 @@ pub mod map;
 pub mod merge;
 pub mod plot;
 pub mod report;
+pub mod sequence;
 
 use std::path::{Path, PathBuf};
 
