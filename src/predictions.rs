@@ -6,6 +6,8 @@
 //! file naming the command that wrote the folder (`detect.json` or `predict.json`), which is no
 //! predictions file.
 
+pub mod cache;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
