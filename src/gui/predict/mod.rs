@@ -95,6 +95,15 @@ impl SequenceRun {
     }
 }
 
+/// Frames predicted in this session, by where their prediction came from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PredictionCounts {
+    /// Run through the network.
+    pub inferred: usize,
+    /// Read from the dataset's prediction cache.
+    pub from_cache: usize,
+}
+
 /// The model's state in the workbench.
 pub struct ModelState {
     worker: ModelWorker,
@@ -107,6 +116,10 @@ pub struct ModelState {
     predictions: HashMap<String, HashMap<FrameKey, Arc<Prediction>>>,
     /// Frames asked for one by one and not answered yet.
     frames_pending: HashSet<FrameKey>,
+    /// Frames of the model in use whose prediction was read from the cache.
+    from_cache: HashSet<FrameKey>,
+    /// Every frame predicted since the workbench started.
+    counts: PredictionCounts,
     pub run: Option<SequenceRun>,
     /// The outcome of the last sequence run.
     pub outcome: Option<(Level, String)>,
@@ -135,6 +148,8 @@ impl ModelState {
             loads_pending: 0,
             predictions: HashMap::new(),
             frames_pending: HashSet::new(),
+            from_cache: HashSet::new(),
+            counts: PredictionCounts::default(),
             run: None,
             outcome: None,
             show: true,
@@ -191,6 +206,7 @@ impl ModelState {
         self.epoch += 1;
         self.revision += 1;
         self.predictions.clear();
+        self.from_cache.clear();
         self.frames_pending.clear();
         if let Some(run) = self.run.take() {
             run.counters.cancel.store(true, Ordering::Relaxed);
@@ -228,6 +244,16 @@ impl Workbench {
     /// The prediction of any frame by the model in use.
     pub fn prediction_of(&self, key: &FrameKey) -> Option<&Prediction> {
         self.model.prediction(key).map(|p| &**p)
+    }
+
+    /// Frames predicted since the workbench started: inferred, and read from the cache.
+    pub fn prediction_counts(&self) -> PredictionCounts {
+        self.model.counts
+    }
+
+    /// Whether the prediction of `key` by the model in use was read from the cache.
+    pub fn prediction_from_cache(&self, key: &FrameKey) -> bool {
+        self.model.from_cache.contains(key) && self.model.prediction(key).is_some()
     }
 
     /// The model in use, once loaded.

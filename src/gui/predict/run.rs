@@ -47,6 +47,7 @@ impl Workbench {
             key: key.clone(),
             frame,
             image,
+            cache_root: self.prediction_cache_root(),
         };
         if self.model.worker.send(request) {
             self.model.frames_pending.insert(key);
@@ -102,6 +103,7 @@ impl Workbench {
             id.clone(),
             frames,
             Arc::clone(&counters),
+            self.prediction_cache_root(),
         ));
         if !self.model.worker.send(request) {
             self.message(Level::Error, "The model thread has stopped".into());
@@ -117,6 +119,13 @@ impl Workbench {
             started: Instant::now(),
             reported: 0,
         });
+    }
+
+    /// The dataset whose prediction cache the model thread reads and writes: the one open,
+    /// unless its layout is one stemmark only reads (plantcentroids).
+    fn prediction_cache_root(&self) -> Option<PathBuf> {
+        let doc = self.doc.as_ref()?;
+        (!doc.dataset.is_read_only()).then(|| doc.dataset.root.clone())
     }
 
     /// "Load model…": the path typed in the side panel, else a file dialog.
@@ -178,7 +187,14 @@ impl Workbench {
                     key,
                     outcome,
                     in_run,
-                } if epoch == self.model.epoch => self.on_frame_predicted(key, outcome, in_run),
+                    from_cache,
+                } if epoch == self.model.epoch => {
+                    self.on_frame_predicted(key, outcome, in_run, from_cache);
+                }
+                Event::CacheNotWritten(error) => self.message(
+                    Level::Warning,
+                    format!("Predictions are not kept for the next session: {error}"),
+                ),
                 Event::RunEnded {
                     epoch,
                     sequence,
@@ -215,22 +231,37 @@ impl Workbench {
         );
         self.message(Level::Info, text);
         self.model.predictions.clear();
+        self.model.from_cache.clear();
         self.model.texture_of = None;
         self.model.loaded = Some(loaded);
         self.model.revision += 1;
     }
 
-    fn on_frame_predicted(&mut self, key: FrameKey, outcome: FrameOutcome, in_run: bool) {
+    fn on_frame_predicted(
+        &mut self,
+        key: FrameKey,
+        outcome: FrameOutcome,
+        in_run: bool,
+        from_cache: bool,
+    ) {
         if !in_run {
             self.model.frames_pending.remove(&key);
         }
         match outcome {
             FrameOutcome::Predicted(prediction) => {
-                self.model.last_inference_ms = Some(prediction.inference_ms);
+                if from_cache {
+                    self.model.counts.from_cache += 1;
+                    self.model.from_cache.insert(key.clone());
+                } else {
+                    self.model.counts.inferred += 1;
+                    self.model.from_cache.remove(&key);
+                    self.model.last_inference_ms = Some(prediction.inference_ms);
+                }
                 tracing::debug!(
                     frame = %key,
                     ms = prediction.inference_ms,
                     seps = prediction.seps.len(),
+                    from_cache,
                     "frame predicted"
                 );
                 if self
@@ -280,7 +311,16 @@ impl Workbench {
         } else {
             String::new()
         };
-        let counts = format!("{predicted} predicted, {failed} failed{skipped}");
+        let cached = run
+            .counters
+            .from_cache
+            .load(std::sync::atomic::Ordering::Relaxed);
+        let cached = if cached > 0 {
+            format!("; {cached} read from the cache")
+        } else {
+            String::new()
+        };
+        let counts = format!("{predicted} predicted, {failed} failed{cached}{skipped}");
         let (level, text) = match stop {
             None => (
                 if failed > 0 {

@@ -81,6 +81,15 @@ pub(in crate::gui) fn model_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 .on_hover_text(
                     "Downsampling, network and SEP extraction of this frame, without decoding",
                 );
+            if app
+                .current_key()
+                .is_some_and(|key| app.prediction_from_cache(&key))
+            {
+                ui.label("Read from the cache").on_hover_text(
+                    "Predicted by this model in an earlier session from the same image files, \
+                     kept in the dataset's .stemmark/predictions folder",
+                );
+            }
             let mut seps: Vec<&Detection> = prediction.seps.iter().collect();
             seps.sort_by(|a, b| b.score.total_cmp(&a.score));
             egui::CollapsingHeader::new("Predicted SEPs")

@@ -3,12 +3,16 @@
 //! reading its requests between frames, so that a frame asked for meanwhile comes first, a
 //! cancel stops the run after the frame in flight, and a newly loaded model ends it before the
 //! next frame. A helper thread decodes the run's next frame while the network runs on this one.
-//! The network never leaves this thread.
+//! The network never leaves this thread. Frames are read from and written to the dataset's
+//! prediction cache ([`cache`]) when the request names the dataset.
+
+mod cache;
 
 use std::path::PathBuf;
+
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::sync::mpsc::{self, Receiver, Sender, SyncSender, TryRecvError};
+use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
 use std::time::Instant;
 
 use crate::annotate::FrameKey;
@@ -16,6 +20,9 @@ use crate::dataset::{Frame, FrameImage, load_frame_image};
 use crate::detection::Detection;
 use crate::geometry::Point;
 use crate::network::{FramePrediction, ModelInfo, Network, NetworkError};
+use crate::predictions::cache::ModelKey;
+
+pub(super) use cache::Ahead;
 
 use crate::gui::app::Repaint;
 use crate::gui::jobs::ServingThread;
@@ -34,13 +41,6 @@ pub enum ModelSource {
 }
 
 impl ModelSource {
-    fn load(&self) -> Result<Network, NetworkError> {
-        match self {
-            Self::Builtin => Network::builtin(),
-            Self::File(path) => Network::load(path),
-        }
-    }
-
     /// How messages name it (what [`Network::origin`] will say once it is loaded).
     pub fn describe(&self) -> String {
         match self {
@@ -144,6 +144,8 @@ pub struct RunCounters {
     /// Frames attempted so far.
     pub done: AtomicUsize,
     pub failed: AtomicUsize,
+    /// Frames read from the prediction cache instead of inferred.
+    pub from_cache: AtomicUsize,
     pub cancel: AtomicBool,
 }
 
@@ -164,6 +166,8 @@ pub(super) enum Request {
         frame: Frame,
         /// The decoded frame when the loader already has it.
         image: Option<Arc<FrameImage>>,
+        /// The dataset whose prediction cache to use (`None`: none).
+        cache_root: Option<PathBuf>,
     },
     Sequence(ActiveRun),
 }
@@ -174,18 +178,21 @@ pub(super) struct ActiveRun {
     frames: Vec<(FrameKey, Frame)>,
     next: usize,
     counters: Arc<RunCounters>,
-    /// The frames decoded ahead, in order (`None`: decoded by the model thread itself).
-    decoded: Option<Receiver<LoadResult>>,
+    /// The dataset whose prediction cache to use (`None`: none).
+    cache_root: Option<PathBuf>,
+    /// The frames read or decoded ahead, in order (`None`: done by the model thread itself).
+    decoded: Option<Receiver<Ahead>>,
 }
 
 impl ActiveRun {
     /// A run over `frames` of `sequence`, reporting through `counters`; its answers carry
-    /// `epoch`.
+    /// `epoch`; with `cache_root`, frames are read from and stored in that dataset's cache.
     pub(super) fn new(
         epoch: u64,
         sequence: String,
         frames: Vec<(FrameKey, Frame)>,
         counters: Arc<RunCounters>,
+        cache_root: Option<PathBuf>,
     ) -> Self {
         Self {
             epoch,
@@ -193,25 +200,27 @@ impl ActiveRun {
             frames,
             next: 0,
             counters,
+            cache_root,
             decoded: None,
         }
     }
 
-    /// Starts decoding the frames ahead on a helper thread that holds at most one decoded
-    /// frame waiting; it stops when the run is dropped.
-    fn decode_ahead(&mut self) {
+    /// Starts reading (from `cache`) or decoding the frames ahead on a helper thread that holds
+    /// at most one frame waiting; it stops when the run is dropped.
+    fn decode_ahead(&mut self, cache: Option<crate::predictions::cache::PredictionCache>) {
         let frames: Vec<Frame> = self.frames.iter().map(|(_, f)| f.clone()).collect();
+        let sequence = self.sequence.clone();
         let (tx, rx) = mpsc::sync_channel(1);
         let spawned = std::thread::Builder::new()
             .name(DECODE_THREAD_NAME.to_owned())
-            .spawn(move || decode_in_order(&frames, &tx));
+            .spawn(move || cache::read_ahead(&sequence, &frames, cache.as_ref(), &tx));
         if spawned.is_ok() {
             self.decoded = Some(rx);
         }
     }
 
-    /// The next frame's image from the helper thread, if it has one.
-    fn next_image(&mut self) -> Option<LoadResult> {
+    /// The next frame from the helper thread, if it has one.
+    fn next_image(&mut self) -> Option<Ahead> {
         let received = self.decoded.as_ref()?.recv();
         match received {
             Ok(image) => Some(image),
@@ -220,17 +229,6 @@ impl ActiveRun {
                 self.decoded = None;
                 None
             }
-        }
-    }
-}
-
-fn decode_in_order(frames: &[Frame], tx: &SyncSender<LoadResult>) {
-    for frame in frames {
-        let image = load_frame_image(frame)
-            .map(Arc::new)
-            .map_err(|e| e.to_string());
-        if tx.send(image).is_err() {
-            return;
         }
     }
 }
@@ -248,7 +246,11 @@ pub(super) enum Event {
         key: FrameKey,
         outcome: FrameOutcome,
         in_run: bool,
+        /// Read from the prediction cache, not inferred.
+        from_cache: bool,
     },
+    /// A prediction could not be stored in the cache (said once per model thread).
+    CacheNotWritten(String),
     RunEnded {
         epoch: u64,
         sequence: String,
@@ -278,6 +280,10 @@ fn guarded<T>(what: &str, f: impl FnOnce() -> Result<T, NetworkError>) -> Result
 /// The model thread's state: the network lives on this thread only.
 struct Worker {
     network: Option<Network>,
+    /// The cache key of `network`.
+    key: Option<ModelKey>,
+    /// [`Event::CacheNotWritten`] was sent.
+    cache_warned: bool,
     events: Sender<Event>,
     repaint: Repaint,
 }
@@ -291,8 +297,8 @@ impl Worker {
     /// Loads a model; on success it replaces the one in use, on failure the old one stays.
     fn use_model(&mut self, source: &ModelSource, requested: bool) -> bool {
         let started = Instant::now();
-        match guarded("loading the model", || source.load()) {
-            Ok(network) => {
+        match guarded("loading the model", || cache::load_keyed(source)) {
+            Ok((network, key)) => {
                 let loaded = LoadedModel {
                     origin: network.origin().to_owned(),
                     info: network.info().clone(),
@@ -301,6 +307,7 @@ impl Worker {
                 };
                 tracing::info!(model = %loaded.origin, ms = loaded.load_ms, "model loaded");
                 self.network = Some(network);
+                self.key = Some(key);
                 self.send(Event::Loaded {
                     model: loaded,
                     requested,
@@ -326,26 +333,28 @@ impl Worker {
         self.network.as_ref()
     }
 
-    /// Predicts a frame from its decoded image, or decodes it here when `image` is `None`.
-    fn predict(&mut self, frame: &Frame, image: Option<LoadResult>) -> FrameOutcome {
+    /// Infers a frame from its decoded image, or decodes it here when `image` is `None`;
+    /// returns the prediction and the time of the inference alone.
+    fn infer(
+        &mut self,
+        frame: &Frame,
+        image: Option<LoadResult>,
+    ) -> Result<(FramePrediction, f64), FrameOutcome> {
         let Some(network) = self.network() else {
-            return FrameOutcome::NoModel;
+            return Err(FrameOutcome::NoModel);
         };
         let image = match image {
             Some(Ok(image)) => image,
-            Some(Err(e)) => return FrameOutcome::Failed(e),
+            Some(Err(e)) => return Err(FrameOutcome::Failed(e)),
             None => match load_frame_image(frame) {
                 Ok(image) => Arc::new(image),
-                Err(e) => return FrameOutcome::Failed(e.to_string()),
+                Err(e) => return Err(FrameOutcome::Failed(e.to_string())),
             },
         };
         let started = Instant::now();
         match guarded("running the model", || network.predict_frame(&image)) {
-            Ok(prediction) => {
-                let ms = started.elapsed().as_secs_f64() * 1e3;
-                FrameOutcome::Predicted(Prediction::new(network.origin(), prediction, ms))
-            }
-            Err(e) => FrameOutcome::Failed(e),
+            Ok(prediction) => Ok((prediction, started.elapsed().as_secs_f64() * 1e3)),
+            Err(e) => Err(FrameOutcome::Failed(e)),
         }
     }
 
@@ -387,13 +396,16 @@ impl Worker {
                     key,
                     frame,
                     image,
+                    cache_root,
                 }) => {
-                    let outcome = self.predict(&frame, image.map(Ok));
+                    let (outcome, from_cache) =
+                        self.predict_frame(&key.sequence, &frame, cache_root.as_deref(), image);
                     self.send(Event::Frame {
                         epoch,
                         key,
                         outcome,
                         in_run: false,
+                        from_cache,
                     });
                 }
                 Some(Request::Sequence(mut new_run)) => {
@@ -401,7 +413,7 @@ impl Worker {
                         self.end_run(active, Some(Stop::Replaced));
                     }
                     if self.network().is_some() {
-                        new_run.decode_ahead();
+                        new_run.decode_ahead(self.cache(new_run.cache_root.as_deref()));
                         run = Some(new_run);
                     } else {
                         self.end_run(new_run, Some(Stop::NoModel));
@@ -420,10 +432,19 @@ impl Worker {
                 self.end_run(active, None);
                 continue;
             };
-            let image = active.next_image();
-            let outcome = self.predict(&frame, image);
+            let root = active.cache_root.clone();
+            let (outcome, from_cache) = match active.next_image() {
+                Some(ahead) => {
+                    let cache = self.cache(root.as_deref());
+                    self.predict_ahead(&active.sequence, &frame, cache.as_ref(), ahead)
+                }
+                None => self.predict_frame(&active.sequence, &frame, root.as_deref(), None),
+            };
             if !matches!(outcome, FrameOutcome::Predicted(_)) {
                 active.counters.failed.fetch_add(1, Ordering::Relaxed);
+            }
+            if from_cache {
+                active.counters.from_cache.fetch_add(1, Ordering::Relaxed);
             }
             active.counters.done.fetch_add(1, Ordering::Relaxed);
             active.next += 1;
@@ -432,6 +453,7 @@ impl Worker {
                 key,
                 outcome,
                 in_run: true,
+                from_cache,
             });
             if active.next >= active.frames.len() {
                 self.end_run(active, None);
@@ -457,6 +479,8 @@ impl ModelWorker {
         let thread = ServingThread::spawn(THREAD_NAME, move |request_rx: Receiver<Request>| {
             let worker = Worker {
                 network: None,
+                key: None,
+                cache_warned: false,
                 events: events_tx,
                 repaint,
             };
