@@ -417,6 +417,7 @@ impl Workbench {
         self.update_overlay(&ctx);
         self.update_prediction_overlay(&ctx);
         self.update_review();
+        self.update_review_map(&ctx);
         self.update_title(&ctx);
         if !self.running_jobs().is_empty()
             || self.model.is_busy()

@@ -42,6 +42,13 @@ pub const PREDICTION: Color32 = Color32::from_rgb(255, 48, 48);
 /// The colour map of the predicted likelihood overlay (viridis, so that it reads apart from the
 /// ground truth's magma when both are shown).
 pub const PREDICTION_MAP: colorous::Gradient = colorous::VIRIDIS;
+/// The diverging colour map of review mode's difference map (prediction − ground truth): blue
+/// where the prediction falls short, orange where it exceeds, white where they agree. Blue
+/// against orange stays apart with every common colour-vision deficiency, and the two ends have
+/// about the same lightness (CIE L* 52 and 55), so neither side looks larger.
+pub const DIFFERENCE_BELOW: [u8; 3] = [49, 130, 189];
+pub const DIFFERENCE_ZERO: [u8; 3] = [255, 255, 255];
+pub const DIFFERENCE_ABOVE: [u8; 3] = [230, 85, 13];
 /// The polygon being drawn.
 pub const DRAWING: Color32 = Color32::from_rgb(255, 255, 255);
 /// The box of a box selection.

@@ -90,7 +90,9 @@ pub(super) fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         let alpha = (app.overlay.opacity.clamp(0.0, 1.0) * 255.0) as u8;
         painter.image(tex.id(), image_rect, uv, Color32::from_white_alpha(alpha));
     }
-    super::super::predict::paint_overlay(app, &painter, &transform);
+    if !super::super::review::paint_review_map(app, &painter, &transform) {
+        super::super::predict::paint_overlay(app, &painter, &transform);
+    }
     if app.mode == ViewMode::Ndvi {
         ndvi_legend(&painter, rect);
     }

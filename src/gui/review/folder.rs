@@ -1,5 +1,6 @@
-//! A predictions folder opened for review: the SEPs of every frame it has, read in a job, and
-//! the job that reads it.
+//! A predictions folder opened for review: the SEPs of every frame it has and where its
+//! likelihood map is (when the folder was written with `--save-maps`), read in a job, and the
+//! job that reads it.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -18,6 +19,33 @@ pub struct PredictionSet {
     pub name: String,
     pub dir: PathBuf,
     pub seps: HashMap<FrameKey, Vec<ScoredSep>>,
+    /// The map of every frame: the downsampling its SEPs were found at and its `.npy` file.
+    pub maps: HashMap<FrameKey, FrameMap>,
+}
+
+/// Where a frame's likelihood map is.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrameMap {
+    /// Factor from the full-resolution frame to the map (the predictions file's `downsample`).
+    pub downsample: f64,
+    /// The `.npy` file its predictions file names as `source`, when there is one.
+    pub path: Option<PathBuf>,
+}
+
+/// The file a predictions file's `source` names: relative to the folder (as `stemmark predict
+/// --save-maps` writes it), else as given (`stemmark detect` records the map's path as it was
+/// typed). Only `.npy` files count.
+fn map_path(dir: &Path, source: Option<&str>) -> Option<PathBuf> {
+    let source = Path::new(source?);
+    if source.extension().is_none_or(|e| e != "npy") {
+        return None;
+    }
+    let inside = dir.join(source);
+    if inside.is_file() {
+        Some(inside)
+    } else {
+        source.is_file().then(|| source.to_owned())
+    }
 }
 
 /// Reads every predictions file of `dir` (the layout `stemmark predict` and `detect` write) for
@@ -27,13 +55,20 @@ pub fn read(dataset: &Dataset, dir: &Path) -> Result<PredictionSet, String> {
     let (index, unknown_sequences) =
         crate::predictions::load_index(dataset, dir).map_err(|e| e.to_string())?;
     let mut seps = HashMap::new();
+    let mut maps = HashMap::new();
     let mut unknown_frames = 0usize;
     for ((sequence, frame), predictions) in index {
         let known = dataset
             .sequence(&sequence)
             .is_some_and(|s| s.frame(&frame).is_some());
         if known {
-            seps.insert(FrameKey::new(&sequence, &frame), predictions.seps);
+            let key = FrameKey::new(&sequence, &frame);
+            let map = FrameMap {
+                downsample: predictions.downsample,
+                path: map_path(dir, predictions.source.as_deref()),
+            };
+            maps.insert(key.clone(), map);
+            seps.insert(key, predictions.seps);
         } else {
             unknown_frames += 1;
         }
@@ -60,6 +95,7 @@ pub fn read(dataset: &Dataset, dir: &Path) -> Result<PredictionSet, String> {
         name,
         dir: dir.to_owned(),
         seps,
+        maps,
     })
 }
 

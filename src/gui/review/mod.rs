@@ -7,13 +7,16 @@
 //! annotations or predictions ([`SequenceReview`]); a move of the distance or score slider is one
 //! pass over that ranking ([`Outcomes`]), cheap enough to redo in the frame. The per-sequence
 //! table (the paper's Table I) comes from [`crate::report::build_report`], the code behind
-//! `stemmark eval`, so both give the same numbers.
+//! `stemmark eval`, so both give the same numbers. Under the outcomes, the predicted likelihood
+//! map, the ground truth or their difference ([`MapChoice`]).
 
 mod accept;
 mod canvas;
 mod current;
 mod folder;
 mod gallery;
+mod maps;
+mod overlays;
 mod panel;
 
 use std::collections::HashMap;
@@ -31,6 +34,8 @@ pub(super) use canvas::paint_review;
 pub(super) use folder::PredictionSet;
 pub(super) use gallery::gallery_window;
 pub use gallery::{CROP_PX, Gallery, gallery_label, maybe_missed};
+pub use maps::{MapChoice, ReviewMap, colorize_difference, difference_colour};
+pub(super) use overlays::paint_review_map;
 pub(super) use panel::review_panel;
 
 /// Which predictions the review shows.
@@ -171,6 +176,8 @@ pub struct ReviewState {
     /// The error the walk is at (index into [`Workbench::review_errors`]).
     pub walk: Option<usize>,
     pub gallery: Gallery,
+    /// The map under the outcomes: prediction, ground truth or their difference.
+    pub maps: overlays::ReviewMaps,
     /// The defaults were set for this dataset (by its root).
     defaults_for: Option<PathBuf>,
     sequence: Option<SequenceReview>,
@@ -192,6 +199,7 @@ impl Default for ReviewState {
             folder_job: None,
             walk: None,
             gallery: Gallery::default(),
+            maps: overlays::ReviewMaps::default(),
             defaults_for: None,
             sequence: None,
             outcomes: None,
@@ -210,6 +218,7 @@ impl ReviewState {
         self.table = None;
         self.walk = None;
         self.gallery.forget();
+        self.maps.forget();
     }
 }
 

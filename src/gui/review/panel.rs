@@ -1,5 +1,6 @@
-//! The review panel at the bottom of the window: the predictions reviewed, the distance and score
-//! sliders, the counts, the frames by errors, the precision-recall curves and Table I.
+//! The review panel at the bottom of the window: the predictions reviewed, the map under the
+//! outcomes, the distance and score sliders, the counts, the frames by errors, the
+//! precision-recall curves and Table I.
 
 use egui::RichText;
 use egui_plot::{Corner, Legend, Line, MarkerShape, Plot, PlotPoints, Points};
@@ -98,6 +99,8 @@ fn header_ui(app: &mut Workbench, ui: &mut egui::Ui) {
 }
 
 fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    super::overlays::maps_ui(app, ui);
+    ui.separator();
     let gsd = app
         .document()
         .and_then(|d| d.dataset.meta.gsd_mm_per_px)
