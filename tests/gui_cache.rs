@@ -7,8 +7,10 @@
 #![cfg(feature = "gui")]
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod support;
+
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant, SystemTime};
+use std::time::{Duration, SystemTime};
 
 use assert_cmd::Command as Cmd;
 use egui::Modifiers;
@@ -18,6 +20,7 @@ use stemmark::annotate::FrameKey;
 use stemmark::gui::predict::{Prediction, PredictionCounts};
 use stemmark::gui::{Source, Workbench};
 use stemmark::synthetic::{SynthConfig, generate_dataset};
+use support::gui::wait;
 
 /// One sequence, A-W4, of `frames` generated 320×224 frames.
 fn dataset(dir: &Path, frames: usize) -> PathBuf {
@@ -36,32 +39,7 @@ fn dataset(dir: &Path, frames: usize) -> PathBuf {
 }
 
 fn harness(app: Workbench) -> Harness<'static, Workbench> {
-    Harness::builder()
-        .with_size(egui::Vec2::new(1400.0, 1000.0))
-        .with_max_steps(20)
-        .build_ui_state(|ui, app: &mut Workbench| app.ui(ui), app)
-}
-
-fn messages(h: &Harness<'_, Workbench>) -> Vec<String> {
-    h.state()
-        .messages()
-        .iter()
-        .map(|m| m.text.clone())
-        .collect()
-}
-
-fn wait(h: &mut Harness<'_, Workbench>, what: &str, done: impl Fn(&Workbench) -> bool) {
-    let start = Instant::now();
-    while !done(h.state()) {
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "timed out waiting for {what}; messages: {:?}",
-            messages(h)
-        );
-        h.step();
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    h.step();
+    support::gui::harness(app, 1400.0, 1000.0)
 }
 
 fn open(root: &Path) -> Harness<'static, Workbench> {

@@ -7,8 +7,9 @@
 #![cfg(feature = "gui")]
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod support;
+
 use std::path::Path;
-use std::time::{Duration, Instant};
 
 use assert_cmd::Command as Cmd;
 use egui::{Event, Modifiers, PointerButton, Pos2};
@@ -22,6 +23,7 @@ use stemmark::gui::{Command, Source, Workbench};
 use stemmark::landmarks::sequence::footprint_m;
 use stemmark::landmarks::{LandmarkMap, compare_maps, read_map};
 use stemmark::synthetic::{SynthConfig, generate_dataset};
+use support::gui::wait;
 
 const WIDTH: u32 = 480;
 const HEIGHT: u32 = 320;
@@ -60,29 +62,7 @@ fn cli_map(root: &Path, sequence: &str, pred: Option<&Path>, out: &Path) -> Land
 }
 
 fn harness(app: Workbench) -> Harness<'static, Workbench> {
-    Harness::builder()
-        .with_size(egui::Vec2::new(1600.0, 1100.0))
-        .with_max_steps(20)
-        .build_ui_state(|ui, app: &mut Workbench| app.ui(ui), app)
-}
-
-fn wait(h: &mut Harness<'_, Workbench>, what: &str, done: impl Fn(&Workbench) -> bool) {
-    let start = Instant::now();
-    while !done(h.state()) {
-        let messages: Vec<String> = h
-            .state()
-            .messages()
-            .iter()
-            .map(|m| m.text.clone())
-            .collect();
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "timed out waiting for {what}; messages: {messages:?}"
-        );
-        h.step();
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    h.step();
+    support::gui::harness(app, 1600.0, 1100.0)
 }
 
 /// Opens a Maps menu entry as a user would.

@@ -5,8 +5,10 @@
 #![cfg(feature = "gui")]
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod support;
+
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use egui::Modifiers;
 use egui_kittest::Harness;
@@ -14,6 +16,7 @@ use egui_kittest::kittest::Queryable;
 use stemmark::annotate::FrameKey;
 use stemmark::gui::{Source, Workbench};
 use stemmark::synthetic::{SynthConfig, generate_dataset};
+use support::gui::wait;
 
 const WIDTH: u32 = 480;
 const HEIGHT: u32 = 320;
@@ -41,25 +44,7 @@ fn bad_model(name: &str) -> PathBuf {
 }
 
 fn harness(app: Workbench) -> Harness<'static, Workbench> {
-    Harness::builder()
-        .with_size(egui::Vec2::new(1400.0, 1000.0))
-        .with_max_steps(20)
-        .build_ui_state(|ui, app: &mut Workbench| app.ui(ui), app)
-}
-
-/// Steps the UI until `done` holds (background threads need real time).
-fn wait(h: &mut Harness<'_, Workbench>, what: &str, done: impl Fn(&Workbench) -> bool) {
-    let start = Instant::now();
-    while !done(h.state()) {
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "timed out waiting for {what}; messages: {:?}",
-            messages(h)
-        );
-        h.step();
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    h.step();
+    support::gui::harness(app, 1400.0, 1000.0)
 }
 
 fn open(root: &Path) -> Harness<'static, Workbench> {

@@ -3,6 +3,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)] // Tests may unwrap.
 #![allow(dead_code)] // Each test binary uses a part of these.
 
+#[cfg(feature = "gui")]
+pub mod gui;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
