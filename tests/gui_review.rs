@@ -6,8 +6,9 @@
 #![cfg(feature = "gui")]
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod support;
+
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
 
 use assert_cmd::Command as Cmd;
 use egui_kittest::Harness;
@@ -17,6 +18,7 @@ use stemmark::evaluation::{FrameInput, evaluate};
 use stemmark::gui::review::SourceChoice;
 use stemmark::gui::{Command, Source, Workbench};
 use stemmark::synthetic::{SynthConfig, generate_dataset};
+use support::gui::wait;
 
 /// One sequence, A-W4, of `frames` generated 480×320 frames, predicted by `stemmark predict`.
 fn predicted_dataset(dir: &Path, frames: usize) -> (PathBuf, PathBuf) {
@@ -44,29 +46,7 @@ fn predicted_dataset(dir: &Path, frames: usize) -> (PathBuf, PathBuf) {
 }
 
 fn harness(app: Workbench) -> Harness<'static, Workbench> {
-    Harness::builder()
-        .with_size(egui::Vec2::new(1600.0, 1100.0))
-        .with_max_steps(20)
-        .build_ui_state(|ui, app: &mut Workbench| app.ui(ui), app)
-}
-
-fn wait(h: &mut Harness<'_, Workbench>, what: &str, done: impl Fn(&Workbench) -> bool) {
-    let start = Instant::now();
-    while !done(h.state()) {
-        let messages: Vec<String> = h
-            .state()
-            .messages()
-            .iter()
-            .map(|m| m.text.clone())
-            .collect();
-        assert!(
-            start.elapsed() < Duration::from_secs(120),
-            "timed out waiting for {what}; messages: {messages:?}"
-        );
-        h.step();
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    h.step();
+    support::gui::harness(app, 1600.0, 1100.0)
 }
 
 /// Opens the dataset, then the predictions folder through the review panel's typed path.
