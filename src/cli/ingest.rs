@@ -173,17 +173,11 @@ pub fn add(args: &AddSequenceArgs, ui: &Ui) -> Result<()> {
         return Ok(());
     }
     let added = add_sequence(&plan)?;
-    let mut how = Vec::new();
-    for (n, what) in [
-        (added.hard_links, "hard-linked"),
-        (added.symlinks, "symbolically linked"),
-        (added.copies, "copied"),
-        (added.converted, "split into RGB and NIR PNGs"),
-    ] {
-        if n > 0 {
-            how.push(format!("{n} file(s) {what}"));
-        }
-    }
+    let how: Vec<String> = added
+        .transfers()
+        .into_iter()
+        .map(|(n, what)| format!("{n} file(s) {what}"))
+        .collect();
     ui.say(format!(
         "added sequence {} with {} frame(s) ({}): {}",
         plan.request.id,

@@ -23,6 +23,21 @@ pub struct AddedSequence {
     pub converted: usize,
 }
 
+impl AddedSequence {
+    /// How the files came in, for a summary: each way that was used, with its count.
+    pub fn transfers(&self) -> Vec<(usize, &'static str)> {
+        [
+            (self.hard_links, "hard-linked"),
+            (self.symlinks, "symbolically linked"),
+            (self.copies, "copied"),
+            (self.converted, "split into RGB and NIR PNGs"),
+        ]
+        .into_iter()
+        .filter(|&(n, _)| n > 0)
+        .collect()
+    }
+}
+
 /// The key of `sequence.json` that lists each frame's source file names, so that an import can
 /// find a frame by the name the camera gave its image (`IMG_0001_rgb.tif`).
 pub const SOURCE_IMAGES_KEY: &str = "source_images";

@@ -8,6 +8,8 @@ mod run;
 mod ui;
 mod worker;
 
+pub(in crate::gui) use ui::likelihood_legend;
+
 use std::collections::{HashMap, HashSet};
 use std::sync::Arc;
 use std::sync::atomic::Ordering;

@@ -190,7 +190,12 @@ pub(in crate::gui) fn paint_overlay(app: &Workbench, painter: &egui::Painter, t:
     } else {
         0.0
     };
-    likelihood_legend(painter, painter.clip_rect(), raise);
+    likelihood_legend(
+        painter,
+        painter.clip_rect(),
+        raise,
+        "Predicted likelihood (transparent at 0)",
+    );
 }
 
 /// The predicted SEPs: hollow diamonds (annotations are dots), scores when zoomed in.
@@ -235,9 +240,14 @@ pub(in crate::gui) fn paint_seps(app: &Workbench, painter: &egui::Painter, t: &T
     }
 }
 
-/// The colour bar of the likelihood overlay, bottom right of the canvas (raised by `raise`
-/// points above another legend).
-fn likelihood_legend(painter: &egui::Painter, rect: Rect, raise: f32) {
+/// The colour bar of a likelihood overlay (the model's, or a review map's), bottom right of the
+/// canvas (raised by `raise` points above another legend).
+pub(in crate::gui) fn likelihood_legend(
+    painter: &egui::Painter,
+    rect: Rect,
+    raise: f32,
+    title: &str,
+) {
     let colors = overlay_colors();
     crate::gui::panels::colour_bar_legend(
         painter,
@@ -249,6 +259,6 @@ fn likelihood_legend(painter: &egui::Painter, rect: Rect, raise: f32) {
             [r, g, b]
         },
         &[(0.0, "0"), (1.0, "1")],
-        "Predicted likelihood (transparent at 0)",
+        title,
     );
 }

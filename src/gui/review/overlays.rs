@@ -286,7 +286,6 @@ fn legend(painter: &egui::Painter, rect: Rect, raise: f32, choice: MapChoice, ap
         );
         return;
     }
-    let colors = super::super::predict::overlay_colors();
     let title = match choice {
         MapChoice::GroundTruth => format!(
             "Ground-truth likelihood, σ = {} px (transparent at 0)",
@@ -295,18 +294,7 @@ fn legend(painter: &egui::Painter, rect: Rect, raise: f32, choice: MapChoice, ap
         ),
         _ => "Predicted likelihood (transparent at 0)".to_owned(),
     };
-    crate::gui::panels::colour_bar_legend(
-        painter,
-        rect,
-        raise,
-        |t| {
-            let index = (t * 255.0).round() as usize;
-            let [r, g, b, _] = colors.get(index).copied().unwrap_or_default();
-            [r, g, b]
-        },
-        &[(0.0, "0"), (1.0, "1")],
-        &title,
-    );
+    super::super::predict::likelihood_legend(painter, rect, raise, &title);
 }
 
 /// The map controls of the review panel: the choice, the opacity and what the map is.

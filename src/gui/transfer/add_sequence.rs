@@ -286,17 +286,11 @@ impl Workbench {
         if let Some(index) = index {
             self.go_to(index, 0);
         }
-        let mut how = Vec::new();
-        for (n, what) in [
-            (added.hard_links, "hard-linked"),
-            (added.symlinks, "symbolically linked"),
-            (added.copies, "copied"),
-            (added.converted, "split into RGB and NIR PNGs"),
-        ] {
-            if n > 0 {
-                how.push(format!("{} {what}", count(n, "file", "files")));
-            }
-        }
+        let how: Vec<String> = added
+            .transfers()
+            .into_iter()
+            .map(|(n, what)| format!("{} {what}", count(n, "file", "files")))
+            .collect();
         self.add_sequence.open = false;
         self.add_sequence.id.clear();
         Ok(format!(
