@@ -11,40 +11,17 @@ mod support;
 
 use std::path::{Path, PathBuf};
 
-use assert_cmd::Command as Cmd;
 use egui::{Event, Modifiers, PointerButton};
 use egui_kittest::Harness;
 use stemmark::geometry::Point;
 use stemmark::gui::review::{MapChoice, ReviewMap, SourceChoice};
 use stemmark::gui::{Command, Source, Workbench};
-use stemmark::synthetic::{SynthConfig, generate_dataset};
 use support::gui::wait;
 
 /// One sequence, A-W4, of two generated 480×320 frames, predicted by `stemmark predict
 /// --save-maps`.
 fn predicted_dataset(dir: &Path) -> (PathBuf, PathBuf) {
-    let root = dir.join("data");
-    let config = SynthConfig {
-        sequences: vec!["A-W4".into()],
-        frames: 2,
-        width: 480,
-        height: 320,
-        fields: Default::default(),
-        name: "kittest-overlays".into(),
-        ..SynthConfig::default()
-    };
-    generate_dataset(&config, &root, &|_, _| {}).unwrap();
-    let pred = dir.join("pred");
-    Cmd::cargo_bin("stemmark")
-        .unwrap()
-        .arg("predict")
-        .arg(&root)
-        .arg("--out")
-        .arg(&pred)
-        .arg("--save-maps")
-        .assert()
-        .success();
-    (root, pred)
+    support::gui::predicted_dataset(dir, "kittest-overlays", 2, true)
 }
 
 fn harness(app: Workbench) -> Harness<'static, Workbench> {

@@ -17,32 +17,11 @@ use stemmark::dataset::{Dataset, FrameAnnotation, load_predictions};
 use stemmark::evaluation::{FrameInput, evaluate};
 use stemmark::gui::review::SourceChoice;
 use stemmark::gui::{Command, Source, Workbench};
-use stemmark::synthetic::{SynthConfig, generate_dataset};
 use support::gui::wait;
 
 /// One sequence, A-W4, of `frames` generated 480×320 frames, predicted by `stemmark predict`.
 fn predicted_dataset(dir: &Path, frames: usize) -> (PathBuf, PathBuf) {
-    let root = dir.join("data");
-    let config = SynthConfig {
-        sequences: vec!["A-W4".into()],
-        frames,
-        width: 480,
-        height: 320,
-        fields: Default::default(),
-        name: "kittest-review".into(),
-        ..SynthConfig::default()
-    };
-    generate_dataset(&config, &root, &|_, _| {}).unwrap();
-    let pred = dir.join("pred");
-    Cmd::cargo_bin("stemmark")
-        .unwrap()
-        .arg("predict")
-        .arg(&root)
-        .arg("--out")
-        .arg(&pred)
-        .assert()
-        .success();
-    (root, pred)
+    support::gui::predicted_dataset(dir, "kittest-review", frames, false)
 }
 
 fn harness(app: Workbench) -> Harness<'static, Workbench> {

@@ -33,3 +33,33 @@ pub fn wait(h: &mut Harness<'_, Workbench>, what: &str, done: impl Fn(&Workbench
     }
     h.step();
 }
+
+/// One sequence, A-W4, of `frames` generated 480×320 frames in `dir/data`, predicted by the real
+/// `stemmark predict` into `dir/pred` (with `--save-maps` if `save_maps`).
+pub fn predicted_dataset(
+    dir: &std::path::Path,
+    name: &str,
+    frames: usize,
+    save_maps: bool,
+) -> (std::path::PathBuf, std::path::PathBuf) {
+    use stemmark::synthetic::{SynthConfig, generate_dataset};
+    let root = dir.join("data");
+    let config = SynthConfig {
+        sequences: vec!["A-W4".into()],
+        frames,
+        width: 480,
+        height: 320,
+        fields: Default::default(),
+        name: name.into(),
+        ..SynthConfig::default()
+    };
+    generate_dataset(&config, &root, &|_, _| {}).unwrap();
+    let pred = dir.join("pred");
+    let mut cmd = assert_cmd::Command::cargo_bin("stemmark").unwrap();
+    cmd.arg("predict").arg(&root).arg("--out").arg(&pred);
+    if save_maps {
+        cmd.arg("--save-maps");
+    }
+    cmd.assert().success();
+    (root, pred)
+}
