@@ -119,6 +119,16 @@ fn prediction_ground_truth_and_difference_are_the_maps_they_name() {
     assert_eq!(truth.values, expected_ground_truth(&h));
     assert!(truth.values.iter().any(|&v| v > 0.5), "the frame has SEPs");
 
+    // The difference view chosen as a user does: the Map drop-down, then its entry.
+    {
+        use egui_kittest::kittest::Queryable;
+        h.get_by_label("Map").click();
+        h.run();
+        h.get_by_label("Difference (prediction − ground truth)")
+            .click();
+        h.step();
+    }
+    assert_eq!(h.state().review_map_choice(), MapChoice::Difference);
     let difference = map_of(&mut h, MapChoice::Difference);
     assert_eq!((difference.width, difference.height), size);
     for ((d, p), g) in difference

@@ -249,3 +249,177 @@ fn the_gallery_has_a_crop_per_error_and_a_click_opens_a_false_negative_zoomed() 
     let view = h.state().canvas_view();
     assert!((f64::from(view.center_in_image.x) - fnr.at.x).abs() < 1e-3);
 }
+
+/// A second predictions set made from the first on disk: each frame loses its best prediction
+/// and gains a confident one in the corner farthest from its annotations.
+fn altered_copy(root: &Path, pred: &Path, out: &Path) {
+    let dataset = Dataset::open(root).unwrap();
+    let seq = dataset.sequence("A-W4").unwrap();
+    std::fs::create_dir_all(out.join("A-W4")).unwrap();
+    for frame in &seq.frames {
+        let file = pred.join("A-W4").join(format!("{}.json", frame.name));
+        let mut json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&file).unwrap()).unwrap();
+        let ann = dataset.load_annotation(seq, frame).unwrap();
+        let corners = [(2.0, 2.0), (478.0, 2.0), (2.0, 318.0), (478.0, 318.0)];
+        let nearest = |(x, y): (f64, f64)| {
+            ann.plants
+                .iter()
+                .map(|p| {
+                    let s = p.sep_point();
+                    (s.x - x).hypot(s.y - y)
+                })
+                .fold(f64::INFINITY, f64::min)
+        };
+        let far = corners
+            .into_iter()
+            .max_by(|a, b| nearest(*a).total_cmp(&nearest(*b)))
+            .unwrap();
+        assert!(nearest(far) > 80.0, "a corner far from every plant");
+        let seps = json["seps"].as_array_mut().unwrap();
+        let best = (0..seps.len())
+            .max_by(|&a, &b| {
+                seps[a]["score"]
+                    .as_f64()
+                    .unwrap()
+                    .total_cmp(&seps[b]["score"].as_f64().unwrap())
+            })
+            .unwrap();
+        seps.remove(best);
+        seps.push(serde_json::json!({"x": far.0, "y": far.1, "score": 0.97}));
+        std::fs::write(
+            out.join("A-W4").join(format!("{}.json", frame.name)),
+            serde_json::to_vec_pretty(&json).unwrap(),
+        )
+        .unwrap();
+    }
+}
+
+#[test]
+fn two_predictions_sets_compared_curve_table_and_the_errors_only_one_makes() {
+    use egui_kittest::kittest::Queryable;
+    use stemmark::evaluation::{Review, disagreement, frame_errors};
+    let dir = tempfile::tempdir().unwrap();
+    let (root, pred) = predicted_dataset(dir.path(), 3);
+    let pred_b = dir.path().join("pred-b");
+    altered_copy(&root, &pred, &pred_b);
+    let mut h = open_with_predictions(&root, &pred);
+    h.state_mut()
+        .set_review_folder(&pred_b.display().to_string());
+    h.state_mut().queue(Command::OpenPredictions);
+    wait(&mut h, "the second folder", |a| {
+        !a.is_reading_predictions() && a.review_folders().len() == 2
+    });
+    h.state_mut().set_review_source(SourceChoice::Folder(0));
+    let (t, cut) = (12.0, 0.1);
+    h.state_mut().set_review_cut(t, cut);
+    h.step();
+
+    // Choose B through the panel, as a user does: the "Compare with" drop-down, then the folder.
+    h.get_by_label("Compare with").click();
+    h.run();
+    h.get_by_label("Folder: pred-b").click();
+    h.step();
+    h.step();
+    let c = h.state().comparison().expect("a comparison");
+    assert_eq!(c.source, SourceChoice::Folder(1));
+
+    // B's counts and its per-frame differences from A, against the library on the files.
+    // Every prediction read (the cut-off applied by the review, as the panel does).
+    let frames_a = frames_from_disk(&root, &pred, f64::NEG_INFINITY);
+    let frames_b = frames_from_disk(&root, &pred_b, f64::NEG_INFINITY);
+    let (ea, eb) = (
+        Review::new(frames_a.clone()).unwrap().at(t, cut).unwrap(),
+        Review::new(frames_b.clone()).unwrap().at(t, cut).unwrap(),
+    );
+    let kept = evaluate(&frames_from_disk(&root, &pred_b, cut), t).unwrap();
+    assert_eq!(
+        (eb.tp, eb.fp, eb.fn_count),
+        (kept.tp, kept.fp, kept.fn_count)
+    );
+    let out_b = &c.outcomes.as_ref().unwrap().evaluation;
+    assert_eq!(
+        (out_b.tp, out_b.fp, out_b.fn_count),
+        (eb.tp, eb.fp, eb.fn_count)
+    );
+    let (fa, fb) = (frame_errors(&ea, &frames_a), frame_errors(&eb, &frames_b));
+    assert_eq!(c.frames.len(), 3);
+    let mut planted = 0;
+    for f in 0..3 {
+        let expected = disagreement(&fa[f], &fb[f], t);
+        assert_eq!(c.frames[&f], expected, "frame {f}");
+        // The planted corner prediction is B's mistake alone.
+        let last = frames_b[f].detections.len() - 1;
+        planted += usize::from(expected.false_only_in_b.contains(&last));
+    }
+    assert_eq!(planted, 3);
+    let ((a_fn, a_fp), (b_fn, b_fp)) = c.totals();
+    assert!(b_fp >= 3 && a_fn + a_fp + b_fn + b_fp > 0);
+
+    // Both rows of Table I: B's agrees with stemmark eval on B's folder.
+    let report_dir = dir.path().join("report-b");
+    Cmd::cargo_bin("stemmark")
+        .unwrap()
+        .arg("eval")
+        .arg(&root)
+        .arg(&pred_b)
+        .arg("--out")
+        .arg(&report_dir)
+        .assert()
+        .success();
+    let report: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(report_dir.join("report.json")).unwrap()).unwrap();
+    let b_rows = c.table().unwrap().unwrap();
+    let b_row = b_rows.iter().find(|r| r.sequence == "A-W4").unwrap();
+    assert_eq!(
+        b_row.ap,
+        report["sequences"][0]["table"]["ap"].as_f64().unwrap()
+    );
+    let a_row_ap = h
+        .state()
+        .review_table()
+        .unwrap()
+        .unwrap()
+        .iter()
+        .find(|r| r.sequence == "A-W4")
+        .unwrap()
+        .ap;
+    assert!(
+        a_row_ap > b_row.ap,
+        "B lost its best predictions: A {a_row_ap}, B {}",
+        b_row.ap
+    );
+
+    // B's curve at the chosen distance, drawn beside A's, is the library's.
+    let b_curve = c
+        .outcomes
+        .as_ref()
+        .unwrap()
+        .curves
+        .iter()
+        .find(|curve| curve.threshold_px == t)
+        .unwrap();
+    let whole_b = evaluate(&frames_b, t).unwrap();
+    assert_eq!(b_curve.evaluation.ap, whole_b.ap);
+
+    // A click on a frame of "Frames where A and B differ" opens it.
+    let (worst, _) = c.frames_by_disagreement()[0];
+    let dataset = Dataset::open(&root).unwrap();
+    let name = dataset.sequence("A-W4").unwrap().frames[worst].name.clone();
+    let row = format!("{} {name} · only A", worst + 1);
+    h.get_by_label_contains(&row).scroll_to_me();
+    h.step();
+    h.step();
+    h.get_by_label_contains(&row).click();
+    h.step();
+    h.step();
+    assert_eq!(
+        h.state().current_key().unwrap(),
+        FrameKey::new("A-W4", &name)
+    );
+
+    // Nothing chosen: no comparison.
+    h.state_mut().set_review_compare(None);
+    h.step();
+    assert!(h.state().comparison().is_none());
+}

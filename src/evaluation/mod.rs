@@ -29,9 +29,11 @@
 //! only with the detections of its own frame for a SEP), so a sequence's outcomes are the same
 //! when it is evaluated alone or with other sequences; only the curve and AP change.
 
+mod compare;
 mod distance;
 mod review;
 
+pub use compare::{Disagreement, FrameErrors, disagreement, frame_errors};
 pub(crate) use distance::valid_gsd;
 pub use distance::{Distance, DistanceError, default_curve_thresholds, default_table_threshold};
 pub use review::{FrameCounts, Review, Slid};

@@ -137,6 +137,9 @@ pub const REVIEW_FP: Color32 = Color32::from_rgb(230, 159, 0);
 pub const REVIEW_FN: Color32 = Color32::from_rgb(240, 228, 66);
 /// A prediction near an uncertain annotation: neither counted nor missed (a small grey diamond).
 pub const REVIEW_IGNORED: Color32 = Color32::from_rgb(170, 170, 170);
+/// Errors of the compared set (B) that the reviewed one does not make, drawn as squares:
+/// Okabe–Ito reddish purple.
+pub const REVIEW_ONLY_B: Color32 = Color32::from_rgb(204, 121, 167);
 
 // The map view: maps A and B in two Okabe–Ito colours (and two marker shapes), the lines joining
 // matched pairs, the footprint of the frame on screen, and the landmark clicked.

@@ -74,6 +74,82 @@ pub(in crate::gui) fn paint_review(app: &Workbench, painter: &egui::Painter, t: 
             );
         }
     }
+    paint_comparison(app, painter, t, labels);
+}
+
+/// With a comparison, the errors of the frame on screen that only one set makes: B's alone as
+/// squares (a missed SEP large, a false positive small), A's alone tagged "A only".
+fn paint_comparison(app: &Workbench, painter: &egui::Painter, t: &Transform, labels: bool) {
+    let (Some(c), Some(seq_a)) = (app.comparison(), app.sequence_review()) else {
+        return;
+    };
+    let Some(d) = c.frames.get(&app.current.1) else {
+        return;
+    };
+    let frame = app.current.1;
+    let (Some(a), Some(b)) = (
+        frame_input(seq_a, frame),
+        c.sequence.as_ref().and_then(|s| frame_input(s, frame)),
+    ) else {
+        return;
+    };
+    let clip = painter.clip_rect().expand(24.0);
+    let color = theme::REVIEW_ONLY_B;
+    for gt in d.missed_only_by_b.iter().filter_map(|&i| a.gt.get(i)) {
+        let c = t.ui_from_image(*gt);
+        if clip.contains(c) {
+            square(painter, c, 12.0, color);
+            if labels {
+                label(painter, c + Vec2::new(15.0, 6.0), "B misses", color);
+            }
+        }
+    }
+    for det in d
+        .false_only_in_b
+        .iter()
+        .filter_map(|&i| b.detections.get(i))
+    {
+        let c = t.ui_from_image(point_of(det));
+        if clip.contains(c) {
+            square(painter, c, 6.0, color);
+            if labels {
+                let text = format!("B {:.2}", det.score);
+                label(painter, c + Vec2::new(10.0, 6.0), &text, color);
+            }
+        }
+    }
+    if !labels {
+        return;
+    }
+    let only_a = d
+        .missed_only_by_a
+        .iter()
+        .filter_map(|&i| a.gt.get(i).copied())
+        .chain(
+            d.false_only_in_a
+                .iter()
+                .filter_map(|&i| a.detections.get(i).map(point_of)),
+        );
+    for p in only_a {
+        let c = t.ui_from_image(p);
+        if clip.contains(c) {
+            label(
+                painter,
+                c + Vec2::new(10.0, -20.0),
+                "A only",
+                theme::INFO_TEXT,
+            );
+        }
+    }
+}
+
+/// The evaluation input of a frame (index in the sequence) of a ranked sequence.
+fn frame_input(
+    seq: &super::SequenceReview,
+    frame: usize,
+) -> Option<&crate::evaluation::FrameInput> {
+    let r = seq.frames.iter().position(|&f| f == frame)?;
+    seq.review.frames().get(r)
 }
 
 fn kind_color(kind: Outcome) -> egui::Color32 {
@@ -96,6 +172,17 @@ fn diamond(painter: &egui::Painter, c: Pos2, r: f32, color: egui::Color32) {
         Stroke::new(4.5, theme::MARKER_OUTLINE),
     ));
     painter.add(Shape::closed_line(points, Stroke::new(2.0, color)));
+}
+
+fn square(painter: &egui::Painter, c: Pos2, r: f32, color: egui::Color32) {
+    let rect = egui::Rect::from_center_size(c, Vec2::splat(2.0 * r));
+    painter.rect_stroke(
+        rect,
+        0.0,
+        Stroke::new(4.5, theme::MARKER_OUTLINE),
+        egui::StrokeKind::Middle,
+    );
+    painter.rect_stroke(rect, 0.0, Stroke::new(2.0, color), egui::StrokeKind::Middle);
 }
 
 fn cross(painter: &egui::Painter, c: Pos2, r: f32, color: egui::Color32) {

@@ -9,7 +9,8 @@ use crate::report::{ReportInput, SequenceInput, build_report};
 
 use super::super::app::Workbench;
 use super::{
-    CountedFrames, CurveAt, InputKey, Outcomes, SequenceReview, SourceChoice, Table, TableRow,
+    CountedFrames, CurveAt, InputKey, Outcomes, SequenceReview, SourceChoice, Table, TableKey,
+    TableRow,
 };
 
 impl Workbench {
@@ -28,13 +29,7 @@ impl Workbench {
         if !self.review.open {
             return;
         }
-        let key = InputKey {
-            source: self.review.source,
-            source_revision: self.source_revision(),
-            sequence: self.current.0,
-            annotations_revision: doc.revision(),
-            all_frames: self.review.all_frames,
-        };
+        let key = self.input_key(self.review.source);
         if self.review.sequence.as_ref().is_none_or(|s| s.key != key) {
             self.review.sequence = self.rank_sequence(key.clone());
             self.review.walk = None;
@@ -65,22 +60,34 @@ impl Workbench {
         {
             self.review.table = Some(self.table(table_key));
         }
+        self.update_model_comparison();
         self.update_gallery();
     }
 
-    fn source_revision(&self) -> u64 {
-        match self.review.source {
+    /// What identifies the inputs of `source`'s ranking of the sequence on screen.
+    pub(super) fn input_key(&self, source: SourceChoice) -> InputKey {
+        InputKey {
+            source,
+            source_revision: self.source_revision(source),
+            sequence: self.current.0,
+            annotations_revision: self.doc.as_ref().map_or(0, |d| d.revision()),
+            all_frames: self.review.all_frames,
+        }
+    }
+
+    fn source_revision(&self, source: SourceChoice) -> u64 {
+        match source {
             SourceChoice::Model => self.model.revision(),
             SourceChoice::Folder(i) => i as u64,
         }
     }
 
     /// The frames of a sequence that count (annotated, unless all frames; predicted by the
-    /// source), ranked.
-    fn rank_sequence(&self, key: InputKey) -> Option<SequenceReview> {
+    /// key's source), ranked.
+    pub(super) fn rank_sequence(&self, key: InputKey) -> Option<SequenceReview> {
         let doc = self.doc.as_ref()?;
         let sequence = doc.dataset.sequences.get(key.sequence)?;
-        let counted = self.counted_frames(key.sequence, key.all_frames);
+        let counted = self.counted_frames(key.source, key.sequence, key.all_frames);
         let (frames, inputs) = counted.frames.into_iter().unzip();
         let review = Review::new(inputs)
             .map_err(|e| tracing::warn!("review of {}: {e}", sequence.id()))
@@ -96,9 +103,9 @@ impl Workbench {
     }
 
     /// The frames of sequence `seq` that the review counts, with their evaluation input: loaded
-    /// and annotated (done or reviewed, unless `all_frames`), and predicted by the source. The
+    /// and annotated (done or reviewed, unless `all_frames`), and predicted by `source`. The
     /// sequence review and the table select frames alike through this.
-    fn counted_frames(&self, seq: usize, all_frames: bool) -> CountedFrames {
+    fn counted_frames(&self, source: SourceChoice, seq: usize, all_frames: bool) -> CountedFrames {
         let mut counted = CountedFrames::default();
         let Some(sequence) = self.doc.as_ref().and_then(|d| d.dataset.sequences.get(seq)) else {
             return counted;
@@ -114,7 +121,7 @@ impl Workbench {
                 counted.not_annotated += 1;
                 continue;
             };
-            let Some(seps) = self.review_seps(&fk) else {
+            let Some(seps) = self.review_seps_of(source, &fk) else {
                 counted.not_predicted += 1;
                 continue;
             };
@@ -125,8 +132,9 @@ impl Workbench {
         counted
     }
 
-    /// Table I over every sequence with predicted, counted frames, by `stemmark eval`'s code.
-    fn table(&self, key: (SourceChoice, u64, u64, bool)) -> Table {
+    /// Table I over every sequence with frames counted for the key's source, by `stemmark
+    /// eval`'s code.
+    pub(super) fn table(&self, key: TableKey) -> Table {
         let Some(doc) = &self.doc else {
             return Table {
                 key,
@@ -138,7 +146,7 @@ impl Workbench {
         let mut sequences = Vec::new();
         for (s, sequence) in doc.dataset.sequences.iter().enumerate() {
             let (frame_names, frames) = self
-                .counted_frames(s, key.3)
+                .counted_frames(key.0, s, key.3)
                 .frames
                 .into_iter()
                 .map(|(i, input)| {
@@ -198,7 +206,11 @@ impl Workbench {
 
 /// The outcomes of a ranked sequence at (threshold, cut-off), and its curves: the default
 /// thresholds and the chosen one.
-fn outcomes_of(seq: &SequenceReview, at: (f64, f64), gsd: Option<f64>) -> Option<Outcomes> {
+pub(super) fn outcomes_of(
+    seq: &SequenceReview,
+    at: (f64, f64),
+    gsd: Option<f64>,
+) -> Option<Outcomes> {
     let (threshold_px, min_score) = at;
     let mut labelled: Vec<(String, f64)> = default_curve_thresholds(gsd)
         .into_iter()

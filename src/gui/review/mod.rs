@@ -12,6 +12,7 @@
 
 mod accept;
 mod canvas;
+mod compare;
 mod current;
 mod folder;
 mod gallery;
@@ -31,6 +32,7 @@ use super::app::Workbench;
 use super::jobs::Job;
 
 pub(super) use canvas::paint_review;
+pub use compare::Comparison;
 pub(super) use folder::PredictionSet;
 pub(super) use gallery::gallery_window;
 pub use gallery::{CROP_PX, Gallery, gallery_label, maybe_missed};
@@ -139,8 +141,12 @@ pub struct TableRow {
     pub mad_mm: Option<f64>,
 }
 
+/// What identifies the inputs of a table: source, its revision, the annotations' revision and
+/// "All frames".
+type TableKey = (SourceChoice, u64, u64, bool);
+
 struct Table {
-    key: (SourceChoice, u64, u64, bool),
+    key: TableKey,
     rows: Result<Vec<TableRow>, String>,
     threshold: String,
 }
@@ -173,6 +179,9 @@ pub struct ReviewState {
     pub folder_input: String,
     pub folders: Vec<PredictionSet>,
     pub folder_job: Option<Job<Result<PredictionSet, String>>>,
+    /// The predictions compared with the reviewed ones, when a comparison is chosen.
+    pub compare: Option<SourceChoice>,
+    comparison: Option<Comparison>,
     /// The error the walk is at (index into [`Workbench::review_errors`]).
     pub walk: Option<usize>,
     pub gallery: Gallery,
@@ -197,6 +206,8 @@ impl Default for ReviewState {
             folder_input: String::new(),
             folders: Vec::new(),
             folder_job: None,
+            compare: None,
+            comparison: None,
             walk: None,
             gallery: Gallery::default(),
             maps: overlays::ReviewMaps::default(),
@@ -213,6 +224,8 @@ impl ReviewState {
     pub fn forget_dataset(&mut self) {
         self.folders.clear();
         self.source = SourceChoice::Model;
+        self.compare = None;
+        self.comparison = None;
         self.sequence = None;
         self.outcomes = None;
         self.table = None;
@@ -279,9 +292,29 @@ impl Workbench {
         self.review.folder_job.is_some()
     }
 
+    /// How the review names a predictions source.
+    pub fn source_label(&self, source: SourceChoice) -> String {
+        match source {
+            SourceChoice::Model => match self.model() {
+                Some(m) => format!("Model in use: {}", m.origin),
+                None => "Model in use (not run yet)".to_owned(),
+            },
+            SourceChoice::Folder(i) => self
+                .review
+                .folders
+                .get(i)
+                .map_or_else(|| "?".to_owned(), |f| format!("Folder: {}", f.name)),
+        }
+    }
+
     /// The predicted SEPs of a frame from the review's source.
     pub fn review_seps(&self, key: &FrameKey) -> Option<Vec<ScoredSep>> {
-        match self.review.source {
+        self.review_seps_of(self.review.source, key)
+    }
+
+    /// The predicted SEPs of a frame from `source`.
+    pub fn review_seps_of(&self, source: SourceChoice, key: &FrameKey) -> Option<Vec<ScoredSep>> {
+        match source {
             SourceChoice::Model => self
                 .model
                 .prediction(key)

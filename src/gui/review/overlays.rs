@@ -85,6 +85,11 @@ impl Workbench {
         self.review.maps.choice = choice;
     }
 
+    /// The map chosen in the review panel.
+    pub fn review_map_choice(&self) -> MapChoice {
+        self.review.maps.choice
+    }
+
     // ---- Keeping it current ----
 
     /// The request for the map of the frame on screen; `None` when there is nothing to draw

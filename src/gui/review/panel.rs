@@ -3,7 +3,7 @@
 //! precision-recall curves and Table I.
 
 use egui::RichText;
-use egui_plot::{Corner, Legend, Line, MarkerShape, Plot, PlotPoints, Points};
+use egui_plot::{Corner, Legend, Line, LineStyle, MarkerShape, Plot, PlotPoints, Points};
 
 use super::super::actions::Action;
 use super::super::app::Workbench;
@@ -54,26 +54,14 @@ pub(in crate::gui) fn review_panel(app: &mut Workbench, ui: &mut egui::Ui) {
 fn header_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     ui.horizontal_wrapped(|ui| {
         ui.heading("Review");
-        let label = |app: &Workbench, s: SourceChoice| match s {
-            SourceChoice::Model => match app.model() {
-                Some(m) => format!("Model in use: {}", m.origin),
-                None => "Model in use (not run yet)".to_owned(),
-            },
-            SourceChoice::Folder(i) => app
-                .review
-                .folders
-                .get(i)
-                .map_or_else(|| "?".to_owned(), |f| format!("Folder: {}", f.name)),
-        };
-        let mut source = app.review.source;
         let choices: Vec<SourceChoice> = std::iter::once(SourceChoice::Model)
             .chain((0..app.review.folders.len()).map(SourceChoice::Folder))
             .collect();
-        let names: Vec<String> = choices.iter().map(|&c| label(app, c)).collect();
-        let shown = label(app, source);
+        let names: Vec<String> = choices.iter().map(|&c| app.source_label(c)).collect();
+        let mut source = app.review.source;
         let text = ui.label("Predictions");
         egui::ComboBox::from_id_salt("review_source")
-            .selected_text(shown)
+            .selected_text(app.source_label(source))
             .width(260.0)
             .show_ui(ui, |ui| {
                 for (c, name) in choices.iter().zip(&names) {
@@ -83,6 +71,21 @@ fn header_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             .response
             .labelled_by(text.id);
         app.review.source = source;
+        let mut compare = app.review.compare.filter(|&b| b != source);
+        let text = ui.label("Compare with");
+        egui::ComboBox::from_id_salt("review_compare")
+            .selected_text(compare.map_or_else(|| "Nothing".to_owned(), |b| app.source_label(b)))
+            .width(220.0)
+            .show_ui(ui, |ui| {
+                ui.selectable_value(&mut compare, None, "Nothing");
+                for (c, name) in choices.iter().zip(&names).filter(|(c, _)| **c != source) {
+                    ui.selectable_value(&mut compare, Some(*c), name);
+                }
+            })
+            .response
+            .labelled_by(text.id)
+            .on_hover_text("A second predictions set (another model, or an older run): its curve, its Table I rows and the errors only one of the two makes");
+        app.review.compare = compare;
         let label = ui.label("Predictions folder");
         ui.add(
             egui::TextEdit::singleline(&mut app.review.folder_input)
@@ -180,26 +183,28 @@ fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         command_button(app, ui, Command::AcceptPredictionsOnFrame);
         command_button(app, ui, Command::PredictionsAsProposals);
     });
+    comparison_ui(app, ui);
     ui.separator();
     let mut filter = app.review.filter;
-    egui::ComboBox::from_id_salt("review_filter")
-        .selected_text(filter.label())
-        .show_ui(ui, |ui| {
-            for f in [
-                ErrorFilter::All,
-                ErrorFilter::FalseNegatives,
-                ErrorFilter::FalsePositives,
-            ] {
-                ui.selectable_value(&mut filter, f, f.label());
-            }
-        });
+    ui.horizontal(|ui| {
+        let text = ui.label("Frame list");
+        egui::ComboBox::from_id_salt("review_filter")
+            .selected_text(filter.label())
+            .show_ui(ui, |ui| {
+                for f in [
+                    ErrorFilter::All,
+                    ErrorFilter::FalseNegatives,
+                    ErrorFilter::FalsePositives,
+                ] {
+                    ui.selectable_value(&mut filter, f, f.label());
+                }
+            })
+            .response
+            .labelled_by(text.id);
+    });
     app.review.filter = filter;
     let list = app.review_frame_list();
-    let names: Vec<String> = app
-        .document()
-        .and_then(|d| d.dataset.sequences.get(app.current.0))
-        .map(|s| s.frames.iter().map(|f| f.name.clone()).collect())
-        .unwrap_or_default();
+    let names = frame_names(app);
     let seq = app.current.0;
     for (f, c) in list.iter().take(FRAMES_LISTED) {
         let name = names.get(*f).map_or("", String::as_str);
@@ -219,6 +224,71 @@ fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     }
 }
 
+/// The comparison with a second set: the errors each makes alone, on the sequence and on this
+/// frame, and the frames where they differ most.
+fn comparison_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    let Some(c) = app.comparison() else {
+        return;
+    };
+    ui.separator();
+    ui.label(RichText::new(format!("A: {}", app.source_label(app.review.source))).strong());
+    ui.label(RichText::new(format!("B: {}", app.source_label(c.source))).strong());
+    if c.sequence.is_none() {
+        ui.label("B has no predictions for the counted frames of this sequence");
+        return;
+    }
+    let ((a_fn, a_fp), (b_fn, b_fp)) = c.totals();
+    ui.label(format!(
+        "On {} frames both predicted: only A: {a_fn} FN, {a_fp} FP · only B: {b_fn} FN, {b_fp} FP",
+        c.frames.len()
+    ));
+    if let Some(d) = c.frames.get(&app.current.1) {
+        let ((a_fn, a_fp), (b_fn, b_fp)) = (d.only_a(), d.only_b());
+        ui.label(format!(
+            "This frame: only A: {a_fn} FN, {a_fp} FP · only B: {b_fn} FN, {b_fp} FP"
+        ));
+    }
+    // (frame, A's alone, B's alone), each as (false negatives, false positives).
+    type Row = (usize, (usize, usize), (usize, usize));
+    let list: Vec<Row> = c
+        .frames_by_disagreement()
+        .into_iter()
+        .map(|(f, d)| (f, d.only_a(), d.only_b()))
+        .collect();
+    let names = frame_names(app);
+    let seq = app.current.0;
+    egui::CollapsingHeader::new(format!("Frames where A and B differ ({})", list.len()))
+        .id_salt("review_compare_frames")
+        .default_open(true)
+        .show(ui, |ui| {
+            for (f, a, b) in list.iter().take(FRAMES_LISTED) {
+                let name = names.get(*f).map_or("", String::as_str);
+                let text = format!(
+                    "{} {name} · only A {} FN {} FP · only B {} FN {} FP",
+                    f + 1,
+                    a.0,
+                    a.1,
+                    b.0,
+                    b.1
+                );
+                if ui.selectable_label(app.current.1 == *f, text).clicked() {
+                    app.actions.push(Action::GoTo { seq, frame: *f });
+                }
+            }
+            if list.len() > FRAMES_LISTED {
+                ui.label(format!("… and {} more", list.len() - FRAMES_LISTED));
+            }
+        });
+}
+
+/// The names of the frames of the sequence on screen.
+fn frame_names(app: &Workbench) -> Vec<String> {
+    app.document()
+        .and_then(|d| d.dataset.sequences.get(app.current.0))
+        .map(|s| s.frames.iter().map(|f| f.name.clone()).collect())
+        .unwrap_or_default()
+}
+
 fn count(ui: &mut egui::Ui, name: &str, n: usize, color: egui::Color32) {
     ui.label(RichText::new(format!("{n} {name}")).color(color).strong());
 }
@@ -231,6 +301,16 @@ fn curves_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     };
     let chosen = app.review.threshold_px;
     let min_score = app.review.min_score;
+    // With a comparison, A's curves are named A and B's curve at the chosen distance is added.
+    let compared = app
+        .comparison()
+        .and_then(|c| c.outcomes.as_ref())
+        .and_then(|o| o.curves.iter().find(|c| c.threshold_px == chosen));
+    let prefix = if app.comparison().is_some() {
+        "A: "
+    } else {
+        ""
+    };
     let palette = [
         theme::rgb(0, 114, 178),
         theme::rgb(230, 159, 0),
@@ -253,7 +333,7 @@ fn curves_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             for (i, c) in out.curves.iter().enumerate() {
                 let color = palette.get(i % palette.len()).copied().unwrap_or_default();
                 // The cut-off mark shares its curve's name: one legend entry for both.
-                let name = format!("{} · AP {:.3}", c.label, c.evaluation.ap);
+                let name = format!("{prefix}{} · AP {:.3}", c.label, c.evaluation.ap);
                 let width = if c.threshold_px == chosen { 3.0 } else { 1.5 };
                 plot.line(
                     Line::new(
@@ -270,6 +350,30 @@ fn curves_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     plot.points(
                         Points::new(name, [p.recall, p.precision])
                             .shape(MarkerShape::Circle)
+                            .radius(5.0)
+                            .filled(true)
+                            .color(color),
+                    );
+                }
+            }
+            if let Some(c) = compared {
+                // B at the chosen distance: dashed, vermilion, square cut-off mark.
+                let name = format!("B: {} · AP {:.3}", c.label, c.evaluation.ap);
+                let color = theme::rgb(213, 94, 0);
+                plot.line(
+                    Line::new(
+                        name.clone(),
+                        PlotPoints::from(decimated(&c.evaluation.curve)),
+                    )
+                    .color(color)
+                    .width(3.0)
+                    .style(LineStyle::dashed_loose())
+                    .allow_band(false),
+                );
+                if let Some(p) = at_cut_off(&c.evaluation.curve, min_score) {
+                    plot.points(
+                        Points::new(name, [p.recall, p.precision])
+                            .shape(MarkerShape::Square)
                             .radius(5.0)
                             .filled(true)
                             .color(color),
@@ -339,12 +443,25 @@ fn table_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             ui.label("No sequence has predictions for its done frames");
         }
         Some(Ok(rows)) => {
+            let compared = app.comparison().and_then(|c| c.table());
+            let b_rows: Option<&[super::TableRow]> = compared.and_then(Result::ok);
+            if let Some(Err(e)) = compared {
+                ui.label(RichText::new(format!("B: {e}")).color(theme::ERROR_TEXT));
+            }
+            let columns = if b_rows.is_some() { 7 } else { 5 };
             egui::Grid::new("review_table_grid")
                 .striped(true)
-                .num_columns(5)
+                .num_columns(columns)
                 .show(ui, |ui| {
-                    for h in ["Sequence", "Frames", "SEPs", "AP", "MAD"] {
-                        ui.label(RichText::new(h).strong());
+                    let headers: &[&str] = if b_rows.is_some() {
+                        &[
+                            "Sequence", "Frames", "SEPs", "AP (A)", "MAD (A)", "AP (B)", "MAD (B)",
+                        ]
+                    } else {
+                        &["Sequence", "Frames", "SEPs", "AP", "MAD"]
+                    };
+                    for h in headers {
+                        ui.label(RichText::new(*h).strong());
                     }
                     ui.end_row();
                     for row in rows {
@@ -352,15 +469,34 @@ fn table_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                         ui.label(row.n_frames.to_string());
                         ui.label(row.n_gt.to_string());
                         ui.label(format!("{:.3}", row.ap));
-                        let mad = match (row.mad_mm, row.mad_px) {
-                            (Some(mm), _) => format!("{mm:.2} mm"),
-                            (None, Some(px)) => format!("{px:.1} px"),
-                            (None, None) => "–".to_owned(),
-                        };
-                        ui.label(mad);
+                        ui.label(mad_text(row));
+                        if let Some(b_rows) = b_rows {
+                            match b_rows.iter().find(|b| b.sequence == row.sequence) {
+                                Some(b) => {
+                                    ui.label(format!("{:.3}", b.ap)).on_hover_text(format!(
+                                        "B: {} frames, {} SEPs",
+                                        b.n_frames, b.n_gt
+                                    ));
+                                    ui.label(mad_text(b));
+                                }
+                                None => {
+                                    ui.label("–").on_hover_text("B has no predictions here");
+                                    ui.label("–");
+                                }
+                            }
+                        }
                         ui.end_row();
                     }
                 });
         }
+    }
+}
+
+/// A row's MAD in mm where the dataset has a ground sampling distance, else in px.
+fn mad_text(row: &super::TableRow) -> String {
+    match (row.mad_mm, row.mad_px) {
+        (Some(mm), _) => format!("{mm:.2} mm"),
+        (None, Some(px)) => format!("{px:.1} px"),
+        (None, None) => "–".to_owned(),
     }
 }
