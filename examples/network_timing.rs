@@ -43,13 +43,16 @@ fn main() -> anyhow::Result<()> {
     };
     let runs: usize = args.get(1).and_then(|r| r.parse().ok()).unwrap_or(10);
     if let Some(threads) = args.get(2).and_then(|t| t.parse().ok()) {
-        network.set_threads(threads);
+        network.set_threads(threads)?;
     }
+    // STEMMARK_ONNXRUNTIME=LIB (with --features onnxruntime) times onnxruntime instead of tract.
+    network.use_onnxruntime_from_env()?;
     let input = network_input::ramp(512);
     let (best, median) = time(runs, || network.infer(&input));
     println!(
-        "{}: {} threads; infer 4x512x512: best {best:.1} ms, median {median:.1} ms ({:.1}/s)",
+        "{} on {}: {} threads; infer 4x512x512: best {best:.1} ms, median {median:.1} ms ({:.1}/s)",
         network.origin(),
+        network.engine(),
         network.threads(),
         1e3 / median
     );

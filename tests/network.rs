@@ -223,3 +223,31 @@ fn predict_refuses_a_bad_model_and_a_frame_without_nir_naming_the_file() {
         .code(2)
         .stderr(predicate::str::contains("0002.png"));
 }
+
+#[test]
+fn predict_on_onnxruntime_says_what_is_wrong_with_the_library_and_writes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    support::blank_dataset(&data, "blank", &["0001"], 64, 48);
+    let not_a_library = tmp.path().join("libonnxruntime.so");
+    std::fs::write(&not_a_library, b"not a shared library").unwrap();
+    let out = tmp.path().join("pred");
+    let expected = if cfg!(feature = "onnxruntime") {
+        "cannot run the model on onnxruntime"
+    } else {
+        "built without onnxruntime support"
+    };
+    stemmark()
+        .arg("predict")
+        .arg(&data)
+        .arg("--onnxruntime")
+        .arg(&not_a_library)
+        .arg("--out")
+        .arg(&out)
+        .env_remove("STEMMARK_ONNXRUNTIME")
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains(expected))
+        .stderr(predicate::str::contains("libonnxruntime.so"));
+    assert!(!out.join("A-W4").exists());
+}

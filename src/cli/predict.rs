@@ -31,6 +31,10 @@ pub struct PredictArgs {
     /// Threads of one inference (default: all cores)
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Run the model on onnxruntime, loaded from this library (e.g. the libonnxruntime.so of
+    /// the PyPI onnxruntime wheel) instead of tract; needs a build with `--features onnxruntime`
+    #[arg(long, env = "STEMMARK_ONNXRUNTIME", value_name = "LIB")]
+    pub onnxruntime: Option<PathBuf>,
     /// Output folder: <sequence>/<frame>.json, as `stemmark eval` reads it
     #[arg(long)]
     pub out: PathBuf,
@@ -51,7 +55,11 @@ pub fn run(args: &PredictArgs, ui: &Ui) -> Result<usize> {
         None => Network::builtin()?,
     };
     if let Some(threads) = args.threads {
-        network.set_threads(threads);
+        network.set_threads(threads)?;
+    }
+    if let Some(library) = &args.onnxruntime {
+        network.use_onnxruntime(library)?;
+        ui.say(format!("inference on {}", network.engine()));
     }
     let dataset = Dataset::open(&args.dataset)?;
     let sequences = select_sequences(&dataset, &args.sequence)?;

@@ -35,7 +35,17 @@ pub struct Network {
     plans: Mutex<HashMap<(usize, usize), Plan>>,
     executor: Executor,
     threads: usize,
+    /// The ONNX bytes, for an onnxruntime session made later.
+    #[cfg(feature = "onnxruntime")]
+    onnx: Vec<u8>,
+    /// Set by [`Network::use_onnxruntime`]: inference runs there instead of on tract.
+    #[cfg(feature = "onnxruntime")]
+    onnxruntime: Option<super::onnxruntime::OnnxRuntime>,
 }
+
+/// The largest difference between onnxruntime's and tract's outputs on the trial input that
+/// [`Network::use_onnxruntime`] accepts (the agreement figure).
+pub const ENGINE_TOLERANCE: f32 = 1e-4;
 
 impl std::fmt::Debug for Network {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
@@ -117,6 +127,10 @@ impl Network {
             plans: Mutex::new(HashMap::new()),
             executor: executor(threads),
             threads,
+            #[cfg(feature = "onnxruntime")]
+            onnx: data.to_vec(),
+            #[cfg(feature = "onnxruntime")]
+            onnxruntime: None,
         };
         network.trial_run()?;
         Ok(network)
@@ -136,9 +150,64 @@ impl Network {
         self.threads
     }
 
-    pub fn set_threads(&mut self, threads: usize) {
+    /// Sets the threads of one inference (on onnxruntime, its session is made again).
+    pub fn set_threads(&mut self, threads: usize) -> Result<(), NetworkError> {
         self.threads = threads.max(1);
         self.executor = executor(self.threads);
+        #[cfg(feature = "onnxruntime")]
+        if let Some(library) = self.onnxruntime.take().map(|o| o.library().to_owned()) {
+            self.use_onnxruntime(&library)?;
+        }
+        Ok(())
+    }
+
+    /// What runs inference: "tract", or "onnxruntime" and its library.
+    pub fn engine(&self) -> String {
+        #[cfg(feature = "onnxruntime")]
+        if let Some(o) = &self.onnxruntime {
+            return format!("onnxruntime ({})", o.library().display());
+        }
+        "tract".to_owned()
+    }
+
+    /// Runs inference on onnxruntime, loaded from `library` (the `onnxruntime` feature; without
+    /// it, an error that says so). The session is checked against tract on the trial input and
+    /// refused when the two differ by more than [`ENGINE_TOLERANCE`].
+    #[cfg(feature = "onnxruntime")]
+    pub fn use_onnxruntime(&mut self, library: &Path) -> Result<(), NetworkError> {
+        self.onnxruntime = None;
+        let session = super::onnxruntime::OnnxRuntime::new(library, &self.onnx, self.threads)?;
+        let input = self.trial_input();
+        let by_tract = self.infer(&input)?;
+        self.onnxruntime = Some(session);
+        let checked = self.infer(&input).and_then(|by_onnxruntime| {
+            let difference = by_tract
+                .iter()
+                .zip(&by_onnxruntime)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0f32, f32::max);
+            if difference > ENGINE_TOLERANCE {
+                Err(NetworkError::EnginesDisagree {
+                    origin: self.origin.clone(),
+                    difference,
+                    tolerance: ENGINE_TOLERANCE,
+                })
+            } else {
+                Ok(())
+            }
+        });
+        if checked.is_err() {
+            self.onnxruntime = None;
+        }
+        checked
+    }
+
+    /// Without the `onnxruntime` feature: an error saying how to build with it.
+    #[cfg(not(feature = "onnxruntime"))]
+    pub fn use_onnxruntime(&mut self, library: &Path) -> Result<(), NetworkError> {
+        Err(NetworkError::OnnxRuntimeUnavailable {
+            library: library.to_owned(),
+        })
     }
 
     /// Downsamples a frame by the model's factor and stacks R, G, B, NIR in [0, 1]: the input
@@ -175,7 +244,26 @@ impl Network {
                 max_pixels: MAX_INPUT_PIXELS,
             });
         }
-        let tensor = padded_planar(input, ph, pw)?;
+        let data = padded_planar(input, ph, pw);
+        #[cfg(feature = "onnxruntime")]
+        if let Some(onnxruntime) = &self.onnxruntime {
+            let (shape, values) =
+                onnxruntime
+                    .run(data, ph, pw)
+                    .map_err(|reason| NetworkError::Inference {
+                        origin: self.origin.clone(),
+                        reason: format!("on onnxruntime: {reason}"),
+                    })?;
+            let view = ndarray::ArrayViewD::from_shape(shape.as_slice(), &values).map_err(|e| {
+                NetworkError::BadOutput {
+                    origin: self.origin.clone(),
+                    problem: e.to_string(),
+                }
+            })?;
+            return self.cropped(view, (h, w), (ph, pw));
+        }
+        let tensor =
+            Tensor::from_shape(&[1, 4, ph, pw], &data).map_err(|e| self.inference_error(&e))?;
         let plan = self.plan(ph, pw)?;
         let outputs =
             multithread_tract_scope(self.executor.clone(), || plan.run(tvec![tensor.into()]))
@@ -187,6 +275,17 @@ impl Network {
         let view = output
             .to_plain_array_view::<f32>()
             .map_err(|e| self.inference_error(&e))?;
+        self.cropped(view, (h, w), (ph, pw))
+    }
+
+    /// The top-left `h × w` of the `[1, 1, ph, pw]` output of a `[1, 4, ph, pw]` input; refuses
+    /// an output of another shape or with a value that is not finite.
+    fn cropped(
+        &self,
+        view: ndarray::ArrayViewD<'_, f32>,
+        (h, w): (usize, usize),
+        (ph, pw): (usize, usize),
+    ) -> Result<Array2<f32>, NetworkError> {
         if view.shape() != [1, 1, ph, pw] {
             return Err(NetworkError::BadOutput {
                 origin: self.origin.clone(),
@@ -269,13 +368,26 @@ impl Network {
     /// Runs the model once on a small input, so that a model which cannot run, or gives an
     /// output of another size, is refused on load rather than on the first frame.
     fn trial_run(&self) -> Result<(), NetworkError> {
+        self.infer(&self.trial_input()).map(|_| ())
+    }
+
+    /// A small square input with some structure (a uniform one would hide most of a model's
+    /// weights from a comparison of engines): two strides, at least 32 px, on a side.
+    fn trial_input(&self) -> StackedImage {
         let side = (2 * self.info.stride as usize).max(32);
-        let input = StackedImage {
-            width: side,
-            height: side,
-            pixels: vec![[0.5; 4]; side * side],
-        };
-        self.infer(&input).map(|_| ())
+        let (width, height) = (side, side);
+        let pixels = (0..width * height)
+            .map(|i| {
+                let (x, y) = ((i % width) as f32, (i / width) as f32);
+                let wave = |f: f32| 0.5 + 0.4 * (f * x + 0.7 * f * y).sin();
+                [wave(0.21), wave(0.13), wave(0.37), wave(0.05)]
+            })
+            .collect();
+        StackedImage {
+            width,
+            height,
+            pixels,
+        }
     }
 
     fn inference_error(&self, e: &TractError) -> NetworkError {
@@ -294,9 +406,9 @@ fn executor(threads: usize) -> Executor {
     }
 }
 
-/// The input as a `[1, 4, ph, pw]` tensor, channel-planar, the right and bottom borders filled
+/// The input as the data of a `[1, 4, ph, pw]` tensor, channel-planar, the right and bottom borders filled
 /// by repeating the last column and row (zeros would read as a dark edge).
-fn padded_planar(input: &StackedImage, ph: usize, pw: usize) -> Result<Tensor, NetworkError> {
+fn padded_planar(input: &StackedImage, ph: usize, pw: usize) -> Vec<f32> {
     let (w, h) = (input.width, input.height);
     let plane = ph * pw;
     let mut data = vec![0f32; 4 * plane];
@@ -314,10 +426,7 @@ fn padded_planar(input: &StackedImage, ph: usize, pw: usize) -> Result<Tensor, N
             }
         }
     }
-    Tensor::from_shape(&[1, 4, ph, pw], &data).map_err(|e| NetworkError::Inference {
-        origin: "the input".to_owned(),
-        reason: root_cause(&e),
-    })
+    data
 }
 
 /// The innermost message of a tract error chain, with its context above it, on one line.

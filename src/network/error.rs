@@ -39,4 +39,21 @@ pub enum NetworkError {
     Inference { origin: String, reason: String },
     #[error("the model's output is not a likelihood map: {problem}: {origin}")]
     BadOutput { origin: String, problem: String },
+    #[error("cannot run the model on onnxruntime ({reason}): {}", library.display())]
+    OnnxRuntime { library: PathBuf, reason: String },
+    #[error(
+        "this stemmark was built without onnxruntime support, so {} cannot be used: build it \
+         with `cargo build --release --features onnxruntime`",
+        library.display()
+    )]
+    OnnxRuntimeUnavailable { library: PathBuf },
+    #[error(
+        "onnxruntime and tract disagree on this model by {difference:e} (more than {tolerance:e}) \
+         on a trial input: {origin}"
+    )]
+    EnginesDisagree {
+        origin: String,
+        difference: f32,
+        tolerance: f32,
+    },
 }

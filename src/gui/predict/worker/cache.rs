@@ -27,11 +27,13 @@ pub(in crate::gui::predict) enum Ahead {
 
 /// Loads a model and its cache key from the same bytes, so that a file changed meanwhile can
 /// never lend its key to the model loaded before (the checks and messages of
-/// [`Network::load`]).
+/// [`Network::load`]). On onnxruntime where `STEMMARK_ONNXRUNTIME` names a library: its outputs
+/// agree with tract's within [`crate::network::ENGINE_TOLERANCE`], so the key stays the model's.
 pub(super) fn load_keyed(source: &ModelSource) -> Result<(Network, ModelKey), NetworkError> {
     match source {
         ModelSource::Builtin => {
-            let network = Network::builtin()?;
+            let mut network = Network::builtin()?;
+            network.use_onnxruntime_from_env()?;
             let key = ModelKey::of(BUILTIN_ONNX, network.info().downsample);
             Ok((network, key))
         }
@@ -48,7 +50,8 @@ pub(super) fn load_keyed(source: &ModelSource) -> Result<(Network, ModelKey), Ne
                 });
             }
             let data = std::fs::read(path).map_err(io)?;
-            let network = Network::from_bytes(&data, path.display().to_string())?;
+            let mut network = Network::from_bytes(&data, path.display().to_string())?;
+            network.use_onnxruntime_from_env()?;
             let key = ModelKey::of(&data, network.info().downsample);
             Ok((network, key))
         }
