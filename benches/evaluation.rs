@@ -7,7 +7,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use std::hint::black_box;
 use stemmark::dataset::model::ScoredSep;
-use stemmark::evaluation::{FrameInput, Review, evaluate, evaluate_thresholds};
+use stemmark::evaluation::{
+    FrameInput, Review, disagreement, evaluate, evaluate_thresholds, frame_errors,
+};
 use stemmark::geometry::Point;
 
 const FRAMES: usize = 300;
@@ -80,6 +82,38 @@ fn bench(c: &mut Criterion) {
     };
     c.bench_function("review slider move 300x50x60", |b| {
         b.iter(|| review.slide(black_box(40.0), black_box(0.3), black_box(&thresholds)))
+    });
+    // With a second predictions set compared: both slid, and per frame the errors only one
+    // makes. B's detections are A's moved 3 px, every seventh left out. Target: 16 ms.
+    let other: Vec<FrameInput> = data
+        .iter()
+        .map(|f| FrameInput {
+            detections: f
+                .detections
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| i % 7 != 3)
+                .map(|(_, d)| ScoredSep { x: d.x + 3.0, ..*d })
+                .collect(),
+            ..f.clone()
+        })
+        .collect();
+    let Ok(review_b) = Review::new(other) else {
+        unreachable!("finite bench data")
+    };
+    c.bench_function("review slider move with a comparison 300x50x60", |b| {
+        b.iter(|| {
+            let a = review.slide(black_box(40.0), black_box(0.3), black_box(&thresholds))?;
+            let b = review_b.slide(black_box(40.0), black_box(0.3), black_box(&thresholds))?;
+            let ea = frame_errors(&a.evaluation, review.frames());
+            let eb = frame_errors(&b.evaluation, review_b.frames());
+            let d: Vec<_> = ea
+                .iter()
+                .zip(&eb)
+                .map(|(x, y)| disagreement(x, y, 40.0))
+                .collect();
+            Ok::<_, stemmark::evaluation::EvaluationError>((a, b, d))
+        })
     });
 }
 
