@@ -178,6 +178,7 @@ impl Workbench {
             Command::UseBuiltinModel => self.use_builtin_model(),
             Command::ToggleReview => self.toggle_review(),
             Command::ToggleGallery => self.toggle_gallery(),
+            Command::NextReviewMap => self.next_review_map(),
             Command::OpenPredictions => self.open_predictions(),
             Command::BestCutOff => self.best_f1_cut_off(),
             Command::NextError => self.walk_errors(true),

@@ -47,6 +47,7 @@ pub enum Command {
     TogglePredictions,
     ToggleReview,
     ToggleGallery,
+    NextReviewMap,
     OpenPredictions,
     BestCutOff,
     NextError,
@@ -150,6 +151,7 @@ impl Command {
             Self::TogglePredictions,
             Self::ToggleReview,
             Self::ToggleGallery,
+            Self::NextReviewMap,
             Self::OpenPredictions,
             Self::BestCutOff,
             Self::NextError,
@@ -212,6 +214,7 @@ impl Command {
             Self::TogglePredictions => "Show predictions".into(),
             Self::ToggleReview => "Review mode".into(),
             Self::ToggleGallery => "Error gallery".into(),
+            Self::NextReviewMap => "Next review map".into(),
             Self::OpenPredictions => "Open predictions…".into(),
             Self::BestCutOff => "Best F1".into(),
             Self::NextError => "Next error".into(),
@@ -317,6 +320,11 @@ impl Command {
                  first; click one to open it"
                     .into()
             }
+            Self::NextReviewMap => {
+                "The map under the review's outcomes: prediction, ground truth, their \
+                 difference, no map"
+                    .into()
+            }
             Self::OpenPredictions => {
                 "Review a predictions folder written by stemmark predict or detect (the path \
                  typed in the review panel, else a folder dialog)"
@@ -413,6 +421,7 @@ impl Command {
             Self::TogglePredictions => shift(Key::O),
             Self::ToggleReview => key(Key::E),
             Self::ToggleGallery => shift(Key::E),
+            Self::NextReviewMap => key(Key::V),
             Self::OpenPredictions => cmd_shift(Key::O),
             Self::BestCutOff => shift(Key::B),
             Self::NextError => key(Key::CloseBracket),

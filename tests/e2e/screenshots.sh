@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Takes the README screenshots of the workbench under Xvfb: the annotation view, the NDVI view,
-# the ground-truth overlay, the split dialog, review mode and its error gallery, on the demo
-# dataset, into OUT (default assets/screenshots/).
+# the ground-truth overlay, the split dialog, review mode, its difference map and its error
+# gallery, on the demo dataset, into OUT (default assets/screenshots/).
 #
 # Usage: tests/e2e/screenshots.sh BINARY [OUT]   (BINARY opens the demo with no arguments)
 set -euo pipefail
@@ -69,6 +69,11 @@ sleep 2
 key e
 key shift+b
 shot review-view
+key v                     # the ground truth under the outcomes
+key v                     # the difference, prediction − ground truth
+shot review-difference
+key v
+key v                     # back to the prediction
 key shift+e
 sleep 8
 shot review-gallery

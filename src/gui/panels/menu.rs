@@ -84,6 +84,7 @@ pub(super) fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             for c in [
                 Command::ToggleReview,
                 Command::ToggleGallery,
+                Command::NextReviewMap,
                 Command::OpenPredictions,
                 Command::BestCutOff,
                 Command::NextError,

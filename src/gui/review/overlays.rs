@@ -85,6 +85,17 @@ impl Workbench {
         self.review.maps.choice = choice;
     }
 
+    /// Review mode on, and the next map of [`MapChoice::ALL`] under the outcomes.
+    pub(in crate::gui) fn next_review_map(&mut self) {
+        self.review.open = true;
+        let all = MapChoice::ALL;
+        let at = all.iter().position(|&c| c == self.review.maps.choice);
+        let next = at.map_or(0, |i| (i + 1) % all.len());
+        if let Some(&c) = all.get(next) {
+            self.review.maps.choice = c;
+        }
+    }
+
     /// The map chosen in the review panel.
     pub fn review_map_choice(&self) -> MapChoice {
         self.review.maps.choice
