@@ -129,8 +129,12 @@ fn prediction_ground_truth_and_difference_are_the_maps_they_name() {
         h.step();
     }
     assert_eq!(h.state().review_map_choice(), MapChoice::Difference);
-    // V walks the maps: after the difference, no map, then the prediction again.
-    for expected in [MapChoice::Off, MapChoice::Prediction, MapChoice::GroundTruth] {
+    // V walks the maps: after the difference, no map, the prediction, the ground truth.
+    for expected in [
+        MapChoice::Off,
+        MapChoice::Prediction,
+        MapChoice::GroundTruth,
+    ] {
         h.key_press(egui::Key::V);
         h.step();
         assert_eq!(h.state().review_map_choice(), expected);
