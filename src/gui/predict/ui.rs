@@ -25,8 +25,9 @@ pub(in crate::gui) fn model_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         Some(model) => {
             ui.label(RichText::new(&model.origin).strong())
                 .on_hover_text(format!(
-                    "Input downsampled by {}, padded to a multiple of {}; loaded in {:.0} ms",
-                    model.info.downsample, model.info.stride, model.load_ms
+                    "Input downsampled by {}, padded to a multiple of {}; loaded in {:.0} ms; \
+                     runs on {}",
+                    model.info.downsample, model.info.stride, model.load_ms, model.engine
                 ));
             if !model.info.description.is_empty() {
                 ui.label(RichText::new(&model.info.description).weak());

@@ -59,6 +59,8 @@ pub struct LoadedModel {
     /// Time to read, check and trial-run it.
     pub load_ms: f64,
     pub builtin: bool,
+    /// What runs it: "tract", or onnxruntime and its library ([`Network::engine`]).
+    pub engine: String,
 }
 
 /// One frame's prediction as the workbench keeps it.
@@ -304,6 +306,7 @@ impl Worker {
                     info: network.info().clone(),
                     load_ms: started.elapsed().as_secs_f64() * 1e3,
                     builtin: *source == ModelSource::Builtin,
+                    engine: network.engine(),
                 };
                 tracing::info!(model = %loaded.origin, ms = loaded.load_ms, "model loaded");
                 self.network = Some(network);
