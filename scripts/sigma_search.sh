@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Chooses the ground truth's sigma on validation, as the paper did (15-19 px): trains the built-in
 # model's recipe (scripts/builtin_model.sh) once per sigma on the same generated fields and
-# export, then prints each run's validation mean AP at 12 mm (by stemmark predict + eval, the
-# training package's own validation) and its held-out test table, best sigma first.
+# export, then scores each model on a validation set four times the size of the one training
+# checks against (seed 202 like it, 24 frames of each field: A-W4, B-W5, C-W8) by stemmark
+# predict + eval, and prints the table, best first, with each run's held-out test table beside
+# it. The 18 frames the training validates on tell the runs apart by a few SEPs only.
 #
 #   scripts/sigma_search.sh WORK_DIR [SIGMAS, default "15 17 19"] [extra training arguments]
 #
@@ -32,23 +34,36 @@ for s in $SIGMAS; do
     "$HERE/builtin_model.sh" "$run" --sigma "$s" --log-json "$WORK/s$s.jsonl" "$@"
 done
 
+STEMMARK=${STEMMARK:-target/release/stemmark}
+CHOICE="$WORK/choice"
+[ -f "$CHOICE/dataset.json" ] ||
+    "$STEMMARK" synth --out "$CHOICE" --seed 202 --sequences A-W4,B-W5,C-W8 --frames 24
+for s in $SIGMAS; do
+    [ -f "$WORK/choice-s$s/report/report.json" ] && continue
+    "$STEMMARK" predict "$CHOICE" --model "$WORK/s$s/model.onnx" --out "$WORK/choice-s$s/pred"
+    "$STEMMARK" eval "$CHOICE" "$WORK/choice-s$s/pred" --out "$WORK/choice-s$s/report"
+done
+
 "$PYTHON" - "$WORK" $SIGMAS <<'PY'
 import json, sys
 from pathlib import Path
 
 work, sigmas = Path(sys.argv[1]), sys.argv[2:]
+def tables(path):
+    report = json.loads(path.read_text())
+    return {r["sequence"]: r["table"] for r in report["sequences"]}
 rows = []
 for s in sigmas:
-    vals = [json.loads(l) for l in (work / f"s{s}.jsonl").read_text().splitlines() if '"val"' in l]
-    best = max(vals, key=lambda r: r["mean_ap"])
-    report = json.loads((work / f"s{s}" / "test-report" / "report.json").read_text())
-    test = {r["sequence"]: r["table"] for r in report["sequences"]}
-    rows.append((best["mean_ap"], s, best, test))
+    trained = [json.loads(l) for l in (work / f"s{s}.jsonl").read_text().splitlines() if '"val"' in l]
+    in_run = max(r["mean_ap"] for r in trained)
+    val = tables(work / f"choice-s{s}" / "report" / "report.json")
+    mean_ap = sum(t["ap"] for t in val.values()) / len(val)
+    test = tables(work / f"s{s}" / "test-report" / "report.json")
+    rows.append((mean_ap, s, in_run, val, test))
 rows.sort(key=lambda r: -r[0])
-print("sigma  val mean AP  (per sequence)              test AP / MAD mm per sequence")
-for mean_ap, s, best, test in rows:
-    per_val = " ".join(f"{q['sequence']} {q['ap']:.3f}" for q in best["sequences"])
-    per_test = " ".join(f"{k} {t['ap']:.3f}/{t['mad_mm']:.2f}" for k, t in test.items())
-    print(f"{s:>5}  {mean_ap:.3f} at {best['tag']:<9} ({per_val})  {per_test}")
+fmt = lambda d: " ".join(f"{k} {t['ap']:.3f}/{t['mad_mm']:.2f}" for k, t in d.items())
+print("sigma  val mean AP (72 frames; 18 in training)  val AP/MAD mm  |  test AP/MAD mm")
+for mean_ap, s, in_run, val, test in rows:
+    print(f"{s:>5}  {mean_ap:.3f} ({in_run:.3f})  {fmt(val)}  |  {fmt(test)}")
 print(f"chosen on validation: sigma {rows[0][1]} px")
 PY

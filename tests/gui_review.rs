@@ -186,6 +186,8 @@ fn an_accepted_prediction_is_an_annotation_on_disk_and_undo_takes_it_back() {
     h.state_mut().set_review_source(SourceChoice::Folder(0));
     h.state_mut().set_review_cut(5.0, best.score);
     h.step();
+    // The score slider on screen does not round the cut-off away from the prediction's score.
+    assert_eq!(h.state().review_cut(), (5.0, best.score));
     h.state_mut().queue(Command::AcceptPredictionsOnFrame);
     h.step();
     wait(&mut h, "the save", Workbench::all_saved);

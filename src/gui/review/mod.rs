@@ -272,6 +272,11 @@ impl Workbench {
         self.review.min_score = min_score;
     }
 
+    /// The distance threshold (px) and the score cut-off in use.
+    pub fn review_cut(&self) -> (f64, f64) {
+        (self.review.threshold_px, self.review.min_score)
+    }
+
     /// Chooses the predictions to review.
     pub fn set_review_source(&mut self, source: SourceChoice) {
         self.review.source = source;

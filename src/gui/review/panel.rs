@@ -108,24 +108,40 @@ fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .document()
         .and_then(|d| d.dataset.meta.gsd_mm_per_px)
         .filter(|g| g.is_finite() && *g > 0.0);
+    // A slider that clamps always stores its value again each frame, rounded to the decimals it
+    // shows: these clamp only what the user enters, and write back only when the user moves
+    // them, so a cut-off set at a prediction's exact score (Best F1, a click on a curve) keeps
+    // that prediction.
     let mut t = app.review.threshold_px;
     let slider = egui::Slider::new(&mut t, 1.0..=200.0)
         .logarithmic(true)
         .text("Distance (px)")
-        .max_decimals(1);
-    ui.add(slider)
-        .on_hover_text("A prediction within this distance of its nearest annotated SEP finds it");
-    if let Some(g) = gsd {
-        ui.label(RichText::new(format!("= {:.1} mm on the ground", t * g)).weak());
+        .max_decimals(1)
+        .clamping(egui::SliderClamping::Edits);
+    if ui
+        .add(slider)
+        .on_hover_text("A prediction within this distance of its nearest annotated SEP finds it")
+        .changed()
+    {
+        app.review.threshold_px = t;
     }
-    app.review.threshold_px = t;
+    if let Some(g) = gsd {
+        let mm = app.review.threshold_px * g;
+        ui.label(RichText::new(format!("= {mm:.1} mm on the ground")).weak());
+    }
     ui.horizontal(|ui| {
-        ui.add(
-            egui::Slider::new(&mut app.review.min_score, 0.0..=1.0)
-                .text("Score cut-off")
-                .max_decimals(3),
-        )
-        .on_hover_text("Predictions scored below this are left out");
+        let mut cut = app.review.min_score;
+        let slider = egui::Slider::new(&mut cut, 0.0..=1.0)
+            .text("Score cut-off")
+            .max_decimals(3)
+            .clamping(egui::SliderClamping::Edits);
+        if ui
+            .add(slider)
+            .on_hover_text("Predictions scored below this are left out")
+            .changed()
+        {
+            app.review.min_score = cut;
+        }
         command_button(app, ui, Command::BestCutOff);
     });
     ui.checkbox(&mut app.review.all_frames, "All frames")
