@@ -62,6 +62,20 @@ fn frames_from_disk(root: &Path, pred: &Path, min_score: f64) -> Vec<FrameInput>
         .collect()
 }
 
+/// `report.json` of the real `stemmark eval` of `pred` against the dataset, written into `out`.
+fn eval_report(root: &Path, pred: &Path, out: &Path) -> serde_json::Value {
+    Cmd::cargo_bin("stemmark")
+        .unwrap()
+        .arg("eval")
+        .arg(root)
+        .arg(pred)
+        .arg("--out")
+        .arg(out)
+        .assert()
+        .success();
+    serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap()
+}
+
 #[test]
 fn counts_follow_the_sliders_and_agree_with_the_library_and_stemmark_eval() {
     let dir = tempfile::tempdir().unwrap();
@@ -91,18 +105,7 @@ fn counts_follow_the_sliders_and_agree_with_the_library_and_stemmark_eval() {
         assert_eq!(per_frame, expected.fp + expected.fn_count);
     }
 
-    let report_dir = dir.path().join("report");
-    Cmd::cargo_bin("stemmark")
-        .unwrap()
-        .arg("eval")
-        .arg(&root)
-        .arg(&pred)
-        .arg("--out")
-        .arg(&report_dir)
-        .assert()
-        .success();
-    let report: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(report_dir.join("report.json")).unwrap()).unwrap();
+    let report = eval_report(&root, &pred, &dir.path().join("report"));
     let rows = h.state().review_table().unwrap().unwrap();
     let sequence = rows.iter().find(|r| r.sequence == "A-W4").unwrap();
     let eval_row = &report["sequences"][0];
@@ -359,18 +362,7 @@ fn two_predictions_sets_compared_curve_table_and_the_errors_only_one_makes() {
     assert!(b_fp >= 3 && a_fn + a_fp + b_fn + b_fp > 0);
 
     // Both rows of Table I: B's agrees with stemmark eval on B's folder.
-    let report_dir = dir.path().join("report-b");
-    Cmd::cargo_bin("stemmark")
-        .unwrap()
-        .arg("eval")
-        .arg(&root)
-        .arg(&pred_b)
-        .arg("--out")
-        .arg(&report_dir)
-        .assert()
-        .success();
-    let report: serde_json::Value =
-        serde_json::from_slice(&std::fs::read(report_dir.join("report.json")).unwrap()).unwrap();
+    let report = eval_report(&root, &pred_b, &dir.path().join("report-b"));
     let b_rows = c.table().unwrap().unwrap();
     let b_row = b_rows.iter().find(|r| r.sequence == "A-W4").unwrap();
     assert_eq!(

@@ -140,6 +140,8 @@ pub const REVIEW_IGNORED: Color32 = Color32::from_rgb(170, 170, 170);
 /// Errors of the compared set (B) that the reviewed one does not make, drawn as squares:
 /// Okabe–Ito reddish purple.
 pub const REVIEW_ONLY_B: Color32 = Color32::from_rgb(204, 121, 167);
+/// The compared set's PR curve (dashed): Okabe–Ito vermilion.
+pub const REVIEW_COMPARED_CURVE: Color32 = Color32::from_rgb(213, 94, 0);
 
 // The map view: maps A and B in two Okabe–Ito colours (and two marker shapes), the lines joining
 // matched pairs, the footprint of the frame on screen, and the landmark clicked.

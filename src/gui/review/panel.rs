@@ -351,50 +351,31 @@ fn curves_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 // The cut-off mark shares its curve's name: one legend entry for both.
                 let name = format!("{prefix}{} · AP {:.3}", c.label, c.evaluation.ap);
                 let width = if c.threshold_px == chosen { 3.0 } else { 1.5 };
-                plot.line(
-                    Line::new(
-                        name.clone(),
-                        PlotPoints::from(decimated(&c.evaluation.curve)),
-                    )
-                    .color(color)
-                    .width(width)
-                    // A PR curve drops vertically where false positives pile up at one
-                    // recall: draw it as a line, never as a filled band.
-                    .allow_band(false),
+                let style = (LineStyle::Solid, MarkerShape::Circle);
+                draw_curve(
+                    plot,
+                    name,
+                    &c.evaluation.curve,
+                    min_score,
+                    color,
+                    width,
+                    style,
                 );
-                if let Some(p) = at_cut_off(&c.evaluation.curve, min_score) {
-                    plot.points(
-                        Points::new(name, [p.recall, p.precision])
-                            .shape(MarkerShape::Circle)
-                            .radius(5.0)
-                            .filled(true)
-                            .color(color),
-                    );
-                }
             }
             if let Some(c) = compared {
                 // B at the chosen distance: dashed, vermilion, square cut-off mark.
                 let name = format!("B: {} · AP {:.3}", c.label, c.evaluation.ap);
-                let color = theme::rgb(213, 94, 0);
-                plot.line(
-                    Line::new(
-                        name.clone(),
-                        PlotPoints::from(decimated(&c.evaluation.curve)),
-                    )
-                    .color(color)
-                    .width(3.0)
-                    .style(LineStyle::dashed_loose())
-                    .allow_band(false),
+                let style = (LineStyle::dashed_loose(), MarkerShape::Square);
+                let color = theme::REVIEW_COMPARED_CURVE;
+                draw_curve(
+                    plot,
+                    name,
+                    &c.evaluation.curve,
+                    min_score,
+                    color,
+                    3.0,
+                    style,
                 );
-                if let Some(p) = at_cut_off(&c.evaluation.curve, min_score) {
-                    plot.points(
-                        Points::new(name, [p.recall, p.precision])
-                            .shape(MarkerShape::Square)
-                            .radius(5.0)
-                            .filled(true)
-                            .color(color),
-                    );
-                }
             }
             plot.pointer_coordinate()
         });
@@ -403,6 +384,36 @@ fn curves_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         && let Some(score) = nearest_score(out, chosen, at.x, at.y)
     {
         app.review.min_score = score;
+    }
+}
+
+/// One PR curve and the mark of where the cut-off stops on it, under one legend entry.
+fn draw_curve(
+    plot: &mut egui_plot::PlotUi<'_>,
+    name: String,
+    curve: &[PrPoint],
+    min_score: f64,
+    color: egui::Color32,
+    width: f32,
+    (line, mark): (LineStyle, MarkerShape),
+) {
+    plot.line(
+        Line::new(name.clone(), PlotPoints::from(decimated(curve)))
+            .color(color)
+            .width(width)
+            .style(line)
+            // A PR curve drops vertically where false positives pile up at one recall: draw it
+            // as a line, never as a filled band.
+            .allow_band(false),
+    );
+    if let Some(p) = at_cut_off(curve, min_score) {
+        plot.points(
+            Points::new(name, [p.recall, p.precision])
+                .shape(mark)
+                .radius(5.0)
+                .filled(true)
+                .color(color),
+        );
     }
 }
 
