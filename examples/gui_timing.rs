@@ -18,6 +18,10 @@ use stemmark::gui::overlay::{DistanceCache, OverlayRequest, render};
 use stemmark::gui::{Command, Source, Workbench};
 use stemmark::synthetic::{SynthConfig, generate_dataset};
 
+#[path = "support/workbench.rs"]
+mod workbench;
+use workbench::percentile;
+
 const FRAMES: usize = 300;
 
 /// One generated 1296×966 sequence of 4 frames, hard-linked into 300 frames; 500 plants on the
@@ -61,17 +65,7 @@ fn dataset(root: &Path) {
 }
 
 fn wait(h: &mut Harness<'_, Workbench>, done: impl Fn(&Workbench) -> bool) {
-    let start = Instant::now();
-    while !done(h.state()) {
-        assert!(start.elapsed() < Duration::from_secs(120));
-        h.step();
-        std::thread::sleep(Duration::from_millis(1));
-    }
-}
-
-fn percentile(mut v: Vec<f64>, p: f64) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * p).round() as usize]
+    workbench::wait_within(h, Duration::from_secs(120), done);
 }
 
 fn main() {
