@@ -15,14 +15,15 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 
-def conv_model(in_channels, out_channels, *, in_shape, out_shape, stride=1, outputs=1, meta=True):
+def conv_model(in_channels, out_channels, *, in_shape, out_shape, stride=1, outputs=1, meta=True,
+               sigmoid=True, bias=0.0):
     rng = np.random.default_rng(0)
     weight = rng.normal(0, 0.1, (out_channels, in_channels, 3, 3)).astype(np.float32)
-    bias = np.zeros(out_channels, np.float32)
+    bias = np.full(out_channels, bias, np.float32)
     nodes = [
         helper.make_node("Conv", ["input", "w", "b"], ["pre"], pads=[1, 1, 1, 1],
                          strides=[stride, stride]),
-        helper.make_node("Sigmoid", ["pre"], ["likelihood"]),
+        helper.make_node("Sigmoid" if sigmoid else "Identity", ["pre"], ["likelihood"]),
     ]
     outs = [helper.make_tensor_value_info("likelihood", TensorProto.FLOAT, out_shape)]
     if outputs == 2:
@@ -53,6 +54,9 @@ def main(out: Path) -> None:
         "two_output_channels.onnx": conv_model(4, 2, in_shape=dyn(4), out_shape=dyn(2)),
         "half_size_output.onnx": conv_model(4, 1, in_shape=dyn(4), out_shape=["N", 1, "h", "w"],
                                             stride=2),
+        # No sigmoid, and a bias that puts every output below 0: scores that are no likelihood.
+        "no_sigmoid.onnx": conv_model(4, 1, in_shape=dyn(4), out_shape=dyn(1), sigmoid=False,
+                                      bias=-2.0),
         "not_onnx.onnx": b"This is a text file with an .onnx name, not a model.\n",
         "empty.onnx": b"",
     }

@@ -49,6 +49,26 @@ pub enum PredictionsError {
     },
     #[error(transparent)]
     Map(#[from] crate::map_io::MapIoError),
+    #[error(
+        "{} is marked unfinished ({mark}): the `stemmark {command}` run writing it was cut short, \
+         so it lacks frames; run `stemmark {command}` again with --out {} to finish it",
+        dir.display(),
+        dir.display()
+    )]
+    Unfinished {
+        dir: PathBuf,
+        mark: String,
+        command: &'static str,
+    },
+}
+
+/// The commands that write predictions folders; while one runs, its folder holds the mark
+/// `.stemmark-<command>-unfinished`, removed once the folder is complete.
+const WRITERS: [&str; 2] = ["predict", "detect"];
+
+/// The mark a predictions folder holds while `stemmark <command>` is writing it.
+pub fn unfinished_mark(command: &str) -> String {
+    format!(".stemmark-{command}-unfinished")
 }
 
 /// Where the predictions file of a frame goes.
@@ -146,6 +166,17 @@ pub fn load_index(
 ) -> Result<(PredictionIndex, usize), PredictionsError> {
     if !dir.is_dir() {
         return Err(PredictionsError::NoFolder(dir.to_owned()));
+    }
+    // A folder a killed run left would be scored as if the missing frames had no plants.
+    if let Some(command) = WRITERS
+        .into_iter()
+        .find(|c| dir.join(unfinished_mark(c)).exists())
+    {
+        return Err(PredictionsError::Unfinished {
+            dir: dir.to_owned(),
+            mark: unfinished_mark(command),
+            command,
+        });
     }
     let mut files = Vec::new();
     files_with_extension(dir, "json", &MARKERS, &mut files)?;

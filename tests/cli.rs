@@ -427,7 +427,7 @@ fn convert_refuses_every_bad_import_without_writing() {
         assert_eq!(before, snapshot(&target), "{name}: the dataset changed");
         cases += 1;
     }
-    assert_eq!(cases, 21);
+    assert_eq!(cases, 22);
 }
 
 #[test]
@@ -476,9 +476,29 @@ fn convert_lists_what_each_bad_import_left_out_and_says_so_in_its_exit_code() {
             assert!(stderr.contains("nothing imported"), "{name}: {stderr}");
             assert_eq!(before, snapshot(&target), "{name}: the dataset changed");
         }
+        // A frame gets nothing from an import that brought nothing into it: no frame is saved
+        // without plants because all of its shapes were left out.
+        for (path, bytes) in snapshot(&target) {
+            if before.contains_key(&path) || path.extension().is_none_or(|e| e != "json") {
+                continue;
+            }
+            let json: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+            let empty = json
+                .get("plants")
+                .and_then(|p| p.as_array())
+                .is_some_and(Vec::is_empty);
+            // LabelMe has a file per frame: an empty frame must come from a file without shapes.
+            let source = case.join("A-W4").join(path.file_name().unwrap());
+            if empty && format == "labelme" && source.is_file() {
+                let labelme: serde_json::Value =
+                    serde_json::from_slice(&std::fs::read(&source).unwrap()).unwrap();
+                let shapes = labelme["shapes"].as_array().map_or(0, Vec::len);
+                assert_eq!(shapes, 0, "{name}: {} saved without plants", path.display());
+            }
+        }
         cases += 1;
     }
-    assert_eq!(cases, 21);
+    assert_eq!(cases, 22);
 }
 
 #[test]
@@ -869,6 +889,12 @@ fn a_killed_gt_run_is_redone_into_its_own_folder() {
     let _ = child.wait().unwrap();
     let killed_midway = !out.join("gt.json").exists();
     println!("killed before gt.json was written: {killed_midway}");
+    // What a write in flight leaves when killed: the rerun removes it.
+    let leftover = out.join("A-W4").join(".stemmark-0007.npy.tmp");
+    if mark.exists() {
+        std::fs::create_dir_all(leftover.parent().unwrap()).unwrap();
+        std::fs::write(&leftover, b"half a map").unwrap();
+    }
 
     stemmark()
         .arg("gt")
@@ -881,6 +907,10 @@ fn a_killed_gt_run_is_redone_into_its_own_folder() {
         serde_json::from_str(&std::fs::read_to_string(out.join("gt.json")).unwrap()).unwrap();
     assert_eq!(manifest["frames"], 40);
     assert!(!mark.exists(), "the finished run removes its mark");
+    assert!(
+        !leftover.exists(),
+        "the rerun removes the killed run's temporary files"
+    );
     for name in &names {
         let map = read_map(&out.join(format!("A-W4/{name}.npy")));
         assert_eq!(map.dim(), (483, 648));
@@ -937,4 +967,102 @@ fn export_refuses_to_start_above_the_free_space() {
         !out.exists() || std::fs::read_dir(&out).unwrap().next().is_none(),
         "the refused export wrote"
     );
+}
+
+/// A sequence id that is not a plain name (`../../x`, an absolute path) would name output folders
+/// outside `--out`: every command that writes refuses the dataset, naming its sequence.json, and
+/// nothing is written anywhere (the whole temporary tree, outside folders included, is compared).
+#[test]
+fn a_sequence_id_that_leaves_the_output_folder_is_refused_everywhere() {
+    let tmp = tempfile::tempdir().unwrap();
+    let outside = tmp.path().join("outside");
+    std::fs::create_dir_all(&outside).unwrap();
+    std::fs::write(outside.join("keep.txt"), b"an existing file").unwrap();
+    for (n, id) in ["../../outside/x", "/tmp/stemmark-escape-test"]
+        .iter()
+        .enumerate()
+    {
+        let data = tmp.path().join(format!("work{n}")).join("data");
+        synth(&data, "A-W4");
+        let meta = data.join("sequences/A-W4/sequence.json");
+        let mut json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&meta).unwrap()).unwrap();
+        json["id"] = serde_json::Value::String((*id).to_owned());
+        std::fs::write(&meta, serde_json::to_vec_pretty(&json).unwrap()).unwrap();
+        let out = data.parent().unwrap().join("out");
+        let before = snapshot(tmp.path());
+        let commands: [&[&str]; 4] = [
+            &["predict"],
+            &["gt"],
+            &["export", "--train", "A-W4"],
+            &["convert", "--to", "labelme"],
+        ];
+        for args in commands {
+            let assert = stemmark()
+                .arg(args[0])
+                .arg(&data)
+                .args(&args[1..])
+                .arg("--out")
+                .arg(&out)
+                .assert()
+                .code(2)
+                .stderr(predicate::str::contains("sequence.json"))
+                .stderr(predicate::str::contains("must be a plain name"));
+            drop(assert);
+            assert_eq!(
+                before,
+                snapshot(tmp.path()),
+                "{args:?} with id {id:?} wrote"
+            );
+        }
+        assert!(!Path::new("/tmp/stemmark-escape-test").exists());
+    }
+}
+
+/// A predictions folder a killed run left (its unfinished mark still there) is refused by `eval`
+/// and `landmarks`, naming the mark and the command that finishes it, instead of being scored as
+/// if the missing frames had no plants.
+#[test]
+fn eval_and_landmarks_refuse_a_predictions_folder_marked_unfinished() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    synth(&data, "A-W4");
+    let gt = tmp.path().join("gt");
+    stemmark()
+        .arg("gt")
+        .arg(&data)
+        .arg("--out")
+        .arg(&gt)
+        .assert()
+        .success();
+    let pred = tmp.path().join("pred");
+    stemmark()
+        .arg("detect")
+        .arg(&gt)
+        .arg("--out")
+        .arg(&pred)
+        .assert()
+        .success();
+    std::fs::write(pred.join(".stemmark-detect-unfinished"), b"").unwrap();
+    stemmark()
+        .arg("eval")
+        .arg(&data)
+        .arg(&pred)
+        .arg("--out")
+        .arg(tmp.path().join("report"))
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains(".stemmark-detect-unfinished"))
+        .stderr(predicate::str::contains("run `stemmark detect` again"));
+    assert!(!tmp.path().join("report").join("report.json").exists());
+    stemmark()
+        .arg("landmarks")
+        .arg(&data)
+        .args(["--sequence", "A-W4", "--pred"])
+        .arg(&pred)
+        .arg("--out")
+        .arg(tmp.path().join("map"))
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("marked unfinished"));
 }

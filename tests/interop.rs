@@ -372,7 +372,7 @@ fn bad_inputs_corpus_gives_clear_errors_and_writes_nothing() {
             .entry(name.split('_').next().unwrap().to_owned())
             .or_default() += 1;
     }
-    assert_eq!(cases.len(), 21, "{cases:?}");
+    assert_eq!(cases.len(), 22, "{cases:?}");
     for format in ["labelme", "coco", "cvat"] {
         assert!(
             per_format.get(format).copied().unwrap_or(0) >= 5,

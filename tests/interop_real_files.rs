@@ -225,3 +225,43 @@ fn a_cvat_video_file_is_refused_with_what_to_do() {
         "{reason}"
     );
 }
+
+/// A point CVAT marks occluded (hidden in the image), in CVAT for images 1.1 and in datumaro's
+/// COCO, comes in uncertain, as the evaluation ignores it; a visible one stays certain.
+#[test]
+fn occluded_points_come_in_uncertain() {
+    let dir = tempfile::tempdir().unwrap();
+    let ds = target(&dir.path().join("ds"));
+    let file = dir.path().join("A-W4.xml");
+    std::fs::write(
+        &file,
+        r#"<?xml version="1.0" encoding="utf-8"?>
+<annotations>
+  <version>1.1</version>
+  <image id="0" name="0001.png" width="64" height="48">
+    <points label="sugar_beet" source="manual" occluded="1" points="10.00,12.00" z_order="0"></points>
+    <points label="sugar_beet" source="manual" occluded="0" points="30.00,20.00" z_order="0"></points>
+  </image>
+</annotations>"#,
+    )
+    .unwrap();
+    let read =
+        read_annotations_with(InteropFormat::Cvat, &file, None, &ds.meta, &lenient()).unwrap();
+    let plants = &read.sequences[0].frames[0].annotation.plants;
+    let flags: Vec<bool> = plants.iter().map(|p| p.uncertain).collect();
+    assert_eq!(flags, [true, false]);
+
+    let coco = dir.path().join("coco.json");
+    let annotations = r#"{"id": 1, "image_id": 1, "category_id": 1, "segmentation": [], "area": 0.0, "bbox": [10.0, 12.0, 0.0, 0.0], "iscrowd": 0, "attributes": {"occluded": true}, "keypoints": [10.0, 12.0, 2], "num_keypoints": 1},
+    {"id": 2, "image_id": 1, "category_id": 1, "segmentation": [], "area": 0.0, "bbox": [30.0, 20.0, 0.0, 0.0], "iscrowd": 0, "attributes": {"occluded": false}, "keypoints": [30.0, 20.0, 2], "num_keypoints": 1}"#;
+    std::fs::write(&coco, datumaro_coco(TWO_IMAGES, annotations)).unwrap();
+    let read =
+        read_annotations_with(InteropFormat::Coco, &coco, None, &ds.meta, &lenient()).unwrap();
+    let flags: Vec<bool> = read.sequences[0].frames[0]
+        .annotation
+        .plants
+        .iter()
+        .map(|p| p.uncertain)
+        .collect();
+    assert_eq!(flags, [true, false]);
+}

@@ -46,6 +46,10 @@ fn models_that_break_the_contract_are_refused_saying_why() {
             "half_size_output.onnx",
             "its output is [1, 1, 16, 16] for a [1, 4, 32, 32] input",
         ),
+        (
+            "no_sigmoid.onnx",
+            "its output must be a likelihood in [0, 1]",
+        ),
     ];
     for (name, expected) in cases {
         let path = bad_model(name);

@@ -243,12 +243,40 @@ pub fn prepare_output_dir(dir: &Path, marker: &str, command: &str) -> Result<()>
             );
         }
     }
+    if unfinished.is_file() {
+        // A run of this command was killed here: the temporary files of its writes in flight
+        // go (this folder is stemmark's own, its mark says so).
+        remove_temporaries(dir, 2);
+    }
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     std::fs::write(
         &unfinished,
         format!("stemmark {command} is writing this folder\n"),
     )
     .with_context(|| format!("cannot write {}", unfinished.display()))
+}
+
+/// Removes the `.stemmark-*.tmp` files an atomic write left under `dir`, `depth` levels deep.
+fn remove_temporaries(dir: &Path, depth: usize) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.filter_map(Result::ok) {
+        let path = entry.path();
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        let Ok(kind) = entry.file_type() else {
+            continue;
+        };
+        if kind.is_dir() && depth > 1 {
+            remove_temporaries(&path, depth - 1);
+        } else if kind.is_file() && name.starts_with(".stemmark-") && name.ends_with(".tmp") {
+            match std::fs::remove_file(&path) {
+                Ok(()) => tracing::info!("removed what a killed run left: {}", path.display()),
+                Err(e) => tracing::warn!("cannot remove {}: {e}", path.display()),
+            }
+        }
+    }
 }
 
 /// Removes the mark of [`prepare_output_dir`] once the command's own marker is written.
@@ -264,5 +292,5 @@ pub fn finish_output_dir(dir: &Path, command: &str) -> Result<()> {
 
 /// The file that marks an output folder a run of `command` has not finished writing.
 pub fn unfinished_mark(command: &str) -> String {
-    format!(".stemmark-{command}-unfinished")
+    crate::predictions::unfinished_mark(command)
 }

@@ -10,6 +10,7 @@ use super::Ui;
 use super::commands::select_sequences;
 use crate::dataset::{Dataset, FrameStatus, load_frame_image};
 use crate::network::Network;
+use crate::training::suggest::{DEFAULT_BAND, DEFAULT_CUT_OFF, rank};
 
 #[derive(Debug, Args)]
 pub struct SuggestArgs {
@@ -25,10 +26,10 @@ pub struct SuggestArgs {
     #[arg(long, default_value_t = 10)]
     pub n: usize,
     /// The score cut-off review mode uses: detections scored within --band of it are unsure
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = DEFAULT_CUT_OFF)]
     pub cut_off: f64,
     /// Half width of the unsure band around the cut-off
-    #[arg(long, default_value_t = 0.2)]
+    #[arg(long, default_value_t = DEFAULT_BAND)]
     pub band: f64,
 }
 
@@ -42,26 +43,6 @@ pub struct Unsure {
     /// Sum over those of 1 − |score − cut-off| / band: 1 for a detection at the cut-off.
     pub closeness: f64,
     pub detections: usize,
-}
-
-/// Ranks by unsure detections, then closeness, then frame order: (frame index, unsure
-/// detections, closeness).
-pub fn rank(scores: &[Vec<f64>], cut_off: f64, band: f64) -> Vec<(usize, usize, f64)> {
-    let mut out: Vec<(usize, usize, f64)> = scores
-        .iter()
-        .enumerate()
-        .map(|(i, s)| {
-            let near: Vec<f64> = s
-                .iter()
-                .map(|v| (v - cut_off).abs())
-                .filter(|d| *d <= band)
-                .collect();
-            let closeness = near.iter().map(|d| 1.0 - d / band.max(f64::EPSILON)).sum();
-            (i, near.len(), closeness)
-        })
-        .collect();
-    out.sort_by(|a, b| b.1.cmp(&a.1).then(b.2.total_cmp(&a.2)).then(a.0.cmp(&b.0)));
-    out
 }
 
 pub fn run(args: &SuggestArgs, ui: &Ui) -> Result<Vec<Unsure>> {
@@ -114,12 +95,15 @@ pub fn run(args: &SuggestArgs, ui: &Ui) -> Result<Vec<Unsure>> {
     let out: Vec<Unsure> = ranked
         .iter()
         .take(args.n)
-        .map(|&(i, unsure, closeness)| Unsure {
-            frame: frames[i].0.name.clone(),
-            status: frames[i].1,
-            unsure,
-            closeness,
-            detections: scores[i].len(),
+        .filter_map(|u| {
+            let (frame, status) = frames.get(u.index)?;
+            Some(Unsure {
+                frame: frame.name.clone(),
+                status: *status,
+                unsure: u.unsure,
+                closeness: u.closeness,
+                detections: scores.get(u.index).map_or(0, Vec::len),
+            })
         })
         .collect();
     ui.say(format!(
@@ -137,25 +121,4 @@ pub fn run(args: &SuggestArgs, ui: &Ui) -> Result<Vec<Unsure>> {
         ));
     }
     Ok(out)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::rank;
-
-    #[test]
-    fn frames_with_more_detections_near_the_cut_off_come_first() {
-        let scores = vec![
-            vec![0.95, 0.9],      // sure: nothing near 0.5
-            vec![0.5, 0.45, 0.9], // two unsure, one at the cut-off
-            vec![0.62],           // one unsure
-            vec![0.5, 0.4],       // two unsure, less close than frame 1
-            vec![],
-        ];
-        let order: Vec<usize> = rank(&scores, 0.5, 0.2)
-            .into_iter()
-            .map(|(i, _, _)| i)
-            .collect();
-        assert_eq!(order, vec![1, 3, 2, 0, 4]);
-    }
 }

@@ -93,6 +93,7 @@ pub fn run(args: &TrainArgs, ui: &Ui) -> Result<()> {
         lr: args.lr,
         val_every: args.val_every,
         threads: args.threads,
+        program: None,
     };
     // Ctrl-C and SIGTERM stop the training at its next step with a checkpoint.
     let cancel = Arc::new(AtomicBool::new(false));

@@ -27,6 +27,7 @@ pub use load::{
     save_dataset_meta, save_predictions, save_sequence_meta,
 };
 pub use model::*;
-pub use names::{canonical_sequence_id, parse_weeks, sequence_ids_match};
+pub use names::{canonical_sequence_id, parse_weeks, plain_name_problem, sequence_ids_match};
 pub use poses::{FramePose, POSES_FILE, PoseError, PoseTable, read_poses};
+pub use scan::annotations_linked_outside;
 pub use validate::{Problem, ValidationReport, check_annotation, check_camera, validate_dataset};

@@ -15,6 +15,25 @@ pub fn sequence_ids_match(a: &str, b: &str) -> bool {
             .all(|(x, y)| x == y || (matches!(x, '-' | '_') && matches!(y, '-' | '_')))
 }
 
+/// Why `name` cannot name a file or folder that stemmark writes (a sequence's output folder, a
+/// frame's file), if it cannot: it must be one plain path component, so that no output built
+/// from it leaves the folder it is written into (`../x`, `/abs`, `a/b`, `.`, `C:\x`).
+pub fn plain_name_problem(name: &str) -> Option<&'static str> {
+    if name.is_empty() {
+        Some("is empty")
+    } else if name == "." || name == ".." {
+        Some("is a relative folder, not a name")
+    } else if name.contains(['/', '\\']) {
+        Some("contains a path separator")
+    } else if name.contains('\0') {
+        Some("contains a NUL character")
+    } else if name.starts_with('.') {
+        Some("starts with a dot (hidden, and a folder stemmark keeps for itself)")
+    } else {
+        None
+    }
+}
+
 /// Weeks after germination parsed from a sequence id: the last `-`/`_`-separated part of the form
 /// `W<digits>` (or `w<digits>`): `A-W4` → 4, `B_W12` → 12, `field-3` → none.
 pub fn parse_weeks(id: &str) -> Option<u32> {
@@ -79,6 +98,23 @@ pub(crate) fn last_number(name: &str) -> Option<&str> {
         .find(|(_, c)| !c.is_ascii_digit())
         .map_or(0, |(i, c)| i + c.len_utf8());
     head.get(start..)
+}
+
+#[cfg(test)]
+mod plain_name_tests {
+    use super::plain_name_problem;
+
+    #[test]
+    fn only_one_plain_component_names_an_output() {
+        for ok in ["A-W4", "field 3", "B_W12.v2"] {
+            assert_eq!(plain_name_problem(ok), None, "{ok}");
+        }
+        for bad in [
+            "", ".", "..", "../../x", "/tmp/x", "a/b", "a\\b", ".hidden", "a\0b",
+        ] {
+            assert!(plain_name_problem(bad).is_some(), "{bad:?}");
+        }
+    }
 }
 
 #[cfg(test)]

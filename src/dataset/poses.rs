@@ -100,6 +100,13 @@ impl PoseTable {
     }
 }
 
+/// The largest |x| or |y| of a pose, in metres: ten thousand kilometres, beyond any field in any
+/// projected coordinate system (UTM northings stay under 10^7 m); a larger value is a unit or
+/// parsing mistake, and would lose every centimetre to float precision.
+pub const MAX_POSITION_M: f64 = 1e7;
+/// The largest |yaw| in radians: a thousand turns; more is a unit mistake (degrees × 1000?).
+pub const MAX_YAW_RAD: f64 = 1e4;
+
 /// Why a pose file could not be read. Messages put the path last.
 #[derive(Debug, thiserror::Error)]
 pub enum PoseError {
@@ -239,11 +246,31 @@ pub fn parse_poses(path: &Path, bytes: &[u8]) -> Result<PoseTable, PoseError> {
                 ))
             }
         };
-        let mut pose = FramePose::new(
-            number(x_col, "x_m")?,
-            number(y_col, "y_m")?,
-            number(yaw_col, "yaw_rad")?,
-        );
+        let position = |col: usize, name: &str| -> Result<f64, PoseError> {
+            let value = number(col, name)?;
+            if value.abs() <= MAX_POSITION_M {
+                Ok(value)
+            } else {
+                Err(row_error(
+                    line,
+                    format!(
+                        "frame {frame}: {name} is {value:e} m, outside any field (at most \
+                         ±{MAX_POSITION_M:e} m from the origin)"
+                    ),
+                ))
+            }
+        };
+        let yaw = number(yaw_col, "yaw_rad")?;
+        if yaw.abs() > MAX_YAW_RAD {
+            return Err(row_error(
+                line,
+                format!(
+                    "frame {frame}: yaw_rad is {yaw:e}, not an angle in radians (at most \
+                     ±{MAX_YAW_RAD:e})"
+                ),
+            ));
+        }
+        let mut pose = FramePose::new(position(x_col, "x_m")?, position(y_col, "y_m")?, yaw);
         if let Some([a, b, c]) = covariance {
             let cov = [
                 number(a, COVARIANCE[0])?,

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use crate::dataset::error::DatasetError;
 use crate::dataset::model::{DatasetMeta, SequenceMeta};
-use crate::dataset::names::{last_number, natural_cmp, sequence_ids_match};
+use crate::dataset::names::{last_number, natural_cmp, plain_name_problem, sequence_ids_match};
 use crate::dataset::schema::{self, FileKind};
 use crate::dataset::tree::{
     Dataset, Frame, Layout, Sequence, folder_name, plantcentroids_meta,
@@ -159,7 +159,23 @@ fn scan_native_sequence(dir: PathBuf, folder: &str, issues: &mut Vec<Issue>) -> 
     let meta_path = dir.join("sequence.json");
     let meta = match schema::parse_file::<SequenceMeta>(FileKind::Sequence, &meta_path) {
         Ok(meta) => {
-            if !sequence_ids_match(&meta.id, folder) {
+            if let Some(problem) = plain_name_problem(&meta.id) {
+                // Every output folder of a sequence is named after its id: one that is not a
+                // plain name would write outside them.
+                issues.push(Issue::Fatal(DatasetError::Invalid {
+                    path: meta_path.clone(),
+                    violations: crate::dataset::error::Violations(vec![
+                        crate::dataset::error::Violation::new(
+                            "/id",
+                            format!(
+                                "sequence id {:?} {problem}: outputs are written into folders \
+                                 named after it, so it must be a plain name such as A-W4",
+                                meta.id
+                            ),
+                        ),
+                    ]),
+                }));
+            } else if !sequence_ids_match(&meta.id, folder) {
                 issues.push(Issue::warning(
                     &meta_path,
                     format!(
@@ -182,6 +198,7 @@ fn scan_native_sequence(dir: PathBuf, folder: &str, issues: &mut Vec<Issue>) -> 
             plantcentroids_sequence_meta(&dir)
         }
     };
+    check_inside(&dir.join("annotations"), &dir, issues);
     let frames = scan_frames(
         &FrameFolders {
             rgb: dir.join("rgb"),
@@ -193,6 +210,48 @@ fn scan_native_sequence(dir: PathBuf, folder: &str, issues: &mut Vec<Issue>) -> 
         issues,
     );
     Sequence { meta, dir, frames }
+}
+
+/// A warning when `folder` is a link to a place outside `sequence_dir`'s dataset: the workbench
+/// writes annotations there, so edits would land outside the dataset.
+fn check_inside(folder: &Path, sequence_dir: &Path, issues: &mut Vec<Issue>) {
+    // The dataset root is two levels above the sequence folder (`<root>/sequences/<id>`).
+    let Some(root) = sequence_dir.parent().and_then(Path::parent) else {
+        return;
+    };
+    if let Some(target) = linked_outside(folder, root) {
+        issues.push(Issue::warning(
+            folder,
+            format!(
+                "is a link to {}, outside the dataset: edits made here are written there",
+                target.display()
+            ),
+        ));
+    }
+}
+
+/// Where `folder` leads when it is a link to a place outside `root`.
+pub(crate) fn linked_outside(folder: &Path, root: &Path) -> Option<PathBuf> {
+    let is_link = std::fs::symlink_metadata(folder).is_ok_and(|m| m.file_type().is_symlink());
+    if !is_link {
+        return None;
+    }
+    let target = std::fs::canonicalize(folder).ok()?;
+    let root = std::fs::canonicalize(root).ok()?;
+    (!target.starts_with(&root)).then_some(target)
+}
+
+/// The sequences whose `annotations/` folder is a link to a place outside the dataset, with
+/// where it leads: edits of their frames would be written there.
+pub fn annotations_linked_outside(dataset: &Dataset) -> Vec<(String, PathBuf)> {
+    dataset
+        .sequences
+        .iter()
+        .filter_map(|s| {
+            let target = linked_outside(&s.dir.join("annotations"), &dataset.root)?;
+            Some((s.id().to_owned(), target))
+        })
+        .collect()
 }
 
 fn scan_plantcentroids(root: PathBuf, sequence_dirs: Vec<PathBuf>) -> Scanned {

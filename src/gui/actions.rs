@@ -66,6 +66,8 @@ pub enum Action {
     CanvasError(String),
     /// What the map view's widgets ask for.
     Maps(super::maps::MapAction),
+    /// What the training windows ask for.
+    Train(super::train::TrainAction),
 }
 
 impl Workbench {
@@ -95,6 +97,7 @@ impl Workbench {
             Action::GoToError(index) => self.go_to_error(index),
             Action::CanvasError(text) => self.canvas_error(text),
             Action::Maps(action) => self.apply_map_action(action),
+            Action::Train(action) => self.apply_train_action(action),
         }
     }
 
@@ -176,6 +179,9 @@ impl Workbench {
             Command::RunModelOnSequence => self.run_model_on_sequence(),
             Command::LoadModel => self.load_model(),
             Command::UseBuiltinModel => self.use_builtin_model(),
+            Command::TrainModel => self.open_train_dialog(),
+            Command::ModelsOfDataset => self.open_models_window(),
+            Command::NextUnsure => self.go_to_next_unsure(),
             Command::ToggleReview => self.toggle_review(),
             Command::ToggleGallery => self.toggle_gallery(),
             Command::NextReviewMap => self.next_review_map(),

@@ -27,6 +27,7 @@ use super::overlay::OverlayWorker;
 use super::predict::ModelState;
 use super::review::ReviewState;
 use super::tools::{ToolKind, Tools};
+use super::train::TrainState;
 use super::transfer::{
     AddSequenceDialog, InterchangeDialog, NewDatasetDialog, PickFor, SplitDialog,
 };
@@ -127,6 +128,8 @@ pub struct Workbench {
     pub(super) review: ReviewState,
     /// The landmark map view.
     pub(super) maps: MapsState,
+    /// Training the model on the dataset, and the dataset's models.
+    pub(super) train: TrainState,
     /// (sequence index, frame index) on screen.
     pub(super) current: (usize, usize),
     pub(super) tools: Tools,
@@ -192,6 +195,7 @@ impl Workbench {
             model,
             review: ReviewState::default(),
             maps: MapsState::default(),
+            train: TrainState::default(),
             current: (0, 0),
             tools: Tools::new(),
             class_index: 0,
@@ -352,6 +356,8 @@ impl Workbench {
             self.new_dataset.job.as_ref().map(Job::summary),
             self.add_sequence.job.as_ref().map(Job::summary),
             self.review.folder_job.as_ref().map(Job::summary),
+            self.review.compare_job.as_ref().map(Job::summary),
+            self.train.job.as_ref().map(super::train::TrainJob::summary),
             self.review.gallery.job().map(Job::summary),
         ]
         .into_iter()
@@ -467,6 +473,7 @@ impl Workbench {
         self.conflict_read = None;
         self.model.forget_dataset();
         self.review.forget_dataset();
+        self.train.forget_dataset();
         self.view = CanvasView::default();
         let frames = super::messages::count(frames, "frame", "frames");
         self.message(Level::Info, format!("Opened {name} ({frames})"));

@@ -80,6 +80,7 @@ impl Workbench {
         self.poll_add_sequence();
         self.poll_split_export();
         self.poll_model();
+        self.poll_training();
     }
 
     /// The demo opened with only its first frames: the rest is generated in a job.

@@ -23,6 +23,8 @@ pub enum Command {
     FirstFrame,
     LastFrame,
     NextUnfinished,
+    /// The unfinished frame of the sequence the model in use is least sure of.
+    NextUnsure,
     PointTool,
     PolygonTool,
     SelectTool,
@@ -44,6 +46,8 @@ pub enum Command {
     RunModelOnSequence,
     LoadModel,
     UseBuiltinModel,
+    TrainModel,
+    ModelsOfDataset,
     TogglePredictions,
     ToggleReview,
     ToggleGallery,
@@ -126,6 +130,7 @@ impl Command {
             Self::FirstFrame,
             Self::LastFrame,
             Self::NextUnfinished,
+            Self::NextUnsure,
             Self::PointTool,
             Self::PolygonTool,
             Self::SelectTool,
@@ -148,6 +153,8 @@ impl Command {
             Self::RunModelOnSequence,
             Self::LoadModel,
             Self::UseBuiltinModel,
+            Self::TrainModel,
+            Self::ModelsOfDataset,
             Self::TogglePredictions,
             Self::ToggleReview,
             Self::ToggleGallery,
@@ -191,6 +198,7 @@ impl Command {
             Self::FirstFrame => "First frame".into(),
             Self::LastFrame => "Last frame".into(),
             Self::NextUnfinished => "Next frame not done".into(),
+            Self::NextUnsure => "Frame to annotate next".into(),
             Self::PointTool => "Point tool".into(),
             Self::PolygonTool => "Polygon tool".into(),
             Self::SelectTool => "Select tool".into(),
@@ -211,6 +219,8 @@ impl Command {
             Self::RunModelOnSequence => "Run model on sequence".into(),
             Self::LoadModel => "Load model…".into(),
             Self::UseBuiltinModel => "Use built-in model".into(),
+            Self::TrainModel => "Train on this dataset…".into(),
+            Self::ModelsOfDataset => "Models of this dataset…".into(),
             Self::TogglePredictions => "Show predictions".into(),
             Self::ToggleReview => "Review mode".into(),
             Self::ToggleGallery => "Error gallery".into(),
@@ -267,6 +277,11 @@ impl Command {
             Self::FirstFrame => "Go to the first frame of the sequence".into(),
             Self::LastFrame => "Go to the last frame of the sequence".into(),
             Self::NextUnfinished => "Go to the next frame that is not done".into(),
+            Self::NextUnsure => {
+                "Go to the unfinished frame of this sequence the model is least sure of (most \
+                 detections scored near the cut-off; run the model on the sequence first)"
+                    .into()
+            }
             Self::PointTool => "Click places a SEP of the current class; drag moves it".into(),
             Self::PolygonTool => {
                 "Clicks add vertices; Enter or a click on the first vertex closes, Backspace \
@@ -307,6 +322,16 @@ impl Command {
                     .into()
             }
             Self::UseBuiltinModel => "Go back to the model that ships with stemmark".into(),
+            Self::TrainModel => {
+                "Teach the model this dataset's done and reviewed frames (the training package \
+                 runs in the background, with its loss and validation AP), then use it"
+                    .into()
+            }
+            Self::ModelsOfDataset => {
+                "The models trained on this dataset, with their validation scores; switch to one \
+                 in one click"
+                    .into()
+            }
             Self::TogglePredictions => {
                 "Show the model's likelihood map and predicted SEPs over the frame".into()
             }
@@ -398,6 +423,7 @@ impl Command {
             Self::FirstFrame => key(Key::Home),
             Self::LastFrame => key(Key::End),
             Self::NextUnfinished => shift(Key::N),
+            Self::NextUnsure => shift(Key::U),
             Self::PointTool => key(Key::D),
             Self::PolygonTool => key(Key::G),
             Self::SelectTool => key(Key::S),
@@ -418,6 +444,8 @@ impl Command {
             Self::RunModelOnSequence => shift(Key::R),
             Self::LoadModel => cmd(Key::M),
             Self::UseBuiltinModel => cmd_shift(Key::M),
+            Self::TrainModel => cmd(Key::T),
+            Self::ModelsOfDataset => cmd_shift(Key::T),
             Self::TogglePredictions => shift(Key::O),
             Self::ToggleReview => key(Key::E),
             Self::ToggleGallery => shift(Key::E),

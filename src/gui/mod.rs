@@ -34,6 +34,7 @@ pub mod settings;
 pub mod shutdown;
 pub mod theme;
 pub mod tools;
+pub mod train;
 pub mod transfer;
 pub mod view;
 

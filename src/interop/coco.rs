@@ -239,6 +239,7 @@ pub fn from_json(
             source: path.to_owned(),
             origins: Vec::new(),
             image_path: None,
+            left_out: 0,
         });
     }
     if !duplicate_images.is_empty() {
@@ -302,7 +303,12 @@ pub fn from_json(
                     });
                 }
             }
-            Err(error) => ctx.leave_out(path, Some(i), &label, error)?,
+            Err(error) => {
+                ctx.leave_out(path, Some(i), &label, error)?;
+                if let Some(entry) = frame_index.and_then(|k| frames.get_mut(k)) {
+                    entry.left_out += 1;
+                }
+            }
         }
     }
     let sequence = sequence
@@ -475,10 +481,14 @@ fn annotation_plant(
             polygon_plant(id, &name, poly)
         }
     };
-    plant.uncertain = attributes
-        .and_then(|at| at.get("uncertain"))
-        .and_then(Value::as_bool)
-        .unwrap_or(false);
+    // CVAT's and datumaro's `occluded`: the point is hidden in the image, so not certain.
+    let flag = |key: &str| {
+        attributes
+            .and_then(|at| at.get(key))
+            .and_then(Value::as_bool)
+            .unwrap_or(false)
+    };
+    plant.uncertain = flag("uncertain") || flag("occluded");
     plant.note = attributes
         .and_then(|at| at.get("note"))
         .and_then(Value::as_str)

@@ -126,6 +126,8 @@ struct Shape {
     /// The points, or why they cannot be read.
     points: Result<Vec<[f64; 2]>, String>,
     attributes: Vec<(String, String)>,
+    /// CVAT's `occluded="1"`: the shape is hidden in the image; it comes in uncertain.
+    occluded: bool,
 }
 
 fn attr(e: &BytesStart, key: &str, path: &Path) -> Result<Option<String>, InteropError> {
@@ -217,6 +219,7 @@ pub fn from_xml(
                             source: path.to_owned(),
                             origins: Vec::new(),
                             image_path: None,
+                            left_out: 0,
                         });
                     }
                     "track" => {
@@ -241,6 +244,8 @@ pub fn from_xml(
                             label,
                             points,
                             attributes: Vec::new(),
+                            occluded: attr(&e, "occluded", path)?
+                                .is_some_and(|v| v.trim() == "1" || v.trim() == "true"),
                         });
                         shapes_seen += 1;
                     }
@@ -254,6 +259,9 @@ pub fn from_xml(
                             path: path.to_owned(),
                         };
                         ctx.leave_out(path, Some(shapes_seen), &label, error)?;
+                        if let Some(entry) = frames.last_mut() {
+                            entry.left_out += 1;
+                        }
                         shapes_seen += 1;
                     }
                     "attribute" if shape.is_some() => {
@@ -379,7 +387,10 @@ fn finish(
                         });
                     }
                 }
-                Err(error) => ctx.leave_out(path, Some(index), &label, error)?,
+                Err(error) => {
+                    ctx.leave_out(path, Some(index), &label, error)?;
+                    entry.left_out += 1;
+                }
             }
         }
         _ => {}
@@ -432,7 +443,8 @@ fn shape_plants(
             plants.push(Plant::point(id, &class.name, Point::new(p[0], p[1])));
         }
     }
-    let uncertain = value("uncertain").is_some_and(|v| v.trim().eq_ignore_ascii_case("true"));
+    let uncertain =
+        s.occluded || value("uncertain").is_some_and(|v| v.trim().eq_ignore_ascii_case("true"));
     let note = value("note").filter(|n| !n.is_empty());
     for plant in &mut plants {
         plant.uncertain = uncertain;

@@ -62,7 +62,7 @@ pub enum InteropError {
         image: String,
         path: PathBuf,
     },
-    #[error("{count} frame(s) already have annotations (first: {}); pass overwrite to replace them", first.display())]
+    #[error("{count} frame(s) already have annotations (first: {}); pass --overwrite to replace them", first.display())]
     WouldOverwrite { count: usize, first: PathBuf },
     #[error("the output folder exists and is not empty: {}", path.display())]
     OutputNotEmpty { path: PathBuf },

@@ -157,6 +157,11 @@ pub fn prepare_import_with(
                 ctx.leave_out(&entry.source, None, "", error)?;
                 continue;
             }
+            if entry.annotation.plants.is_empty() && entry.left_out > 0 {
+                // Every shape of the frame was left out while reading: saving it would mark a
+                // frame with plants as annotated without any.
+                continue;
+            }
             let mut ann = entry.annotation.clone();
             let mut origins = entry.origins.clone();
             if options.repair_polygons {

@@ -108,6 +108,7 @@ pub fn from_json(
         .ok_or_else(|| parse_error(FORMAT, path, "shapes must be a list"))?;
     let mut ids = PlantIds::default();
     let mut origins = Vec::new();
+    let mut left_out = 0;
     for (i, shape) in shapes.iter().enumerate() {
         let label = shape.get("label").and_then(Value::as_str).unwrap_or("");
         match shape_plant(shape, i, path, ctx, &mut ids) {
@@ -128,7 +129,10 @@ pub fn from_json(
                     label: label.to_owned(),
                 });
             }
-            Err(error) => ctx.leave_out(path, Some(i), label, error)?,
+            Err(error) => {
+                ctx.leave_out(path, Some(i), label, error)?;
+                left_out += 1;
+            }
         }
     }
     Ok(FrameEntry {
@@ -138,6 +142,7 @@ pub fn from_json(
         source: path.to_owned(),
         origins,
         image_path: None,
+        left_out,
     })
 }
 

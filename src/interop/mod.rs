@@ -70,6 +70,9 @@ pub struct FrameEntry {
     pub origins: Vec<ShapeOrigin>,
     /// The frame's RGB image on disk (exports: LabelMe's `imagePath` is relative to it).
     pub image_path: Option<PathBuf>,
+    /// Shapes of this frame left out while reading (a non-strict import): a frame whose every
+    /// shape was left out gets nothing from the import.
+    pub left_out: usize,
 }
 
 /// The shape of an imported file a plant came from.

@@ -36,6 +36,7 @@ pub fn collect_with(
                 source: frame.annotation.clone(),
                 origins: Vec::new(),
                 image_path: Some(frame.rgb.clone()),
+                left_out: 0,
             });
         }
         out.push(SequenceAnnotations {

@@ -15,6 +15,9 @@ use crate::dataset::FrameImage;
 use crate::detection::Detection;
 use crate::export::{StackedImage, downsample_stack};
 
+/// How far outside [0, 1] an output value may be (float rounding of a sigmoid or a clamp).
+const LIKELIHOOD_SLACK: f32 = 1e-4;
+
 /// The largest ONNX file stemmark reads (the built-in one is far smaller).
 pub const MAX_MODEL_BYTES: u64 = 1 << 30;
 /// The largest input, in pixels of the network (after downsampling), run as one piece:
@@ -311,6 +314,18 @@ impl Network {
             return Err(NetworkError::BadOutput {
                 origin: self.origin.clone(),
                 problem: format!("it gave {v} at pixel ({col}, {row})"),
+            });
+        }
+        // A likelihood is in [0, 1]; a model without its sigmoid (or scaled) would give scores
+        // that every cut-off and AP misreads.
+        let outside = |v: f32| !(-LIKELIHOOD_SLACK..=1.0 + LIKELIHOOD_SLACK).contains(&v);
+        if let Some(((row, col), v)) = cropped.indexed_iter().find(|(_, v)| outside(**v)) {
+            return Err(NetworkError::BadOutput {
+                origin: self.origin.clone(),
+                problem: format!(
+                    "it gave {v} at pixel ({col}, {row}); its output must be a likelihood in \
+                     [0, 1] (does its last layer end in a sigmoid?)"
+                ),
             });
         }
         Ok(cropped.to_owned())

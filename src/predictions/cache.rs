@@ -160,6 +160,14 @@ pub enum Miss {
     Unreadable(String),
 }
 
+/// The cache folder of the model whose key is `key` in the dataset at `dataset_root`.
+pub fn model_cache_dir(dataset_root: &Path, key: &str) -> PathBuf {
+    dataset_root
+        .join(crate::annotate::changes::STATE_DIR)
+        .join(CACHE_DIR)
+        .join(key)
+}
+
 /// One model's cache in one dataset. Cheap to clone, safe to use from any thread.
 #[derive(Clone, Debug)]
 pub struct PredictionCache {
@@ -172,10 +180,7 @@ pub struct PredictionCache {
 impl PredictionCache {
     /// The cache of the model with `key` (named `origin`) in the dataset at `dataset_root`.
     pub fn new(dataset_root: &Path, key: ModelKey, origin: &str) -> Self {
-        let dir = dataset_root
-            .join(crate::annotate::changes::STATE_DIR)
-            .join(CACHE_DIR)
-            .join(key.as_str());
+        let dir = model_cache_dir(dataset_root, key.as_str());
         Self {
             dir,
             key,

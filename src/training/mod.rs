@@ -11,8 +11,10 @@
 //! seeded fifth of the training frames held out whole: never crops of one frame on both sides.
 
 mod card;
+mod models;
 mod python;
 mod run;
+pub mod suggest;
 
 use std::path::{Path, PathBuf};
 
@@ -23,8 +25,12 @@ use rand_chacha::ChaCha8Rng;
 use crate::dataset::{Dataset, FrameStatus};
 
 pub use card::{CheckpointScore, FrameCounts, ModelCard, SequenceScore};
+pub use models::{
+    DEFAULT_CPU_SECONDS_PER_STEP, DatasetModel, MODELS_DIR, check_model_name, estimate_seconds,
+    list_models, models_dir, next_model_name, unfinished_trainings,
+};
 pub use python::{PythonCheck, find_python};
-pub use run::{Progress, TrainOutcome, train};
+pub use run::{MODEL_FILE, Progress, TrainOutcome, train};
 
 /// Where the training package is installed by default (training/README.md's command), used
 /// when neither `--python` nor `STEMMARK_PYTHON` names an interpreter: `~/.venvs/stemmark-train`.
@@ -110,6 +116,9 @@ pub struct TrainOptions {
     pub val_every: Option<u32>,
     /// CPU threads of the model in the child (`None`: 1, which is fastest on 2 cores).
     pub threads: Option<usize>,
+    /// The stemmark program the training package validates with (`predict` and `eval`);
+    /// `None`: this very program.
+    pub program: Option<PathBuf>,
 }
 
 /// One frame of the plan.

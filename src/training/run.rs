@@ -152,8 +152,11 @@ pub fn train(
         .val_every
         .unwrap_or_else(|| options.steps.div_ceil(3))
         .max(1);
-    let exe = std::env::current_exe()
-        .map_err(|e| TrainError::Training(format!("cannot tell this program's path: {e}")))?;
+    let exe = match &options.program {
+        Some(program) => program.clone(),
+        None => std::env::current_exe()
+            .map_err(|e| TrainError::Training(format!("cannot tell this program's path: {e}")))?,
+    };
     let mut cmd = Command::new(&check.python);
     cmd.args(["-m", "stemmark_train", "--data"])
         .arg(&export)

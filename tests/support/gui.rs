@@ -16,6 +16,16 @@ pub fn harness(app: Workbench, width: f32, height: f32) -> Harness<'static, Work
 /// Steps the UI until `done` holds (background threads need real time), at most two minutes;
 /// a timeout names `what` and the workbench's messages.
 pub fn wait(h: &mut Harness<'_, Workbench>, what: &str, done: impl Fn(&Workbench) -> bool) {
+    wait_for(h, what, Duration::from_secs(120), done);
+}
+
+/// [`wait`] with another time limit.
+pub fn wait_for(
+    h: &mut Harness<'_, Workbench>,
+    what: &str,
+    limit: Duration,
+    done: impl Fn(&Workbench) -> bool,
+) {
     let start = Instant::now();
     while !done(h.state()) {
         let messages: Vec<String> = h
@@ -25,7 +35,7 @@ pub fn wait(h: &mut Harness<'_, Workbench>, what: &str, done: impl Fn(&Workbench
             .map(|m| m.text.clone())
             .collect();
         assert!(
-            start.elapsed() < Duration::from_secs(120),
+            start.elapsed() < limit,
             "timed out waiting for {what}; messages: {messages:?}"
         );
         h.step();

@@ -108,6 +108,13 @@ impl Document {
                 }
             }
         }
+        for (sequence, target) in crate::dataset::annotations_linked_outside(&dataset) {
+            notices.push(format!(
+                "{sequence}: annotations/ is a link to {}, outside the dataset: edits of its \
+                 frames are written there",
+                target.display()
+            ));
+        }
         let files: Vec<PathBuf> = dataset
             .sequences
             .iter()

@@ -7,6 +7,7 @@ use super::super::actions::Action;
 use super::super::app::Workbench;
 use super::super::opening::Source;
 use super::super::theme;
+use super::super::train::MARKED;
 use super::{color_dot, status_name};
 
 pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
@@ -91,6 +92,7 @@ pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 .collect()
         })
         .unwrap_or_default();
+    let suggestions = app.suggestions();
     egui::ScrollArea::vertical()
         .id_salt("sequences")
         .max_height(ui.available_height() * 0.3)
@@ -127,7 +129,23 @@ pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 if let Some(c) = app.review_counts(f) {
                     text.push_str(&format!(" · {} FN {} FP", c.fn_count, c.fp));
                 }
-                if ui.selectable_label(current.1 == f, text).clicked() {
+                let suggested = suggestions.get(&f);
+                if let Some(s) = suggested {
+                    text.push_str(&format!(" · {} unsure", s.unsure));
+                    if s.rank < MARKED {
+                        text = format!("★ {text}");
+                    }
+                }
+                let response = ui.selectable_label(current.1 == f, text);
+                let response = match suggested {
+                    Some(s) if s.rank < MARKED => response.on_hover_text(format!(
+                        "To annotate next: the model is unsure of {} detections here (Shift+U \
+                         goes to the first)",
+                        s.unsure
+                    )),
+                    _ => response,
+                };
+                if response.clicked() {
                     target = Some((current.0, f));
                 }
             });

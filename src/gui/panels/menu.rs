@@ -52,6 +52,7 @@ pub(super) fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 Command::FirstFrame,
                 Command::LastFrame,
                 Command::NextUnfinished,
+                Command::NextUnsure,
             ] {
                 menu_item(app, ui, c);
             }
@@ -77,6 +78,9 @@ pub(super) fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             ui.separator();
             menu_item(app, ui, Command::LoadModel);
             menu_item(app, ui, Command::UseBuiltinModel);
+            ui.separator();
+            menu_item(app, ui, Command::TrainModel);
+            menu_item(app, ui, Command::ModelsOfDataset);
             ui.separator();
             menu_item(app, ui, Command::TogglePredictions);
         });

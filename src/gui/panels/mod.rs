@@ -38,6 +38,8 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     super::review::gallery_window(app, ui);
     super::maps::maps_window(app, ui);
     super::transfer::ui(app, ui);
+    super::train::train_window(app, ui);
+    super::train::models_window(app, ui);
 }
 
 /// A button for a command, with its tooltip and shortcut.

@@ -61,6 +61,8 @@ pub struct LoadedModel {
     pub builtin: bool,
     /// What runs it: "tract", or onnxruntime and its library ([`Network::engine`]).
     pub engine: String,
+    /// Its key in the prediction cache ([`ModelKey`]): its folder there.
+    pub cache_key: String,
 }
 
 /// One frame's prediction as the workbench keeps it.
@@ -307,6 +309,7 @@ impl Worker {
                     load_ms: started.elapsed().as_secs_f64() * 1e3,
                     builtin: *source == ModelSource::Builtin,
                     engine: network.engine(),
+                    cache_key: key.as_str().to_owned(),
                 };
                 tracing::info!(model = %loaded.origin, ms = loaded.load_ms, "model loaded");
                 self.network = Some(network);

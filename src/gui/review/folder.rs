@@ -115,7 +115,39 @@ impl Workbench {
         }
     }
 
+    /// Opens a predictions folder in a job as the comparison (B) of the review, named `name`
+    /// in the review's lists.
+    pub(in crate::gui) fn open_predictions_to_compare(&mut self, dir: PathBuf, name: String) {
+        let Some(doc) = &self.doc else {
+            return;
+        };
+        let dataset = doc.dataset.clone();
+        match Job::spawn("Reading predictions", &self.repaint, move |_| {
+            read(&dataset, &dir).map(|mut set| {
+                set.name = name;
+                set
+            })
+        }) {
+            Ok(job) => self.review.compare_job = Some(job),
+            Err(e) => self.message(Level::Error, e),
+        }
+    }
+
     pub(super) fn poll_review_folder(&mut self) {
+        match take_finished(&mut self.review.compare_job) {
+            Some(Ok(Ok(set))) => {
+                let text = format!(
+                    "Comparing with {} ({} predictions files)",
+                    set.name,
+                    set.seps.len()
+                );
+                self.review.folders.push(set);
+                self.review.compare = Some(SourceChoice::Folder(self.review.folders.len() - 1));
+                self.message(Level::Info, text);
+            }
+            Some(Ok(Err(e)) | Err(e)) => self.message(Level::Error, e),
+            None => {}
+        }
         match take_finished(&mut self.review.folder_job) {
             Some(Ok(Ok(set))) => {
                 let text = format!(

@@ -179,6 +179,8 @@ pub struct ReviewState {
     pub folder_input: String,
     pub folders: Vec<PredictionSet>,
     pub folder_job: Option<Job<Result<PredictionSet, String>>>,
+    /// A predictions folder being read to be the comparison (B).
+    pub compare_job: Option<Job<Result<PredictionSet, String>>>,
     /// The predictions compared with the reviewed ones, when a comparison is chosen.
     pub compare: Option<SourceChoice>,
     comparison: Option<Comparison>,
@@ -206,6 +208,7 @@ impl Default for ReviewState {
             folder_input: String::new(),
             folders: Vec::new(),
             folder_job: None,
+            compare_job: None,
             compare: None,
             comparison: None,
             walk: None,

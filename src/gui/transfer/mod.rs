@@ -111,7 +111,7 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
 }
 
 /// The outcome line of a dialog, coloured by its level.
-pub(super) fn outcome_ui(ui: &mut egui::Ui, outcome: Option<&(Level, String)>) {
+pub(in crate::gui) fn outcome_ui(ui: &mut egui::Ui, outcome: Option<&(Level, String)>) {
     if let Some((level, text)) = outcome {
         let color = match level {
             Level::Info => ui.visuals().text_color(),
@@ -124,6 +124,6 @@ pub(super) fn outcome_ui(ui: &mut egui::Ui, outcome: Option<&(Level, String)>) {
 
 /// Where a dialog first opens: over the canvas, clear of the menu, the tool bar and the dataset
 /// browser, so their buttons stay reachable while it is open.
-pub(super) fn dialog_origin(ui: &egui::Ui) -> egui::Pos2 {
+pub(in crate::gui) fn dialog_origin(ui: &egui::Ui) -> egui::Pos2 {
     ui.ctx().content_rect().left_top() + egui::vec2(260.0, 90.0)
 }
