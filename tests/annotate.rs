@@ -177,16 +177,35 @@ fn a_file_changed_on_disk_is_a_conflict_not_overwritten() {
     assert_eq!(plants_on_disk(&path), Some(4), "their file was overwritten");
     let report = autosave.flush();
     assert_eq!(report.conflicts, vec![key.clone()]);
-    // More edits while in conflict stay in memory.
+    // A flush (as before a quit) keeps the workbench's version beside the file, hidden from
+    // the dataset: neither is lost, and the next opening says where.
+    let [(kept_key, kept)] = report.kept.as_slice() else {
+        panic!("{:?}", report.kept)
+    };
+    assert_eq!(kept_key, &key);
+    assert!(
+        kept.file_name()
+            .unwrap()
+            .to_string_lossy()
+            .starts_with(".0001.kept-")
+    );
+    assert_eq!(plants_on_disk(kept), Some(2));
+    assert_eq!(stemmark::annotate::kept_versions(&ds), vec![kept.clone()]);
+    // More edits while in conflict stay in memory, and are kept in the same file.
     add_point(&mut ann, &ds.meta, 3.0, 3.0);
     autosave.save(&key, &ann);
-    assert_eq!(autosave.flush().conflicts, vec![key.clone()]);
+    let report = autosave.flush();
+    assert_eq!(report.conflicts, vec![key.clone()]);
+    assert_eq!(report.kept, vec![(key.clone(), kept.clone())]);
+    assert_eq!(plants_on_disk(kept), Some(3));
     assert_eq!(plants_on_disk(&path), Some(4));
 
-    // "Overwrite": ours wins.
+    // "Overwrite": ours wins, and the copy kept beside goes.
+    let kept = kept.clone();
     autosave.overwrite(&key);
     assert!(autosave.flush().all_saved());
     assert_eq!(plants_on_disk(&path), Some(3));
+    assert!(!kept.exists());
 
     // "Reload": theirs wins, ours is dropped.
     stemmark::dataset::io::write_json_atomic(&path, &theirs).unwrap();

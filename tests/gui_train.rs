@@ -164,7 +164,7 @@ fn train_on_this_dataset_trains_uses_and_compares_the_new_model() {
     assert!(matches!(compare, SourceChoice::Folder(_)), "{compare:?}");
     steps(&mut h);
     assert!(
-        h.query_by_label_contains("(before training)").is_some(),
+        h.query_all_by_label_contains("(before training)").count() > 0,
         "Compare with names the model before"
     );
     assert!(h.state().review_open());

@@ -401,9 +401,11 @@ impl Workbench {
         };
         match doc.flush() {
             Some(report) if !report.all_saved() => tracing::error!(
-                "closing with unsaved frames: failed {:?}, in conflict {:?}",
+                "closing with unsaved frames: failed {:?}, in conflict {:?} (the workbench's \
+                 versions kept in {:?})",
                 report.failed,
-                report.conflicts
+                report.conflicts,
+                report.kept
             ),
             Some(_) => tracing::info!("every edit is on disk; closing"),
             None => {}

@@ -267,10 +267,24 @@ impl Network {
         }
         let tensor =
             Tensor::from_shape(&[1, 4, ph, pw], &data).map_err(|e| self.inference_error(&e))?;
-        let plan = self.plan(ph, pw)?;
-        let outputs =
+        // The engine panics on some models (an intermediate tensor too large to allocate, an
+        // operator it mis-sizes): that is this model on this frame size, not a bug to crash on.
+        let run = || -> Result<_, NetworkError> {
+            let plan = self.plan(ph, pw)?;
             multithread_tract_scope(self.executor.clone(), || plan.run(tvec![tensor.into()]))
-                .map_err(|e| self.inference_error(&e))?;
+                .map_err(|e| self.inference_error(&e))
+        };
+        let outputs = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run)).map_err(
+            |payload| NetworkError::Inference {
+                origin: self.origin.clone(),
+                reason: format!(
+                    "the inference engine failed on a [1, 4, {ph}, {pw}] input ({w}×{h} px after \
+                     downsampling): {}; a smaller frame, or a model with smaller intermediate \
+                     tensors, may run",
+                    panic_text(payload.as_ref())
+                ),
+            },
+        )??;
         let output = outputs.first().ok_or_else(|| NetworkError::BadOutput {
             origin: self.origin.clone(),
             problem: "it returned no output".to_owned(),
@@ -448,4 +462,13 @@ fn padded_planar(input: &StackedImage, ph: usize, pw: usize) -> Vec<f32> {
 fn root_cause(e: &TractError) -> String {
     let parts: Vec<String> = e.chain().map(ToString::to_string).collect();
     parts.join(": ")
+}
+
+/// The message a panic carried.
+fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_owned())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "no reason given".to_owned())
 }

@@ -197,6 +197,15 @@ pub fn train(
     if let Some(start) = &start_arg {
         cmd.arg("--init").arg(start);
     }
+    // A handful of finished frames still trains: each is drawn several times per pass (with
+    // other crops and turns), enough to fill a batch.
+    let repeats = options
+        .batch
+        .div_ceil(plan.train.len().max(1) as u32)
+        .max(1);
+    if repeats > 1 {
+        cmd.args(["--repeats", &repeats.to_string()]);
+    }
     if options.resume && work.join("checkpoints").join("last.pt").is_file() {
         cmd.arg("--resume");
     }

@@ -33,6 +33,7 @@ use crate::dataset::{Dataset, DatasetMeta, FrameAnnotation};
 use super::FrameKey;
 use super::changes::{ChangeState, Fingerprint, annotation_files};
 use worker::Worker;
+pub use worker::{KEPT_INFIX, KEPT_PREFIX};
 
 /// Name of the worker thread.
 pub const THREAD_NAME: &str = "stemmark-autosave";
@@ -145,6 +146,9 @@ pub struct FlushReport {
     pub failed: Vec<FrameKey>,
     /// Frames in conflict with a file changed on disk.
     pub conflicts: Vec<FrameKey>,
+    /// Where the workbench's version of each frame in conflict was kept, beside the file that
+    /// changed on disk (neither version is lost; the next opening says so).
+    pub kept: Vec<(FrameKey, PathBuf)>,
 }
 
 impl FlushReport {

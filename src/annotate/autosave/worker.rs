@@ -25,6 +25,10 @@ struct FrameState {
     in_conflict: bool,
     /// Write once over a conflicting file.
     force: bool,
+    /// Where a flush kept the pending edit beside the conflicting file, and whether what is
+    /// kept there is the pending edit (a newer edit is kept again, in the same file).
+    kept: Option<PathBuf>,
+    kept_current: bool,
 }
 
 struct Pending {
@@ -95,9 +99,22 @@ impl Worker {
             }
             self.write_due(Instant::now(), false);
         }
-        // The UI has gone: write what is pending (once; a failure now cannot be retried).
+        // The UI has gone: write what is pending (once; a failure now cannot be retried), and
+        // keep the edits of frames in conflict beside their files.
         self.write_due(Instant::now(), true);
+        let (meta, path_of) = (self.meta.as_ref(), &self.path_of);
+        for (key, frame) in &mut self.frames {
+            if let (Some(pending), true, false) =
+                (&frame.pending, frame.in_conflict, frame.kept_current)
+            {
+                frame.kept = keep_beside(&path_of(key), frame.kept.take(), &pending.ann, meta);
+                frame.kept_current = frame.kept.is_some();
+            }
+        }
         for (key, frame) in &self.frames {
+            if frame.kept_current {
+                continue;
+            }
             if frame.pending.is_some() {
                 let path = (self.path_of)(key);
                 tracing::warn!(
@@ -117,6 +134,7 @@ impl Worker {
                     .as_ref()
                     .map_or_else(Instant::now, |p| p.since);
                 frame.pending = Some(Pending { ann, since });
+                frame.kept_current = false;
             }
             Command::Loaded(key, fingerprint) => {
                 // What the session loaded is accepted: a file reloaded after another program
@@ -142,6 +160,7 @@ impl Worker {
                     frame.force = true;
                     frame.retry_at = None;
                 }
+                frame.drop_kept();
             }
             Command::Discard(key) => {
                 let frame = self.frame(key);
@@ -151,6 +170,7 @@ impl Worker {
                 frame.retry_at = None;
                 // The UI reloads and reports the new baseline; until then, nothing to compare.
                 frame.baseline = None;
+                frame.drop_kept();
             }
             Command::Check(key) => {
                 let path = (self.path_of)(&key);
@@ -171,11 +191,22 @@ impl Worker {
             Command::Flush(reply) => {
                 self.write_due(Instant::now(), true);
                 let mut report = FlushReport::default();
-                for (key, frame) in &self.frames {
-                    if frame.pending.is_none() {
+                let (meta, path_of) = (self.meta.as_ref(), &self.path_of);
+                for (key, frame) in &mut self.frames {
+                    let Some(pending) = &frame.pending else {
                         continue;
-                    }
+                    };
                     if frame.in_conflict {
+                        // A flush comes before a quit: the workbench's version must not be lost
+                        // to the file another program changed, nor replace it unasked.
+                        if !frame.kept_current {
+                            frame.kept =
+                                keep_beside(&path_of(key), frame.kept.take(), &pending.ann, meta);
+                            frame.kept_current = frame.kept.is_some();
+                        }
+                        if let Some(kept) = &frame.kept {
+                            report.kept.push((key.clone(), kept.clone()));
+                        }
                         report.conflicts.push(key.clone());
                     } else {
                         report.failed.push(key.clone());
@@ -183,6 +214,7 @@ impl Worker {
                 }
                 report.conflicts.sort();
                 report.failed.sort();
+                report.kept.sort();
                 let _ = reply.send(report);
             }
         }
@@ -389,4 +421,61 @@ fn checked_bytes(
     let mut bytes = serde_json::to_vec_pretty(&value).map_err(|e| e.to_string())?;
     bytes.push(b'\n');
     Ok(bytes)
+}
+
+/// The prefix of the files that keep the workbench's version of a frame in conflict, beside its
+/// annotation file: `.<frame>.kept-<unix seconds>.json`, hidden from dataset loaders.
+pub const KEPT_PREFIX: &str = ".";
+/// Their infix.
+pub const KEPT_INFIX: &str = ".kept-";
+
+impl FrameState {
+    /// The conflict is resolved (the workbench's version written, or the file's taken): the
+    /// version kept beside goes.
+    fn drop_kept(&mut self) {
+        if let Some(kept) = self.kept.take()
+            && let Err(e) = std::fs::remove_file(&kept)
+            && e.kind() != std::io::ErrorKind::NotFound
+        {
+            tracing::warn!("cannot remove {}: {e}", kept.display());
+        }
+        self.kept_current = false;
+    }
+}
+
+/// Writes `ann` beside `path`, into `earlier` (where an older edit of the frame was kept) or a
+/// new `.<stem>.kept-<unix seconds>.json`; `None` when it cannot be written (logged).
+fn keep_beside(
+    path: &Path,
+    earlier: Option<PathBuf>,
+    ann: &FrameAnnotation,
+    meta: Option<&DatasetMeta>,
+) -> Option<PathBuf> {
+    let stem = path.file_stem()?.to_string_lossy().into_owned();
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let kept = earlier.unwrap_or_else(|| {
+        path.with_file_name(format!("{KEPT_PREFIX}{stem}{KEPT_INFIX}{secs}.json"))
+    });
+    let written = checked_bytes(&kept, ann, meta)
+        .and_then(|bytes| write_atomic(&kept, &bytes).map_err(|e| e.to_string()));
+    match written {
+        Ok(()) => {
+            tracing::warn!(
+                "{} changed on disk while the workbench had edits of it: the workbench's version \
+                 is kept in {}",
+                path.display(),
+                kept.display()
+            );
+            Some(kept)
+        }
+        Err(e) => {
+            tracing::error!(
+                "cannot keep the workbench's version of {}: {e}",
+                path.display()
+            );
+            None
+        }
+    }
 }

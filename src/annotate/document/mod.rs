@@ -108,6 +108,14 @@ impl Document {
                 }
             }
         }
+        for kept in kept_versions(&dataset) {
+            notices.push(format!(
+                "A version of a frame the workbench kept when the file changed on disk while it \
+                 was being edited (the frame holds the file's version): {}; open it to compare, \
+                 or remove it",
+                kept.display()
+            ));
+        }
         for (sequence, target) in crate::dataset::annotations_linked_outside(&dataset) {
             notices.push(format!(
                 "{sequence}: annotations/ is a link to {}, outside the dataset: edits of its \
@@ -474,6 +482,34 @@ impl Document {
     pub fn flush(&self) -> Option<FlushReport> {
         self.autosave.as_ref().map(Autosave::flush)
     }
+}
+
+/// The versions of frames the autosave kept beside their files when a quit found them in
+/// conflict with a change on disk (`.<frame>.kept-<secs>.json` in the annotation folders).
+pub fn kept_versions(dataset: &Dataset) -> Vec<PathBuf> {
+    use crate::annotate::autosave::{KEPT_INFIX, KEPT_PREFIX};
+    let folders: BTreeSet<PathBuf> = dataset
+        .sequences
+        .iter()
+        .flat_map(|s| s.frames.iter().filter_map(|f| f.annotation.parent()))
+        .map(Path::to_path_buf)
+        .collect();
+    let mut kept = Vec::new();
+    for folder in folders {
+        let Ok(entries) = std::fs::read_dir(&folder) else {
+            continue;
+        };
+        for entry in entries.filter_map(Result::ok) {
+            let name = entry.file_name();
+            let name = name.to_string_lossy();
+            if name.starts_with(KEPT_PREFIX) && name.contains(KEPT_INFIX) && name.ends_with(".json")
+            {
+                kept.push(entry.path());
+            }
+        }
+    }
+    kept.sort();
+    kept
 }
 
 /// Removes the temporary files (`.stemmark-*.tmp`) that writes killed half-way left in the

@@ -475,7 +475,10 @@ impl Workbench {
                 }
             }
             Ok((Err(e), _)) => {
-                let resumable = crate::training::work_dir(&job.out).is_dir();
+                let resumable = crate::training::work_dir(&job.out)
+                    .join("checkpoints")
+                    .join("last.pt")
+                    .is_file();
                 let text = if resumable {
                     format!("{}: {e} (Resume goes on from its checkpoint)", job.name)
                 } else {
@@ -490,6 +493,10 @@ impl Workbench {
                 self.train.outcome = Some((level, text));
                 if resumable {
                     self.train.resumable = Some(job.options.clone());
+                }
+                // Its work folder (with the log the message names) keeps the name taken.
+                if let Some(root) = self.doc.as_ref().map(|d| d.dataset.root.clone()) {
+                    self.train.dialog.name = next_model_name(&root);
                 }
             }
             Err(died) => {
