@@ -16,16 +16,20 @@ from onnx import TensorProto, helper, numpy_helper
 
 
 def conv_model(in_channels, out_channels, *, in_shape, out_shape, stride=1, outputs=1, meta=True,
-               sigmoid=True, bias=0.0):
+               sigmoid=True, bias=0.0, downsample="2", int64=False):
     rng = np.random.default_rng(0)
     weight = rng.normal(0, 0.1, (out_channels, in_channels, 3, 3)).astype(np.float32)
     bias = np.full(out_channels, bias, np.float32)
     nodes = [
         helper.make_node("Conv", ["input", "w", "b"], ["pre"], pads=[1, 1, 1, 1],
                          strides=[stride, stride]),
-        helper.make_node("Sigmoid" if sigmoid else "Identity", ["pre"], ["likelihood"]),
+        helper.make_node("Sigmoid" if sigmoid else "Identity", ["pre"],
+                         ["prob" if int64 else "likelihood"]),
     ]
-    outs = [helper.make_tensor_value_info("likelihood", TensorProto.FLOAT, out_shape)]
+    if int64:
+        nodes.append(helper.make_node("Cast", ["prob"], ["likelihood"], to=TensorProto.INT64))
+    out_type = TensorProto.INT64 if int64 else TensorProto.FLOAT
+    outs = [helper.make_tensor_value_info("likelihood", out_type, out_shape)]
     if outputs == 2:
         nodes.append(helper.make_node("Identity", ["pre"], ["logits"]))
         outs.append(helper.make_tensor_value_info("logits", TensorProto.FLOAT, out_shape))
@@ -36,7 +40,7 @@ def conv_model(in_channels, out_channels, *, in_shape, out_shape, stride=1, outp
     model.ir_version = 8
     if meta:
         helper.set_model_props(model, {
-            "stemmark.contract": "1", "stemmark.stride": "1", "stemmark.downsample": "2",
+            "stemmark.contract": "1", "stemmark.stride": "1", "stemmark.downsample": downsample,
             "stemmark.sigma_px": "17", "stemmark.channels": "R,G,B,NIR",
             "stemmark.description": "a one-layer test model"})
     onnx.checker.check_model(model)
@@ -57,6 +61,11 @@ def main(out: Path) -> None:
         # No sigmoid, and a bias that puts every output below 0: scores that are no likelihood.
         "no_sigmoid.onnx": conv_model(4, 1, in_shape=dyn(4), out_shape=dyn(1), sigmoid=False,
                                       bias=-2.0),
+        # Downsampling by 1024: no frame of a field camera is that large.
+        "downsample_1024.onnx": conv_model(4, 1, in_shape=dyn(4), out_shape=dyn(1),
+                                           downsample="1024"),
+        # Integer output: no likelihood.
+        "int64_output.onnx": conv_model(4, 1, in_shape=dyn(4), out_shape=dyn(1), int64=True),
         "not_onnx.onnx": b"This is a text file with an .onnx name, not a model.\n",
         "empty.onnx": b"",
     }

@@ -50,6 +50,10 @@ fn models_that_break_the_contract_are_refused_saying_why() {
             "no_sigmoid.onnx",
             "its output must be a likelihood in [0, 1]",
         ),
+        (
+            "int64_output.onnx",
+            "its output holds integers, not float32 likelihoods",
+        ),
     ];
     for (name, expected) in cases {
         let path = bad_model(name);
@@ -312,4 +316,21 @@ fn predict_on_onnxruntime_says_what_is_wrong_with_the_library_and_writes_nothing
         .stderr(predicate::str::contains(expected))
         .stderr(predicate::str::contains("libonnxruntime.so"));
     assert!(!out.join("A-W4").exists());
+}
+
+/// A model that downsamples by 1024 loads (its metadata is in range) but no field frame is that
+/// large: each frame is refused naming the model and its downsampling, never a bare size error.
+#[test]
+fn a_frame_too_small_for_the_model_names_the_model() {
+    let path = bad_model("downsample_1024.onnx");
+    let network = Network::load(&path).unwrap();
+    let err = network
+        .predict_frame(&gradient_frame(480, 320))
+        .unwrap_err();
+    let message = err.to_string();
+    assert!(
+        message.contains("downsampling by 1024 (the model's stemmark.downsample)")
+            && message.contains(&path.display().to_string()),
+        "{message}"
+    );
 }

@@ -222,6 +222,7 @@ impl Network {
                 width: image.width,
                 height: image.height,
                 downsample: self.info.downsample,
+                origin: self.origin.clone(),
             });
         }
         Ok(stacked)
@@ -236,6 +237,7 @@ impl Network {
                 width: w as u32,
                 height: h as u32,
                 downsample: 1,
+                origin: self.origin.clone(),
             });
         }
         let stride = self.info.stride as usize;
@@ -289,6 +291,19 @@ impl Network {
             origin: self.origin.clone(),
             problem: "it returned no output".to_owned(),
         })?;
+        let kind = output.datum_type();
+        if kind != f32::datum_type() {
+            // tract holds int64 outputs as symbolic dimensions (TDim): say what the file says.
+            let problem = if kind.is_integer() || kind == DatumType::TDim {
+                "its output holds integers, not float32 likelihoods".to_owned()
+            } else {
+                format!("its output is of type {kind:?}, not float32 likelihoods")
+            };
+            return Err(NetworkError::BadOutput {
+                origin: self.origin.clone(),
+                problem,
+            });
+        }
         let view = output
             .to_plain_array_view::<f32>()
             .map_err(|e| self.inference_error(&e))?;

@@ -19,12 +19,13 @@ pub enum NetworkError {
     Contract { origin: String, problem: String },
     #[error(
         "the frame is {width}×{height} px, too small for the network: it needs at least one \
-         pixel after downsampling by {downsample}"
+         pixel after downsampling by {downsample} (the model's stemmark.downsample): {origin}"
     )]
     FrameTooSmall {
         width: u32,
         height: u32,
         downsample: u32,
+        origin: String,
     },
     #[error(
         "the network's input would be {width}×{height} px, more than the {max_pixels} pixels \

@@ -122,11 +122,19 @@ impl TrainJob {
     }
 }
 
+/// How long closing the window waits for a training to stop with its checkpoint.
+const STOP_WAIT: std::time::Duration = std::time::Duration::from_secs(15);
+
 impl Drop for TrainJob {
     /// Closing the window stops the training at its next step with a checkpoint (Resume, or
-    /// `stemmark train --resume`, goes on).
+    /// `stemmark train --resume`, goes on), and waits for it a while, so that no training goes
+    /// on in the background after stemmark has closed.
     fn drop(&mut self) {
         self.job.cancel();
+        let started = std::time::Instant::now();
+        while self.job.finished().is_none() && started.elapsed() < STOP_WAIT {
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
     }
 }
 
