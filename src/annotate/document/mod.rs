@@ -488,61 +488,54 @@ impl Document {
 /// conflict with a change on disk (`.<frame>.kept-<secs>.json` in the annotation folders).
 pub fn kept_versions(dataset: &Dataset) -> Vec<PathBuf> {
     use crate::annotate::autosave::{KEPT_INFIX, KEPT_PREFIX};
-    let folders: BTreeSet<PathBuf> = dataset
+    let mut kept = files_named(annotation_folders(dataset), |name| {
+        name.starts_with(KEPT_PREFIX) && name.contains(KEPT_INFIX) && name.ends_with(".json")
+    });
+    kept.sort();
+    kept
+}
+
+/// The folders that hold the dataset's annotation files.
+fn annotation_folders(dataset: &Dataset) -> BTreeSet<PathBuf> {
+    dataset
         .sequences
         .iter()
         .flat_map(|s| s.frames.iter().filter_map(|f| f.annotation.parent()))
         .map(Path::to_path_buf)
-        .collect();
-    let mut kept = Vec::new();
+        .collect()
+}
+
+/// The files directly in `folders` whose name passes `keep` (folders that cannot be listed are
+/// left out).
+fn files_named(
+    folders: impl IntoIterator<Item = PathBuf>,
+    keep: impl Fn(&str) -> bool,
+) -> Vec<PathBuf> {
+    let mut files = Vec::new();
     for folder in folders {
         let Ok(entries) = std::fs::read_dir(&folder) else {
             continue;
         };
         for entry in entries.filter_map(Result::ok) {
-            let name = entry.file_name();
-            let name = name.to_string_lossy();
-            if name.starts_with(KEPT_PREFIX) && name.contains(KEPT_INFIX) && name.ends_with(".json")
-            {
-                kept.push(entry.path());
+            if keep(&entry.file_name().to_string_lossy()) {
+                files.push(entry.path());
             }
         }
     }
-    kept.sort();
-    kept
+    files
 }
 
 /// Removes the temporary files (`.stemmark-*.tmp`) that writes killed half-way left in the
 /// dataset's folder and its annotation folders; returns those removed. Call it only while
 /// holding the dataset's lock.
 pub fn remove_leftover_temporaries(dataset: &Dataset) -> Vec<PathBuf> {
-    let folders = std::iter::once(dataset.root.clone()).chain(
-        dataset
-            .sequences
-            .iter()
-            .flat_map(|s| s.frames.iter().filter_map(|f| f.annotation.parent()))
-            .map(Path::to_path_buf)
-            .collect::<BTreeSet<_>>(),
-    );
-    let mut removed = Vec::new();
-    for folder in folders {
-        let Ok(entries) = std::fs::read_dir(&folder) else {
-            continue;
-        };
-        for entry in entries.filter_map(Result::ok) {
-            let name = entry.file_name();
-            let name = name.to_string_lossy();
-            let path = entry.path();
-            if name.starts_with(".stemmark-")
-                && name.ends_with(".tmp")
-                && path.is_file()
-                && std::fs::remove_file(&path).is_ok()
-            {
-                removed.push(path);
-            }
-        }
-    }
-    removed
+    let folders = std::iter::once(dataset.root.clone()).chain(annotation_folders(dataset));
+    files_named(folders, |name| {
+        name.starts_with(".stemmark-") && name.ends_with(".tmp")
+    })
+    .into_iter()
+    .filter(|path| path.is_file() && std::fs::remove_file(path).is_ok())
+    .collect()
 }
 
 /// The notice for annotation files changed since stemmark last saw the dataset.
