@@ -338,3 +338,94 @@ fn a_sequence_run_counts_failures_and_stops_when_cancelled() {
         "the message names the file: {failure}"
     );
 }
+
+/// Images another program replaced while the workbench is open (same size, other pixels): the
+/// canvas shows the new ones within about a second and drops the old prediction, R and Shift+R
+/// predict the new files, never the old decoded image or the stale prediction.
+#[test]
+fn images_replaced_on_disk_are_shown_and_predicted_anew() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dataset(dir.path(), 3);
+    let mut h = open(&root);
+    press(&mut h, Modifiers::NONE, egui::Key::R);
+    wait(&mut h, "the frame's prediction", |a| {
+        !a.is_model_busy() && a.prediction_of_current_frame().is_some()
+    });
+    let key = h.state().current_key().unwrap();
+    let old_image = h.state().image_on_screen().unwrap().rgb.clone();
+    let old_seps = h
+        .state()
+        .prediction_of_current_frame()
+        .unwrap()
+        .seps
+        .clone();
+
+    // Frame 000000's files replaced by copies of 000002's, as a sync tool would.
+    let files = |frame: &str| {
+        ["rgb", "nir"].map(|sub| root.join(format!("sequences/A-W4/{sub}/{frame}.png")))
+    };
+    for (from, to) in files("000002").iter().zip(files("000000").iter()) {
+        std::fs::copy(from, to).unwrap();
+    }
+    let new_image = stemmark::dataset::load_frame_image(&h.state().current_frame_files().unwrap())
+        .unwrap()
+        .rgb;
+    assert_ne!(new_image, old_image);
+    wait(&mut h, "the new image on the canvas", |a| {
+        a.image_on_screen().is_some_and(|i| i.rgb == new_image)
+    });
+    assert!(
+        h.state().prediction_of_current_frame().is_none(),
+        "the old prediction is dropped"
+    );
+    assert!(
+        messages(&h)
+            .iter()
+            .any(|m| m.contains(&format!("The images of {key} changed on disk"))),
+        "{:?}",
+        messages(&h)
+    );
+    press(&mut h, Modifiers::NONE, egui::Key::R);
+    wait(&mut h, "the new prediction", |a| {
+        !a.is_model_busy() && a.prediction_of_current_frame().is_some()
+    });
+    let new_seps = h
+        .state()
+        .prediction_of_current_frame()
+        .unwrap()
+        .seps
+        .clone();
+    assert_ne!(new_seps, old_seps, "predicted from the new files");
+
+    // The whole sequence, then one predicted frame off screen replaced: Shift+R predicts that
+    // one again instead of calling it already predicted.
+    press(&mut h, Modifiers::SHIFT, egui::Key::R);
+    wait(&mut h, "the run", |a| !a.is_model_busy());
+    assert_eq!(h.state().predicted_frames(), 3);
+    let off_screen = FrameKey::new("A-W4", "000001");
+    let before = h.state().prediction_of(&off_screen).unwrap().seps.clone();
+    for (from, to) in files("000000").iter().zip(files("000001").iter()) {
+        std::fs::copy(from, to).unwrap();
+    }
+    press(&mut h, Modifiers::SHIFT, egui::Key::R);
+    wait(&mut h, "the second run", |a| !a.is_model_busy());
+    let outcome = h.state().model_run_outcome().unwrap().to_owned();
+    assert!(
+        outcome.starts_with("Ran the model on 1 frames of A-W4")
+            && outcome.contains("2 already predicted"),
+        "{outcome}"
+    );
+    assert!(
+        messages(&h)
+            .iter()
+            .any(|m| m.contains("1 frame(s) of A-W4 changed on disk")),
+        "{:?}",
+        messages(&h)
+    );
+    let after = h.state().prediction_of(&off_screen).unwrap().seps.clone();
+    assert_ne!(after, before);
+    assert_eq!(
+        after, new_seps,
+        "000001 now holds 000002's pixels, as 000000 does"
+    );
+}

@@ -307,3 +307,59 @@ fn a_strict_import_refuses_and_otherwise_the_left_out_shape_is_listed() {
     assert!(shown(&h, "largest simple loop"));
     wait_on_disk(&mut h, &annotation_file, 2);
 }
+
+/// A frame wider than the GPU's largest texture (egui's `max_texture_side`: 2048 in this
+/// harness, 16384 on most desktop GPUs, where an 18000 × 1200 px frame made egui_glow panic):
+/// it opens, drawn from a texture shrunk to fit, while the frame keeps its own pixels.
+#[test]
+fn a_frame_wider_than_the_largest_texture_opens() {
+    let dir = tempfile::tempdir().unwrap();
+    let (rgb, nir) = (dir.path().join("cam/rgb"), dir.path().join("cam/nir"));
+    std::fs::create_dir_all(&rgb).unwrap();
+    std::fs::create_dir_all(&nir).unwrap();
+    let (w, h) = (5000u32, 240u32);
+    image::RgbImage::from_fn(w, h, |x, _| image::Rgb([(x % 256) as u8, 90, 30]))
+        .save(rgb.join("strip.png"))
+        .unwrap();
+    image::GrayImage::from_fn(w, h, |x, _| image::Luma([(x / 20 % 256) as u8]))
+        .save(nir.join("strip.png"))
+        .unwrap();
+    let ds = dir.path().join("ds");
+    let bin = env!("CARGO_BIN_EXE_stemmark");
+    let run = |args: &[&std::ffi::OsStr]| {
+        let out = std::process::Command::new(bin).args(args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    run(&["new".as_ref(), ds.as_os_str()]);
+    run(&[
+        "add-sequence".as_ref(),
+        ds.as_os_str(),
+        "--id".as_ref(),
+        "A-W4".as_ref(),
+        "--rgb".as_ref(),
+        rgb.as_os_str(),
+        "--nir".as_ref(),
+        nir.as_os_str(),
+    ]);
+    let mut harness = harness(Workbench::new(Source::Path(ds)).unwrap());
+    wait(&mut harness, "the wide frame on screen", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
+    let max = harness.ctx.input(|i| i.max_texture_side);
+    let [tw, th] = harness.state().frame_texture_size().unwrap();
+    assert!(tw <= max && th <= max, "{tw}×{th} over {max}");
+    assert_eq!(
+        tw,
+        5000 / 3,
+        "shrunk by the smallest whole factor that fits"
+    );
+    let image = harness.state().image_on_screen().unwrap();
+    assert_eq!((image.width, image.height), (w, h));
+    for _ in 0..3 {
+        harness.step();
+    }
+}

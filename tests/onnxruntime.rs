@@ -1,7 +1,8 @@
 //! The onnxruntime engine (the `onnxruntime` feature) against tract, the reference, on the
 //! built-in model. It needs an onnxruntime library, named by `STEMMARK_TEST_ONNXRUNTIME` (the
 //! `libonnxruntime.so` of the PyPI wheel, in `onnxruntime/capi/`); without one the tests say so
-//! and pass. Run with `cargo test --features onnxruntime --test onnxruntime`.
+//! and pass (under CI they fail). The feature is on by default: `STEMMARK_TEST_ONNXRUNTIME=LIB
+//! cargo test --test onnxruntime`.
 
 #![cfg(feature = "onnxruntime")]
 #![allow(clippy::unwrap_used, clippy::expect_used)]
@@ -11,9 +12,15 @@ use std::path::PathBuf;
 use stemmark::network::{ENGINE_TOLERANCE, Network, NetworkError};
 use stemmark::synthetic::{SynthConfig, generate_dataset};
 
+/// The library to test against; without one the test passes saying so, except under CI (`CI`
+/// set), where the training package's venv holds one and a missing library is a failure.
 fn library() -> Option<PathBuf> {
     let lib = std::env::var_os("STEMMARK_TEST_ONNXRUNTIME").map(PathBuf::from);
     if lib.is_none() {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI is set but STEMMARK_TEST_ONNXRUNTIME names no onnxruntime library"
+        );
         eprintln!("skipped: STEMMARK_TEST_ONNXRUNTIME names no onnxruntime library");
     }
     lib

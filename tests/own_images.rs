@@ -497,6 +497,22 @@ fn regenerate_corpus(root: &Path) {
     std::fs::write(d.join("nir/0001.tif"), two_sample_tiff(8, 6)).unwrap();
 
     let d = case(
+        "tiff_multipage",
+        "tiff_multipage/rgb/0001.tif\na TIFF of 2 pages (images)\n",
+    );
+    let rgb_tiff = baseline_tiff(8, 6, 8, 3, 2, &[], 2, |p, i| (p * 100 + i % 97) as u16);
+    std::fs::write(d.join("rgb/0001.tif"), rgb_tiff).unwrap();
+    gray8(d.join("nir/0001.png"), 8, 6);
+
+    let d = case(
+        "tiff_four_bands_as_rgb",
+        "tiff_four_bands_as_rgb/rgb/0001.tif\na TIFF of 4 bands that are not RGB + alpha\n--rgbn DIR\n",
+    );
+    let bands = baseline_tiff(8, 6, 16, 4, 1, &[], 1, |_, i| (i * 300) as u16);
+    std::fs::write(d.join("rgb/0001.tif"), bands).unwrap();
+    gray8(d.join("nir/0001.png"), 8, 6);
+
+    let d = case(
         "empty_file",
         "empty_file/rgb/0001.png\nthe file is empty (0 bytes)\n",
     );
@@ -568,39 +584,105 @@ fn regenerate_corpus(root: &Path) {
 /// A little-endian baseline TIFF, `width`×`height`, 16 bits and 2 samples per pixel (gray and an
 /// unspecified extra sample), uncompressed: the image crate cannot write one.
 fn two_sample_tiff(width: u32, height: u32) -> Vec<u8> {
-    let data_len = width * height * 4;
-    let entries: [(u16, u16, u32, u32); 11] = [
-        (256, 4, 1, width),
-        (257, 4, 1, height),
-        (258, 3, 2, 16 | (16 << 16)), // BitsPerSample: two 16s, inline (4 bytes fit)
-        (259, 3, 1, 1),
-        (262, 3, 1, 1),
-        (273, 4, 1, 0), // StripOffsets (filled below)
-        (277, 3, 1, 2),
-        (278, 4, 1, height),
-        (279, 4, 1, data_len),
-        (284, 3, 1, 1),
-        (338, 3, 1, 0), // ExtraSamples: the second sample is unspecified
-    ];
-    let ifd_len = 2 + entries.len() as u32 * 12 + 4;
-    let data_at = 8 + ifd_len;
+    baseline_tiff(width, height, 16, 2, 1, &[0], 1, |_, i| {
+        let byte = |k: usize| (k % 251) as u16;
+        byte(2 * i) | (byte(2 * i + 1) << 8)
+    })
+}
+
+/// A little-endian baseline TIFF, uncompressed, one strip a page, as multispectral cameras and
+/// GDAL write them (the image crate writes none of these): `pages` pages of `width`×`height` px,
+/// `samples` samples of `bits` bits a pixel, the `photometric` interpretation and the
+/// `ExtraSamples` values given; sample `i` of page `p` (pixel-interleaved) is `value(p, i)`.
+#[allow(clippy::too_many_arguments)]
+fn baseline_tiff(
+    width: u32,
+    height: u32,
+    bits: u16,
+    samples: u16,
+    photometric: u16,
+    extra: &[u16],
+    pages: usize,
+    value: impl Fn(usize, usize) -> u16,
+) -> Vec<u8> {
+    const SHORT: u16 = 3;
+    const LONG: u16 = 4;
+    let count = (width * height) as usize * usize::from(samples);
+    let data_len = (count * usize::from(bits / 8)) as u32;
     let mut out = b"II*\0".to_vec();
     out.extend(8u32.to_le_bytes());
-    out.extend((entries.len() as u16).to_le_bytes());
-    for (tag, kind, count, value) in entries {
-        let value = if tag == 273 { data_at } else { value };
-        out.extend(tag.to_le_bytes());
-        out.extend(kind.to_le_bytes());
-        out.extend(count.to_le_bytes());
-        if kind == 3 && count == 1 {
-            out.extend((value as u16).to_le_bytes());
-            out.extend([0, 0]);
+    for page in 0..pages {
+        let ifd_at = out.len() as u32;
+        let mut entries: Vec<(u16, u16, Vec<u32>)> = vec![
+            (256, LONG, vec![width]),
+            (257, LONG, vec![height]),
+            (258, SHORT, vec![u32::from(bits); usize::from(samples)]),
+            (259, SHORT, vec![1]),
+            (262, SHORT, vec![u32::from(photometric)]),
+            (273, LONG, vec![0]), // StripOffsets (filled below)
+            (277, SHORT, vec![u32::from(samples)]),
+            (278, LONG, vec![height]),
+            (279, LONG, vec![data_len]),
+            (284, SHORT, vec![1]),
+        ];
+        if !extra.is_empty() {
+            entries.push((338, SHORT, extra.iter().map(|&e| u32::from(e)).collect()));
+        }
+        let bytes_of = |kind: u16, values: &[u32]| -> Vec<u8> {
+            values
+                .iter()
+                .flat_map(|&v| {
+                    if kind == SHORT {
+                        (v as u16).to_le_bytes().to_vec()
+                    } else {
+                        v.to_le_bytes().to_vec()
+                    }
+                })
+                .collect()
+        };
+        let ifd_len = 2 + entries.len() as u32 * 12 + 4;
+        let mut spill_at = ifd_at + ifd_len;
+        let spill_len: u32 = entries
+            .iter()
+            .map(|(_, kind, v)| bytes_of(*kind, v).len() as u32)
+            .filter(|&n| n > 4)
+            .sum();
+        let data_at = spill_at + spill_len;
+        let next_ifd = if page + 1 < pages {
+            data_at + data_len
         } else {
-            out.extend(value.to_le_bytes());
+            0
+        };
+        let mut spill = Vec::new();
+        out.extend((entries.len() as u16).to_le_bytes());
+        for (tag, kind, values) in &mut entries {
+            if *tag == 273 {
+                *values = vec![data_at];
+            }
+            let bytes = bytes_of(*kind, values);
+            out.extend(tag.to_le_bytes());
+            out.extend(kind.to_le_bytes());
+            out.extend((values.len() as u32).to_le_bytes());
+            if bytes.len() <= 4 {
+                out.extend(&bytes);
+                out.extend(std::iter::repeat_n(0u8, 4 - bytes.len()));
+            } else {
+                out.extend(spill_at.to_le_bytes());
+                spill_at += bytes.len() as u32;
+                spill.extend(bytes);
+            }
+        }
+        out.extend(next_ifd.to_le_bytes());
+        out.extend(spill);
+        for i in 0..count {
+            let v = value(page, i);
+            if bits == 8 {
+                out.push(v as u8);
+            } else {
+                out.extend(v.to_le_bytes());
+            }
         }
     }
-    out.extend(0u32.to_le_bytes());
-    out.extend((0..data_len).map(|k| (k % 251) as u8));
     out
 }
 
@@ -615,4 +697,287 @@ fn png_header_only(width: u32, height: u32) -> Vec<u8> {
     out.extend(&ihdr);
     out.extend(crc32fast::hash(&ihdr).to_be_bytes());
     out
+}
+
+/// A camera folder of relative symbolic links (as a sync tool or `ln -s ../store/x` leaves
+/// them): the dataset links the files they name, never the links, so nothing dangles once the
+/// links sit in the dataset — with the default transfer and with `--link`.
+#[cfg(unix)]
+#[test]
+fn relative_symbolic_links_in_a_camera_folder_are_followed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (store_rgb, store_nir) = camera_png_pairs(&tmp.path().join("store"));
+    let cam = tmp.path().join("cam");
+    for (sub, store) in [("rgb", &store_rgb), ("nir", &store_nir)] {
+        std::fs::create_dir_all(cam.join(sub)).unwrap();
+        for k in [1, 2, 10] {
+            let name = format!("frame{k}.png");
+            let target = Path::new("../../store").join(sub).join(&name);
+            assert!(store.join(&name).exists());
+            std::os::unix::fs::symlink(&target, cam.join(sub).join(&name)).unwrap();
+        }
+    }
+    let (cam_rgb, cam_nir) = (cam.join("rgb"), cam.join("nir"));
+    for (i, transfer) in [None, Some("--link")].into_iter().enumerate() {
+        let ds = tmp.path().join(format!("ds{i}"));
+        let (code, _, err) = run(&["new", s(&ds)]);
+        assert_eq!(code, 0, "{err}");
+        let mut args = vec![
+            "add-sequence",
+            s(&ds),
+            "--id",
+            "A-W4",
+            "--rgb",
+            s(&cam_rgb),
+            "--nir",
+            s(&cam_nir),
+        ];
+        args.extend(transfer);
+        let (code, out, err) = run(&args);
+        assert_eq!(code, 0, "{transfer:?}: {out}{err}");
+        let (code, out, err) = run(&["validate", s(&ds)]);
+        assert_eq!(code, 0, "{transfer:?}: {out}{err}");
+        let dataset = Dataset::open(&ds).unwrap();
+        let seq = dataset.sequence("A-W4").unwrap();
+        assert_eq!(seq.frames.len(), 3);
+        for frame in &seq.frames {
+            let img = load_frame_image(frame).unwrap();
+            assert_eq!((img.width, img.height), (40, 30), "{transfer:?}");
+        }
+        // Moving the camera folder away leaves the dataset whole.
+        std::fs::rename(&cam, tmp.path().join("cam-moved")).unwrap();
+        assert!(load_frame_image(&seq.frames[0]).is_ok(), "{transfer:?}");
+        std::fs::rename(tmp.path().join("cam-moved"), &cam).unwrap();
+    }
+}
+
+/// An EXIF chunk (big-endian TIFF) holding only the orientation tag.
+fn exif_orientation(value: u16) -> Vec<u8> {
+    let mut exif = b"MM\0\x2a\0\0\0\x08".to_vec();
+    exif.extend_from_slice(&1u16.to_be_bytes()); // one IFD entry
+    exif.extend_from_slice(&0x0112u16.to_be_bytes()); // Orientation
+    exif.extend_from_slice(&3u16.to_be_bytes()); // SHORT
+    exif.extend_from_slice(&1u32.to_be_bytes());
+    exif.extend_from_slice(&value.to_be_bytes());
+    exif.extend_from_slice(&[0, 0]);
+    exif.extend_from_slice(&0u32.to_be_bytes()); // no next IFD
+    exif
+}
+
+fn jpeg_with_orientation(path: &Path, image: &image::DynamicImage, orientation: u16) {
+    use image::ImageEncoder;
+    let mut bytes = Vec::new();
+    let mut encoder = image::codecs::jpeg::JpegEncoder::new_with_quality(&mut bytes, 95);
+    encoder
+        .set_exif_metadata(exif_orientation(orientation))
+        .unwrap();
+    encoder
+        .write_image(
+            image.as_bytes(),
+            image.width(),
+            image.height(),
+            image.color().into(),
+        )
+        .unwrap();
+    std::fs::write(path, bytes).unwrap();
+}
+
+/// A phone or camera that writes JPEGs with an EXIF orientation: the frame is what LabelMe shows
+/// (upright), add-sequence says so, and a LabelMe point placed on that view imports onto the
+/// same pixel.
+#[test]
+fn jpeg_frames_with_an_exif_orientation_come_in_upright() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (rgb, nir) = (tmp.path().join("cam/rgb"), tmp.path().join("cam/nir"));
+    std::fs::create_dir_all(&rgb).unwrap();
+    std::fs::create_dir_all(&nir).unwrap();
+    // Stored 48×32 with a bright 8×8 block at its top-left; orientation 6 (turn 90° clockwise
+    // to view) puts the block at the top-right of the 32×48 upright view.
+    let stored = image::DynamicImage::ImageRgb8(ImageBuffer::from_fn(48, 32, |x, y| {
+        if x < 8 && y < 8 {
+            Rgb([250u8, 250, 250])
+        } else {
+            Rgb([20u8, 60, 20])
+        }
+    }));
+    jpeg_with_orientation(&rgb.join("IMG_0001.jpg"), &stored, 6);
+    jpeg_with_orientation(&nir.join("IMG_0001.jpg"), &stored.grayscale(), 6);
+    let ds = tmp.path().join("ds");
+    let (code, _, err) = run(&["new", s(&ds), "--classes", "plant:point"]);
+    assert_eq!(code, 0, "{err}");
+    let (code, out, err) = run(&[
+        "add-sequence",
+        s(&ds),
+        "--id",
+        "A-W4",
+        "--rgb",
+        s(&rgb),
+        "--nir",
+        s(&nir),
+    ]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(out.contains("32×48"), "{out}");
+    assert!(
+        out.contains("2 image(s) carry an EXIF orientation") && out.contains("orientation 6"),
+        "{out}"
+    );
+    let dataset = Dataset::open(&ds).unwrap();
+    let seq = dataset.sequence("A-W4").unwrap();
+    let img = load_frame_image(&seq.frames[0]).unwrap();
+    assert_eq!((img.width, img.height), (32, 48));
+    let rgb_at = |x: u32, y: u32| img.rgb[((y * img.width + x) * 3) as usize];
+    assert!(rgb_at(28, 3) > 200, "the block is top-right when upright");
+    assert!(rgb_at(3, 3) < 100, "not top-left as stored");
+    assert!(img.nir[(3 * img.width + 28) as usize] > 150);
+
+    // LabelMe shows the upright 32×48 view: a point on the block imports onto it.
+    let lm = tmp.path().join("labelme/A-W4");
+    std::fs::create_dir_all(&lm).unwrap();
+    let doc = serde_json::json!({
+        "version": "5.5.0", "flags": {}, "imagePath": "../../cam/rgb/IMG_0001.jpg",
+        "imageData": null, "imageWidth": 32, "imageHeight": 48,
+        "shapes": [{"label": "plant", "points": [[28.0, 3.0]], "group_id": null,
+                    "description": "", "shape_type": "point", "flags": {}, "mask": null}]
+    });
+    std::fs::write(lm.join("IMG_0001.json"), doc.to_string()).unwrap();
+    let (code, out, err) = run(&["convert", s(&lm), "--from", "labelme", "--into", s(&ds)]);
+    assert_eq!(code, 0, "{out}{err}");
+    let dataset = Dataset::open(&ds).unwrap();
+    let seq = dataset.sequence("A-W4").unwrap();
+    let ann = dataset.load_annotation(seq, &seq.frames[0]).unwrap();
+    assert_eq!(ann.plants.len(), 1);
+    assert_eq!(ann.plants[0].sep, [28.0, 3.0]);
+    let (code, out, err) = run(&["validate", s(&ds)]);
+    assert_eq!(code, 0, "{out}{err}");
+
+    // The plantcentroids export names every image `.png`: the JPEG (turned) and a 16-bit TIFF
+    // sequence come out as real PNGs holding the pixels the dataset shows.
+    let (rgb, nir) = camera_tiff_suffixes(&tmp.path().join("tiff"));
+    let (code, out, err) = run(&[
+        "add-sequence",
+        s(&ds),
+        "--id",
+        "B-W5",
+        "--rgb",
+        s(&rgb),
+        "--nir",
+        s(&nir),
+    ]);
+    assert_eq!(code, 0, "{out}{err}");
+    let lm = tmp.path().join("labelme/B-W5");
+    std::fs::create_dir_all(&lm).unwrap();
+    let doc = serde_json::json!({
+        "version": "5.5.0", "flags": {}, "imagePath": "IMG_0001_rgb.tif",
+        "imageData": null, "imageWidth": 50, "imageHeight": 20,
+        "shapes": [{"label": "plant", "points": [[10.0, 5.0]], "group_id": null,
+                    "description": "", "shape_type": "point", "flags": {}, "mask": null}]
+    });
+    std::fs::write(lm.join("IMG_0001_rgb.json"), doc.to_string()).unwrap();
+    let (code, out, err) = run(&["convert", s(&lm), "--from", "labelme", "--into", s(&ds)]);
+    assert_eq!(code, 0, "{out}{err}");
+    let out_dir = tmp.path().join("splits");
+    let (code, out, err) = run(&[
+        "export",
+        s(&ds),
+        "--train",
+        "A-W4",
+        "--test",
+        "B-W5",
+        "--format",
+        "plantcentroids",
+        "--out",
+        s(&out_dir),
+    ]);
+    assert_eq!(code, 0, "{out}{err}");
+    let dataset = Dataset::open(&ds).unwrap();
+    for (split, id) in [("train", "A-W4"), ("test", "B-W5")] {
+        let back = Dataset::open(&out_dir.join(split)).unwrap();
+        let seq = back.sequence(id).unwrap();
+        let src = dataset.sequence(id).unwrap();
+        assert_eq!(seq.frames.len(), 1, "{split}");
+        for frame in &seq.frames {
+            for path in [&frame.rgb, &frame.nir] {
+                let bytes = std::fs::read(path).unwrap();
+                assert!(
+                    bytes.starts_with(b"\x89PNG\r\n\x1a\n"),
+                    "{}",
+                    path.display()
+                );
+            }
+            let got = load_frame_image(frame).unwrap();
+            let want = load_frame_image(src.frame(&frame.name).unwrap()).unwrap();
+            assert_eq!(
+                (got.width, got.height, got.bit_depth),
+                (want.width, want.height, want.bit_depth)
+            );
+            assert!(
+                got.rgb == want.rgb && got.nir == want.nir,
+                "{split}: pixels differ"
+            );
+        }
+    }
+}
+
+/// RGB + NIR in one TIFF as cameras and GDAL write it, through `--rgbn`: 16-bit RGB with the NIR
+/// band marked "unspecified" (the image crate read 3 of its 4 samples), and 8-bit MINISBLACK of
+/// 4 bands (GDAL's layout; the image crate refused it as "Unknown(32)").
+#[test]
+fn four_band_tiffs_as_cameras_and_gdal_write_them_come_in_with_rgbn() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ds = tmp.path().join("ds");
+    let (code, _, err) = run(&["new", s(&ds)]);
+    assert_eq!(code, 0, "{err}");
+    let (w, h) = (10u32, 7u32);
+    // Sample i of pixel k holds 1000 × (i + 1) + k, so every band is told apart.
+    let value = |i: usize| (1000 * (i % 4 + 1) + i / 4) as u16;
+    let camera = tmp.path().join("camera");
+    std::fs::create_dir_all(&camera).unwrap();
+    for k in 1..=2 {
+        let tiff = baseline_tiff(w, h, 16, 4, 2, &[0], 1, |_, i| value(i) + k);
+        std::fs::write(camera.join(format!("IMG_000{k}.tif")), tiff).unwrap();
+    }
+    let gdal = tmp.path().join("gdal");
+    std::fs::create_dir_all(&gdal).unwrap();
+    let tiff = baseline_tiff(w, h, 8, 4, 1, &[], 1, |_, i| ((i % 4) * 60 + i / 4) as u16);
+    std::fs::write(gdal.join("tile_0001.tif"), tiff).unwrap();
+
+    let (code, out, err) = run(&["add-sequence", s(&ds), "--id", "A-W4", "--rgbn", s(&camera)]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(
+        out.contains("2 frame(s) for sequence A-W4: 10×7 (2)"),
+        "{out}"
+    );
+    let (code, out, err) = run(&[
+        "add-sequence",
+        s(&ds),
+        "--id",
+        "B-W5",
+        "--rgbn",
+        s(&gdal),
+        "--channels",
+        "nir,r,g,b",
+    ]);
+    assert_eq!(code, 0, "{out}{err}");
+    let (code, out, err) = run(&["validate", s(&ds)]);
+    assert_eq!(code, 0, "{out}{err}");
+
+    let dataset = Dataset::open(&ds).unwrap();
+    let a = dataset.sequence("A-W4").unwrap();
+    let img = load_frame_image(&a.frames[1]).unwrap();
+    assert_eq!((img.width, img.height, img.bit_depth), (w, h, 16));
+    let pixel = 13;
+    assert_eq!(
+        &img.rgb[3 * pixel..3 * pixel + 3],
+        &[1000 + 13 + 2, 2000 + 13 + 2, 3000 + 13 + 2]
+    );
+    assert_eq!(img.nir[pixel], 4000 + 13 + 2);
+    let b = dataset.sequence("B-W5").unwrap();
+    let img = load_frame_image(&b.frames[0]).unwrap();
+    assert_eq!((img.width, img.height, img.bit_depth), (w, h, 8));
+    // Bands nir, r, g, b: band 0 is NIR, band 1 red, band 2 green, band 3 blue.
+    assert_eq!(
+        &img.rgb[3 * pixel..3 * pixel + 3],
+        &[60 + 13, 120 + 13, 180 + 13]
+    );
+    assert_eq!(img.nir[pixel], 13);
 }

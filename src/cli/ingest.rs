@@ -84,7 +84,7 @@ pub struct AddSequenceArgs {
     /// Link the frames, and fail where they cannot be linked
     #[arg(long)]
     pub link: bool,
-    /// Show the pairing and write nothing
+    /// Show the pairing and write nothing (reads the images' headers only)
     #[arg(long)]
     pub dry_run: bool,
 }
@@ -163,13 +163,17 @@ pub fn add(args: &AddSequenceArgs, ui: &Ui) -> Result<()> {
         } else {
             Transfer::Auto
         },
+        headers_only: args.dry_run,
     };
     let plan = plan_sequence(&args.dataset, &request)?;
     for line in plan_lines(&plan) {
         ui.say(line);
     }
     if args.dry_run {
-        ui.say("dry run: nothing written");
+        ui.say(
+            "dry run: nothing written; only the images' headers were read (a file cut short is \
+             found when the sequence is added)",
+        );
         return Ok(());
     }
     let added = add_sequence(&plan)?;

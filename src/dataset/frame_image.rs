@@ -2,7 +2,8 @@
 
 use std::path::Path;
 
-use image::{DynamicImage, ImageError, ImageReader};
+use image::metadata::Orientation;
+use image::{DynamicImage, ImageDecoder, ImageError, ImageReader};
 
 use crate::dataset::error::{DatasetError, Size};
 use crate::dataset::model::ImageSize;
@@ -109,20 +110,53 @@ pub fn load_frame_image(frame: &Frame) -> Result<FrameImage, DatasetError> {
     })
 }
 
-/// Decodes one image file (PNG, TIFF or JPEG, told by its signature); `what` names it in errors (`"NIR image"`). A missing file is
+/// Decodes one image file (PNG, TIFF or JPEG, told by its signature), turned upright after its
+/// EXIF orientation as LabelMe and image viewers show it, so a point placed on that view lands on
+/// the same pixel here; `what` names it in errors (`"NIR image"`). A missing file is
 /// [`DatasetError::Missing`]; a truncated or corrupt one [`DatasetError::Image`].
 pub fn read_png(path: &Path, what: &'static str) -> Result<DynamicImage, DatasetError> {
-    let reader = ImageReader::open(path)
+    let mut decoder = ImageReader::open(path)
         .map_err(|source| io_error(path, what, source))?
         .with_guessed_format()
-        .map_err(|source| io_error(path, what, source))?;
-    reader.decode().map_err(|e| image_error(path, what, e))
+        .map_err(|source| io_error(path, what, source))?
+        .into_decoder()
+        .map_err(|e| image_error(path, what, e))?;
+    let orientation = decoder.orientation().unwrap_or(Orientation::NoTransforms);
+    let mut image = DynamicImage::from_decoder(decoder).map_err(|e| image_error(path, what, e))?;
+    image.apply_orientation(orientation);
+    Ok(image)
 }
 
-/// Width and height from an image header, without decoding the pixels.
+/// Width and height from an image header, without decoding the pixels, upright as
+/// [`read_png`] returns the image.
 pub fn read_png_size(path: &Path, what: &'static str) -> Result<ImageSize, DatasetError> {
-    let (width, height) = image::image_dimensions(path).map_err(|e| image_error(path, what, e))?;
-    Ok(ImageSize { width, height })
+    let mut decoder = ImageReader::open(path)
+        .map_err(|source| io_error(path, what, source))?
+        .with_guessed_format()
+        .map_err(|source| io_error(path, what, source))?
+        .into_decoder()
+        .map_err(|e| image_error(path, what, e))?;
+    let (width, height) = decoder.dimensions();
+    let orientation = decoder.orientation().unwrap_or(Orientation::NoTransforms);
+    Ok(if turns_sideways(orientation) {
+        ImageSize {
+            width: height,
+            height: width,
+        }
+    } else {
+        ImageSize { width, height }
+    })
+}
+
+/// Whether applying `orientation` swaps an image's width and height (EXIF orientations 5 to 8).
+pub fn turns_sideways(orientation: Orientation) -> bool {
+    matches!(
+        orientation,
+        Orientation::Rotate90
+            | Orientation::Rotate270
+            | Orientation::Rotate90FlipH
+            | Orientation::Rotate270FlipH
+    )
 }
 
 fn io_error(path: &Path, what: &'static str, source: std::io::Error) -> DatasetError {

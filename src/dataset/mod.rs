@@ -21,7 +21,7 @@ pub mod tree;
 pub mod validate;
 
 pub use error::{DatasetError, Violation};
-pub use frame_image::{Channel, FrameImage, load_frame_image};
+pub use frame_image::{Channel, FrameImage, load_frame_image, turns_sideways};
 pub use load::{
     Dataset, Frame, Layout, Sequence, check_predictions, load_predictions, save_annotation_file,
     save_dataset_meta, save_predictions, save_sequence_meta,

@@ -265,6 +265,19 @@ impl Workbench {
         self.doc.as_ref()?.key(self.current.0, self.current.1)
     }
 
+    /// The files of the frame on screen.
+    pub fn current_frame_files(&self) -> Option<crate::dataset::Frame> {
+        let (s, f) = self.current;
+        self.doc
+            .as_ref()?
+            .dataset
+            .sequences
+            .get(s)?
+            .frames
+            .get(f)
+            .cloned()
+    }
+
     /// The annotation on screen.
     pub fn current_annotation(&self) -> Option<&FrameAnnotation> {
         let key = self.current_key()?;
@@ -295,6 +308,25 @@ impl Workbench {
             (Some(t), Some(k)) => t.key == k,
             _ => false,
         }
+    }
+
+    /// The decoded image the canvas shows for the frame on screen.
+    pub fn image_on_screen(&self) -> Option<&crate::dataset::FrameImage> {
+        let key = self.current_key()?;
+        self.texture
+            .as_ref()
+            .filter(|t| t.key == key)
+            .map(|t| &*t.image)
+    }
+
+    /// The size of the frame on screen's texture (smaller than the image where the image is
+    /// larger than the GPU's largest texture).
+    pub fn frame_texture_size(&self) -> Option<[usize; 2]> {
+        let key = self.current_key()?;
+        self.texture
+            .as_ref()
+            .filter(|t| t.key == key)
+            .map(|t| t.handle.size())
     }
 
     /// Where an image point was on screen in the last UI frame.

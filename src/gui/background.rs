@@ -53,6 +53,12 @@ impl Workbench {
                 self.repaint.request();
             }
         }
+        if self.loader.check_due()
+            && let Some(key) = self.current_key()
+            && let Some(frame) = self.current_frame_files()
+        {
+            self.recheck_images(&key, &frame);
+        }
         match take_finished(&mut self.proposal_job) {
             Some(Ok(proposals)) => self.show_proposals(proposals),
             Some(Err(e)) => self.message(Level::Error, e),

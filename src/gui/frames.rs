@@ -11,7 +11,7 @@ use super::app::{FrameTexture, SwitchTiming, Workbench};
 use super::loader::LoadRequest;
 use super::messages::Level;
 use super::overlay::{OverlayImage, OverlayRequest};
-use super::view::render_rgba;
+use super::view::{fit_texture, render_rgba};
 
 /// How many frames ahead and behind the loader prefetches.
 const PREFETCH_AHEAD: usize = 2;
@@ -53,8 +53,12 @@ impl Workbench {
         }
         // A file another program changed while it was off screen is offered for reload now.
         doc.check_on_disk(&key);
-        let prefetched = self.loader.get(&key).is_some();
+        let frame_files = sequence.frames.get(frame).cloned();
         self.loader.want(wish);
+        if let Some(files) = &frame_files {
+            self.recheck_images(&key, files);
+        }
+        let prefetched = self.loader.get(&key).is_some();
         self.current = (seq, frame);
         self.tools.reset_frame();
         self.proposals = None;
@@ -66,6 +70,50 @@ impl Workbench {
             prefetched,
             on_screen_ms: None,
         });
+    }
+
+    /// When the image files of frame `key` differ from those its decoded image (or a model's
+    /// prediction) came from — another program replaced them —, forgets the image and every
+    /// model's prediction of the frame, decodes it again and says so. Returns whether they had
+    /// changed. Called when a frame is shown, before the model runs on it, and about once a
+    /// second for the frame on screen (two file stats).
+    pub(super) fn recheck_images(&mut self, key: &FrameKey, frame: &crate::dataset::Frame) -> bool {
+        let held = self.loader.stamp(key);
+        let predicted = self
+            .model
+            .predictions_of_frame(key)
+            .filter_map(|p| p.input.clone())
+            .collect::<Vec<_>>();
+        if held.is_none() && predicted.is_empty() {
+            return false;
+        }
+        let now = crate::predictions::cache::InputStamp::of(frame).ok();
+        let changed = |stamp: &crate::predictions::cache::InputStamp| now.as_ref() != Some(stamp);
+        let image_changed = held.as_ref().is_some_and(changed);
+        let prediction_changed = predicted.iter().any(changed);
+        if !image_changed && !prediction_changed {
+            return false;
+        }
+        if image_changed {
+            self.loader.reload(key);
+            if self.texture.as_ref().is_some_and(|t| &t.key == key) {
+                self.texture = None;
+            }
+        }
+        let dropped = if prediction_changed {
+            self.model.forget_frame(key);
+            "; its prediction was dropped (R runs the model on it again)"
+        } else {
+            ""
+        };
+        self.message(
+            Level::Info,
+            format!(
+                "The images of {key} changed on disk: shown as they are now{dropped} ({})",
+                frame.rgb.display()
+            ),
+        );
+        true
     }
 
     pub(super) fn step_frame(&mut self, delta: isize) {
@@ -110,7 +158,8 @@ impl Workbench {
         };
         let rgba = render_rgba(&image, self.mode, &self.adjust);
         let size = [image.width as usize, image.height as usize];
-        let color = ColorImage::from_rgba_unmultiplied(size, &rgba);
+        let max_side = ctx.input(|i| i.max_texture_side);
+        let color = fit_texture(ColorImage::from_rgba_unmultiplied(size, &rgba), max_side);
         let options = TextureOptions {
             magnification: egui::TextureFilter::Nearest,
             minification: egui::TextureFilter::Linear,
@@ -162,7 +211,10 @@ impl Workbench {
                     compute_ms,
                 }) => {
                     if self.overlay.shown.as_ref().is_some_and(|s| s.2 == revision) {
-                        let image = ColorImage::from_rgba_unmultiplied([width, height], &rgba);
+                        let image = fit_texture(
+                            ColorImage::from_rgba_unmultiplied([width, height], &rgba),
+                            ctx.input(|i| i.max_texture_side),
+                        );
                         match &mut self.overlay.texture {
                             Some(t) => t.set(image, TextureOptions::LINEAR),
                             None => {

@@ -10,6 +10,7 @@ use std::thread::JoinHandle;
 
 use crate::annotate::FrameKey;
 use crate::dataset::{Frame, FrameImage, load_frame_image};
+use crate::predictions::cache::InputStamp;
 
 /// Name of the loader thread.
 pub const THREAD_NAME: &str = "stemmark-loader";
@@ -30,6 +31,9 @@ pub type LoadResult = Result<Arc<FrameImage>, String>;
 #[derive(Default)]
 pub struct FrameCache {
     entries: HashMap<FrameKey, LoadResult>,
+    /// The stamp of each entry's files, taken before they were decoded (none where the files
+    /// could not be read).
+    stamps: HashMap<FrameKey, InputStamp>,
     /// Least recently used first.
     order: VecDeque<FrameKey>,
     bytes: usize,
@@ -58,10 +62,7 @@ impl FrameCache {
     /// Inserts and evicts the least recently used entries until the cache fits its limit; the
     /// entry just inserted is never evicted (a frame larger than the limit still shows).
     pub fn insert(&mut self, key: FrameKey, value: LoadResult) {
-        if let Some(old) = self.entries.remove(&key) {
-            self.bytes -= weight(&old);
-            self.order.retain(|k| k != &key);
-        }
+        self.remove(&key);
         self.bytes += weight(&value);
         self.entries.insert(key.clone(), value);
         self.order.push_back(key);
@@ -72,7 +73,32 @@ impl FrameCache {
             if let Some(old) = self.entries.remove(&oldest) {
                 self.bytes -= weight(&old);
             }
+            self.stamps.remove(&oldest);
         }
+    }
+
+    /// Inserts as [`Self::insert`] does, with the stamp the files had before they were decoded.
+    pub fn insert_stamped(&mut self, key: FrameKey, value: LoadResult, stamp: Option<InputStamp>) {
+        self.insert(key.clone(), value);
+        if let Some(stamp) = stamp
+            && self.entries.contains_key(&key)
+        {
+            self.stamps.insert(key, stamp);
+        }
+    }
+
+    /// Drops the entry of `key`, if any.
+    pub fn remove(&mut self, key: &FrameKey) {
+        if let Some(old) = self.entries.remove(key) {
+            self.bytes -= weight(&old);
+            self.order.retain(|k| k != key);
+        }
+        self.stamps.remove(key);
+    }
+
+    /// The stamp of the files the entry of `key` was decoded from.
+    pub fn stamp(&self, key: &FrameKey) -> Option<&InputStamp> {
+        self.stamps.get(key)
     }
 
     /// Bytes of the decoded images held.
@@ -129,7 +155,12 @@ pub struct Loader {
     on_loaded: Arc<dyn Fn() + Send + Sync>,
     /// The last wish, sent again to a restarted thread.
     last_wish: Vec<LoadRequest>,
+    /// When the frame on screen's files were last compared with its image ([`Self::check_due`]).
+    last_check: std::time::Instant,
 }
+
+/// How often the frame on screen's files are compared with the image shown.
+const CHECK_EVERY: std::time::Duration = std::time::Duration::from_secs(1);
 
 /// The channels and the handle of one loader thread.
 type Started = (Sender<Vec<LoadRequest>>, Receiver<FrameKey>, JoinHandle<()>);
@@ -174,6 +205,8 @@ fn start(
                     annotation: PathBuf::new(),
                 };
                 let started = std::time::Instant::now();
+                // Stamped first: a file replaced while it is read then looks changed, not fresh.
+                let stamp = InputStamp::of(&frame).ok();
                 let result = load_frame_image(&frame)
                     .map(Arc::new)
                     .map_err(|e| e.to_string());
@@ -182,7 +215,7 @@ fn start(
                     ms = started.elapsed().as_secs_f64() * 1e3,
                     "frame decoded"
                 );
-                lock(&cache).insert(request.key.clone(), result);
+                lock(&cache).insert_stamped(request.key.clone(), result, stamp);
                 if loaded_tx.send(request.key).is_err() {
                     return;
                 }
@@ -209,6 +242,7 @@ impl Loader {
             worker: Some(worker),
             on_loaded,
             last_wish: Vec::new(),
+            last_check: std::time::Instant::now(),
         })
     }
 
@@ -256,6 +290,28 @@ impl Loader {
     /// The frame if it is in the cache. Never blocks on the disk.
     pub fn get(&self, key: &FrameKey) -> Option<LoadResult> {
         lock(&self.cache).get(key)
+    }
+
+    /// Whether it is time to compare the frame on screen's files with its image again (about
+    /// once a second; the caller does it).
+    pub fn check_due(&mut self) -> bool {
+        if self.last_check.elapsed() < CHECK_EVERY {
+            return false;
+        }
+        self.last_check = std::time::Instant::now();
+        true
+    }
+
+    /// The stamp of the files the cached image of `key` was decoded from.
+    pub fn stamp(&self, key: &FrameKey) -> Option<InputStamp> {
+        lock(&self.cache).stamp(key).cloned()
+    }
+
+    /// Drops the cached image of `key` and asks for the last wish again, so that a frame whose
+    /// files changed is decoded anew.
+    pub fn reload(&mut self, key: &FrameKey) {
+        lock(&self.cache).remove(key);
+        self.want(self.last_wish.clone());
     }
 
     /// Keys loaded since the last call.

@@ -119,6 +119,35 @@ pub fn ndvi_color(value: f32) -> [u8; 3] {
         .as_array()
 }
 
+/// An image made to fit the GPU's largest texture side (`max_side`, egui's
+/// `InputState::max_texture_side`; 16384 on most desktop GPUs): a larger one is shrunk by the
+/// smallest whole factor that fits (area average of the premultiplied pixels, the image crate's
+/// `thumbnail`). Textures are drawn over the image's rectangle whatever their size, so a frame
+/// of 18000 × 1200 px still opens, shown at a third of its resolution.
+pub fn fit_texture(image: egui::ColorImage, max_side: usize) -> egui::ColorImage {
+    let [width, height] = image.size;
+    let largest = width.max(height);
+    if max_side == 0 || largest <= max_side {
+        return image;
+    }
+    let factor = largest.div_ceil(max_side);
+    let (w, h) = ((width / factor).max(1), (height / factor).max(1));
+    let bytes: Vec<u8> = image.pixels.iter().flat_map(|c| c.to_array()).collect();
+    let (Ok(w32), Ok(h32), Ok(width32), Ok(height32)) = (
+        u32::try_from(w),
+        u32::try_from(h),
+        u32::try_from(width),
+        u32::try_from(height),
+    ) else {
+        return image;
+    };
+    let Some(buffer) = image::RgbaImage::from_raw(width32, height32, bytes) else {
+        return image;
+    };
+    let small = image::imageops::thumbnail(&buffer, w32, h32);
+    egui::ColorImage::from_rgba_premultiplied([w, h], small.as_raw())
+}
+
 /// Converts `image` to RGBA bytes (`4 · width · height`, opaque) for `mode` and `adjust`.
 ///
 /// Contract: 8- and 16-bit images alike are scaled by their own maximum (255 or 65535) before the

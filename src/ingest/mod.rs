@@ -12,6 +12,7 @@ mod create;
 pub mod pairing;
 mod plan;
 pub mod probe;
+mod tiff_bands;
 mod write;
 
 use std::path::{Path, PathBuf};

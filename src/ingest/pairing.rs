@@ -32,11 +32,7 @@ pub struct Pairs {
 /// `IMG_0001_nir` make frame `IMG_0001`). One file on each side is one pair, whatever the names.
 pub fn pair(rgb: &[ImageFile], nir: &[ImageFile]) -> Pairs {
     if let ([one_rgb], [one_nir]) = (rgb, nir) {
-        let frame = if one_rgb.stem == one_nir.stem {
-            one_rgb.stem.clone()
-        } else {
-            frame_name(&one_rgb.stem, &Affixes::default(), &Affixes::default())
-        };
+        let frame = one_pair_name(&one_rgb.stem, &one_nir.stem);
         return Pairs {
             pairs: vec![(frame, one_rgb.path.clone(), one_nir.path.clone())],
             ..Pairs::default()
@@ -50,6 +46,34 @@ pub fn pair(rgb: &[ImageFile], nir: &[ImageFile]) -> Pairs {
         stripped
     } else {
         exact
+    }
+}
+
+/// The frame of a folder pair holding one file each: the two stems without the digit-free part
+/// that differs between them (`IMG_0000_rgb` and `IMG_0000_nir` are frame `IMG_0000`, as they
+/// would be among many), else the RGB stem.
+fn one_pair_name(rgb: &str, nir: &str) -> String {
+    let prefix = common_prefix(rgb, nir);
+    let (rgb_rest, nir_rest) = (
+        rgb.get(prefix.len()..).unwrap_or(""),
+        nir.get(prefix.len()..).unwrap_or(""),
+    );
+    let suffix = common_suffix(rgb_rest, nir_rest);
+    let differs = |rest: &str| {
+        rest.get(..rest.len() - suffix.len())
+            .unwrap_or("")
+            .chars()
+            .any(|c| c.is_ascii_digit())
+    };
+    if differs(rgb_rest) || differs(nir_rest) {
+        return rgb.to_owned();
+    }
+    let joined = format!("{prefix}{suffix}");
+    let trimmed = joined.trim_matches(|c: char| matches!(c, '_' | '-' | '.' | ' '));
+    if trimmed.is_empty() {
+        rgb.to_owned()
+    } else {
+        trimmed.to_owned()
     }
 }
 
@@ -231,6 +255,18 @@ mod tests {
     #[test]
     fn one_file_each_is_a_pair() {
         let p = pair(&files(&["field_rgb"]), &files(&["field_nir"]));
-        assert_eq!(names(&p), ["field_rgb"]);
+        assert_eq!(names(&p), ["field"]);
+        // The name one frame gets is the name it would get among many.
+        let p = pair(&files(&["IMG_0000_rgb"]), &files(&["IMG_0000_nir"]));
+        assert_eq!(names(&p), ["IMG_0000"]);
+        let p = pair(&files(&["RGB0007"]), &files(&["NIR0007"]));
+        assert_eq!(names(&p), ["0007"]);
+        let p = pair(&files(&["0001"]), &files(&["0001"]));
+        assert_eq!(names(&p), ["0001"]);
+        // Names that differ in their digits are two frames' names: the RGB one is kept.
+        let p = pair(&files(&["IMG_0001"]), &files(&["IMG_0002"]));
+        assert_eq!(names(&p), ["IMG_0001"]);
+        let p = pair(&files(&["a"]), &files(&["b"]));
+        assert_eq!(names(&p), ["a"]);
     }
 }

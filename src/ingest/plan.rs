@@ -3,6 +3,8 @@
 
 use std::path::{Path, PathBuf};
 
+use image::metadata::Orientation;
+
 use super::{ImageFile, ImageInfo, IngestError, is_image_name, pair, probe};
 use crate::dataset::{Dataset, DatasetError, Layout, canonical_sequence_id};
 
@@ -89,6 +91,10 @@ pub struct SequenceRequest {
     pub poses: Option<PathBuf>,
     pub source: FrameSource,
     pub transfer: Transfer,
+    /// Read the images' headers only (a dry run): sizes, channels and depths are checked, but a
+    /// file cut short and a 3-channel NIR image whose channels differ are found only by a plan
+    /// that decodes (the one a real add makes before it writes anything).
+    pub headers_only: bool,
 }
 
 /// One frame to be added.
@@ -285,7 +291,9 @@ pub fn plan_sequence(
         notes: Vec::new(),
     };
     match &request.source {
-        FrameSource::Separate { rgb, nir } => plan_separate(&mut plan, rgb, nir)?,
+        FrameSource::Separate { rgb, nir } => {
+            plan_separate(&mut plan, rgb, nir, request.headers_only)?
+        }
         FrameSource::Combined { dir, channels } => plan_combined(&mut plan, dir, channels)?,
     }
     if let Some(poses) = &request.poses {
@@ -312,6 +320,9 @@ pub fn plan_sequence(
             )));
         }
     }
+    if let Some(note) = orientation_note(&plan.frames) {
+        plan.notes.push(note);
+    }
     if plan.sizes().len() > 1 {
         plan.notes.push(format!(
             "the frames have {} different sizes: {}",
@@ -326,10 +337,31 @@ pub fn plan_sequence(
     Ok(plan)
 }
 
+/// Says how many of the frames' images carry an EXIF orientation, which the dataset applies.
+fn orientation_note(frames: &[PlannedFrame]) -> Option<String> {
+    let turned: Vec<&ImageInfo> = frames
+        .iter()
+        .flat_map(|f| match &f.input {
+            FrameInput::Pair { rgb, nir } => vec![rgb, nir],
+            FrameInput::Combined { image, .. } => vec![image],
+        })
+        .filter(|info| info.orientation != Orientation::NoTransforms)
+        .collect();
+    let first = turned.first()?;
+    Some(format!(
+        "{} image(s) carry an EXIF orientation (first {}: orientation {}): stemmark shows and \
+         annotates them upright, as LabelMe and image viewers do, and gives their upright size",
+        turned.len(),
+        first.path.display(),
+        first.orientation.to_exif()
+    ))
+}
+
 fn plan_separate(
     plan: &mut SequencePlan,
     rgb_dir: &Path,
     nir_dir: &Path,
+    headers_only: bool,
 ) -> Result<(), IngestError> {
     let rgb = list_images(rgb_dir)?;
     let nir = list_images(nir_dir)?;
@@ -352,6 +384,14 @@ fn plan_separate(
     }
     for (name, rgb_path, nir_path) in &pairs.pairs {
         let rgb_info = probe(rgb_path)?;
+        if rgb_info.four_band_tiff {
+            return Err(IngestError::image(
+                rgb_path,
+                "a TIFF of 4 bands that are not RGB + alpha (RGB and an unspecified band, or 4 \
+                 MINISBLACK bands): if it holds RGB and NIR, add the folder with --rgbn DIR \
+                 (and --channels if the bands are not r,g,b,nir)",
+            ));
+        }
         if !matches!(rgb_info.channels, 3 | 4) {
             return Err(IngestError::image(
                 rgb_path,
@@ -362,9 +402,11 @@ fn plan_separate(
             ));
         }
         // Decoded once here, so that a file cut short is named now, not when it is opened.
-        probe::decode(rgb_path)?;
+        if !headers_only {
+            probe::decode(rgb_path)?;
+        }
         let nir_info = probe(nir_path)?;
-        check_nir(&nir_info)?;
+        check_nir(&nir_info, headers_only)?;
         if (rgb_info.width, rgb_info.height) != (nir_info.width, nir_info.height) {
             return Err(IngestError::SizeMismatch {
                 frame: name.clone(),
@@ -394,8 +436,9 @@ fn plan_separate(
 
 /// A NIR image is one channel, or a colour image whose channels are all equal (some cameras
 /// write gray as RGB): the dataset reads channel 0 of it.
-fn check_nir(info: &ImageInfo) -> Result<(), IngestError> {
+fn check_nir(info: &ImageInfo, headers_only: bool) -> Result<(), IngestError> {
     match info.channels {
+        _ if headers_only && info.channels != 2 => Ok(()),
         1 => probe::decode(&info.path).map(|_| ()),
         2 => Err(IngestError::image(
             &info.path,

@@ -3,9 +3,12 @@
 
 use std::path::{Path, PathBuf};
 
+use image::metadata::Orientation;
 use image::{ColorType, DynamicImage, ImageDecoder, ImageFormat, ImageReader, Limits};
 
-use crate::ingest::IngestError;
+use crate::dataset::turns_sideways;
+
+use crate::ingest::{IngestError, tiff_bands};
 
 /// The largest width or height of a frame read here.
 pub const MAX_SIDE_PX: u32 = 20_000;
@@ -33,6 +36,12 @@ pub struct ImageInfo {
     /// 8 or 16.
     pub bit_depth: u8,
     pub format: ImageFormat,
+    /// The EXIF orientation the file carries; `width` and `height` are those of the upright
+    /// image, as the dataset reads it.
+    pub orientation: Orientation,
+    /// A TIFF of 4 bands that is not RGB + alpha (read by [`super::tiff_bands`]): its channels
+    /// need a channel map to mean anything.
+    pub four_band_tiff: bool,
 }
 
 fn limits() -> Limits {
@@ -85,12 +94,74 @@ fn decode_error(path: &Path, error: image::ImageError) -> IngestError {
     IngestError::image(path, detail)
 }
 
+/// Refuses a size that has no pixels or is beyond the limits (for files read without `image`'s
+/// limits).
+fn check_side(path: &Path, width: u32, height: u32) -> Result<(), IngestError> {
+    if width == 0 || height == 0 {
+        return Err(IngestError::image(
+            path,
+            "the image has no pixels (0 wide or high)",
+        ));
+    }
+    if width > MAX_SIDE_PX
+        || height > MAX_SIDE_PX
+        || u64::from(width) * u64::from(height) * 8 > MAX_DECODED_BYTES
+    {
+        return Err(IngestError::image(
+            path,
+            format!(
+                "the image is too large ({width}×{height} px): stemmark reads frames up to \
+                 {MAX_SIDE_PX}×{MAX_SIDE_PX} px and {} MiB decoded",
+                MAX_DECODED_BYTES / (1024 * 1024)
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// Reads the header of `path` (nothing is decoded): size, channels, bit depth, format.
 pub fn probe(path: &Path) -> Result<ImageInfo, IngestError> {
     let reader = reader(path)?;
     let format = reader.format().unwrap_or(ImageFormat::Png);
-    let decoder = reader.into_decoder().map_err(|e| decode_error(path, e))?;
-    let (width, height) = decoder.dimensions();
+    if format == ImageFormat::Tiff {
+        let layout = tiff_bands::layout(path)?;
+        if layout.pages > 1 {
+            return Err(IngestError::image(
+                path,
+                format!(
+                    "a TIFF of {} pages (images): stemmark reads one image a file and would take \
+                     the first alone; save each frame's page, or each band, as its own file",
+                    layout.pages
+                ),
+            ));
+        }
+        if layout.four_bands() {
+            drop(reader);
+            let mut decoder = tiff_bands::open(path)?;
+            let (width, height) = decoder
+                .dimensions()
+                .map_err(|e| tiff_bands::error(path, e))?;
+            check_side(path, width, height)?;
+            return Ok(ImageInfo {
+                path: path.to_owned(),
+                width,
+                height,
+                channels: 4,
+                bit_depth: u8::try_from(layout.bits).unwrap_or(16),
+                format,
+                orientation: Orientation::NoTransforms,
+                four_band_tiff: true,
+            });
+        }
+    }
+    let mut decoder = reader.into_decoder().map_err(|e| decode_error(path, e))?;
+    let orientation = decoder.orientation().unwrap_or(Orientation::NoTransforms);
+    let (width, height) = if turns_sideways(orientation) {
+        let (w, h) = decoder.dimensions();
+        (h, w)
+    } else {
+        decoder.dimensions()
+    };
     let (channels, bit_depth) = match decoder.color_type() {
         ColorType::L8 => (1, 8),
         ColorType::La8 => (2, 8),
@@ -120,12 +191,34 @@ pub fn probe(path: &Path) -> Result<ImageInfo, IngestError> {
         channels,
         bit_depth,
         format,
+        orientation,
+        four_band_tiff: false,
     })
 }
 
-/// Decodes `path` under the same limits as [`probe`].
+/// Decodes `path` under the same limits as [`probe`], turned upright after its EXIF orientation.
 pub fn decode(path: &Path) -> Result<DynamicImage, IngestError> {
-    reader(path)?.decode().map_err(|e| decode_error(path, e))
+    let reader = reader(path)?;
+    if reader.format() == Some(ImageFormat::Tiff) {
+        let layout = tiff_bands::layout(path)?;
+        if layout.four_bands() {
+            return tiff_bands::decode_four_bands(path, &layout);
+        }
+    }
+    let mut decoder = reader.into_decoder().map_err(|e| decode_error(path, e))?;
+    // `ImageReader::decode` would reserve this under the limits; `into_decoder` leaves it to us.
+    if decoder.total_bytes() > MAX_DECODED_BYTES {
+        return Err(decode_error(
+            path,
+            image::ImageError::Limits(image::error::LimitError::from_kind(
+                image::error::LimitErrorKind::InsufficientMemory,
+            )),
+        ));
+    }
+    let orientation = decoder.orientation().unwrap_or(Orientation::NoTransforms);
+    let mut image = DynamicImage::from_decoder(decoder).map_err(|e| decode_error(path, e))?;
+    image.apply_orientation(orientation);
+    Ok(image)
 }
 
 /// The samples of `image` as 16-bit values (8-bit ones as they are, not widened), with the

@@ -181,12 +181,19 @@ fn transfer_file(
     done: &mut AddedSequence,
 ) -> Result<(), IngestError> {
     if transfer != Transfer::Copy {
+        // A camera folder may hold symbolic links (relative ones too): the link goes to the file
+        // they name, never to the link itself, which would dangle once it sits in the dataset
+        // (hard_link does not follow a symbolic link on Linux).
+        let resolved = std::fs::canonicalize(from).map_err(|source| IngestError::Read {
+            path: from.to_owned(),
+            source,
+        })?;
+        let from = resolved.as_path();
         if std::fs::hard_link(from, to).is_ok() {
             done.hard_links += 1;
             return Ok(());
         }
-        let absolute = std::path::absolute(from).unwrap_or_else(|_| from.to_owned());
-        if symlink(&absolute, to).is_ok() {
+        if symlink(from, to).is_ok() {
             done.symlinks += 1;
             return Ok(());
         }

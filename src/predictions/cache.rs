@@ -138,6 +138,30 @@ struct Record {
     map_height: usize,
     /// How long the inference took when the entry was made.
     inference_ms: f64,
+    /// CRC-32 of the map's values and of the predictions file's SEP list as written, so a map
+    /// swapped or edited at the same size, or a list edited beside its map, is not taken for
+    /// the model's (an entry without them, from before they were written, is stale).
+    #[serde(default)]
+    map_crc32: Option<u32>,
+    #[serde(default)]
+    seps_crc32: Option<u32>,
+}
+
+/// CRC-32 of a map's values, little-endian, in row order.
+fn map_crc32(map: &ndarray::Array2<f32>) -> u32 {
+    let mut crc = crc32fast::Hasher::new();
+    for v in map {
+        crc.update(&v.to_le_bytes());
+    }
+    crc.finalize()
+}
+
+/// CRC-32 of a SEP list as JSON (floats written shortest-exact, so a list read back hashes the
+/// same).
+fn seps_crc32(seps: &[crate::dataset::ScoredSep]) -> Option<u32> {
+    serde_json::to_vec(seps)
+        .ok()
+        .map(|bytes| crc32fast::hash(&bytes))
 }
 
 /// A frame's prediction read from the cache.
@@ -147,6 +171,8 @@ pub struct Cached {
     /// they are exactly those of the inference that made the entry.
     pub prediction: FramePrediction,
     pub inference_ms: f64,
+    /// The stamp of the frame's files the entry was made from (equal to theirs now).
+    pub input: InputStamp,
 }
 
 /// Why the cache has no fresh entry for a frame.
@@ -238,6 +264,14 @@ impl PredictionCache {
                 record.map_height
             )));
         }
+        if record.map_crc32 != Some(map_crc32(&map))
+            || record.seps_crc32.is_none()
+            || record.seps_crc32 != seps_crc32(&predictions.seps)
+        {
+            return Err(Miss::Stale(
+                "the entry's map or SEP list differs from what was written",
+            ));
+        }
         let seps = crate::detection::extract_seps_full_res(map.view(), downsample)
             .map_err(|e| unreadable(&e))?;
         Ok(Cached {
@@ -247,6 +281,7 @@ impl PredictionCache {
                 seps,
             },
             inference_ms: record.inference_ms,
+            input: record.input,
         })
     }
 
@@ -275,6 +310,11 @@ impl PredictionCache {
         }
         let source = super::write_map(&self.dir, sequence, &frame.name, &prediction.map)?;
         let (map_height, map_width) = prediction.map.dim();
+        let seps: Vec<crate::dataset::ScoredSep> = prediction
+            .seps
+            .iter()
+            .map(crate::detection::Detection::scored_sep)
+            .collect();
         let record = Record {
             format: FORMAT,
             model_key: self.key.as_str().to_owned(),
@@ -282,6 +322,8 @@ impl PredictionCache {
             map_width,
             map_height,
             inference_ms,
+            map_crc32: Some(map_crc32(&prediction.map)),
+            seps_crc32: seps_crc32(&seps),
         };
         let mut extra = crate::dataset::Extra::new();
         extra.insert("model".to_owned(), self.origin.clone().into());
@@ -298,11 +340,7 @@ impl PredictionCache {
             frame: frame.name.clone(),
             downsample: f64::from(prediction.downsample),
             source: Some(source),
-            seps: prediction
-                .seps
-                .iter()
-                .map(crate::detection::Detection::scored_sep)
-                .collect(),
+            seps,
             extra,
         };
         super::write_predictions(&self.dir, &predictions)?;
@@ -474,5 +512,41 @@ mod tests {
             cache.lookup("A-W4", &frame),
             Err(Miss::Unreadable(_))
         ));
+    }
+    #[test]
+    fn a_map_swapped_or_a_sep_list_edited_is_a_miss() {
+        let dir = tempfile::tempdir().unwrap();
+        let frame = frame(dir.path());
+        let cache = cache(dir.path(), b"model");
+        let store = || {
+            let stamp = InputStamp::of(&frame).unwrap();
+            cache
+                .store("A-W4", &frame, &stamp, &prediction(), 1.0)
+                .unwrap();
+        };
+        let changed = Miss::Stale("the entry's map or SEP list differs from what was written");
+        store();
+        assert!(cache.lookup("A-W4", &frame).is_ok());
+        // Another map of the same size (its peak moved), written as a valid .npy.
+        let mut other = prediction().map;
+        other[[1, 2]] = 0.01;
+        other[[2, 3]] = 0.9;
+        crate::map_io::write_map(&cache.dir().join("A-W4").join("f1.npy"), &other).unwrap();
+        assert_eq!(cache.lookup("A-W4", &frame).unwrap_err(), changed);
+        store();
+        assert!(cache.lookup("A-W4", &frame).is_ok());
+        // The SEP list edited beside its map: one detection moved by 5 px.
+        let path = cache.dir().join("A-W4").join("f1.json");
+        let mut file = crate::dataset::load_predictions(&path).unwrap();
+        file.seps[0].x += 5.0;
+        std::fs::write(&path, serde_json::to_vec(&file).unwrap()).unwrap();
+        assert_eq!(cache.lookup("A-W4", &frame).unwrap_err(), changed);
+        // An entry from before the checksums were written is stale too.
+        store();
+        let mut file = crate::dataset::load_predictions(&path).unwrap();
+        let record = file.extra.get_mut(RECORD_KEY).unwrap();
+        record.as_object_mut().unwrap().remove("map_crc32");
+        std::fs::write(&path, serde_json::to_vec(&file).unwrap()).unwrap();
+        assert_eq!(cache.lookup("A-W4", &frame).unwrap_err(), changed);
     }
 }

@@ -23,6 +23,35 @@ pub fn sparse_label(annotation: &FrameAnnotation) -> image::GrayImage {
     label
 }
 
+/// The bytes of a frame's image as the layout's `.png` file: a PNG without an EXIF orientation
+/// byte for byte; a JPEG, a TIFF or a turned PNG decoded upright (as the dataset reads it) and
+/// encoded as a PNG of its bit depth, so no file holds other bytes than its name says.
+fn png_bytes(source: &Path, what: &'static str) -> Result<Vec<u8>, ExportError> {
+    const PNG_SIGNATURE: &[u8] = b"\x89PNG\r\n\x1a\n";
+    let bytes = std::fs::read(source).map_err(|source_err| ExportError::Read {
+        path: source.to_owned(),
+        source: source_err,
+    })?;
+    if bytes.starts_with(PNG_SIGNATURE) {
+        let orientation = image::codecs::png::PngDecoder::new(std::io::Cursor::new(&bytes))
+            .ok()
+            .and_then(|mut decoder| image::ImageDecoder::orientation(&mut decoder).ok());
+        if orientation.is_none_or(|o| o == image::metadata::Orientation::NoTransforms) {
+            return Ok(bytes);
+        }
+    }
+    let image = crate::dataset::frame_image::read_png(source, what)?;
+    let mut png = Vec::new();
+    image
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|e| ExportError::Encode {
+            what: "a PNG of the frame's image",
+            message: e.to_string(),
+            path: source.to_owned(),
+        })?;
+    Ok(png)
+}
+
 pub(super) fn export_frame_plantcentroids(
     ctx: &Context,
     frame_index: usize,
@@ -45,11 +74,11 @@ pub(super) fn export_frame_plantcentroids(
         ("label".to_owned(), file("label_sparse")),
     ]);
     let mut file_bytes = BTreeMap::new();
-    for (key, source) in [("rgb", &pf.frame.rgb), ("nir", &pf.frame.nir)] {
-        let bytes = std::fs::read(source).map_err(|source_err| ExportError::Read {
-            path: source.clone(),
-            source: source_err,
-        })?;
+    for (key, source, what) in [
+        ("rgb", &pf.frame.rgb, "RGB image"),
+        ("nir", &pf.frame.nir, "NIR image"),
+    ] {
+        let bytes = png_bytes(source, what)?;
         if let Some(rel) = files.get(key) {
             file_bytes.insert(key.to_owned(), ctx.write_file(&ctx.out.join(rel), &bytes)?);
         }

@@ -217,6 +217,32 @@ impl ModelState {
         self.texture_of = None;
     }
 
+    /// Every model's prediction of one frame.
+    pub fn predictions_of_frame<'a>(
+        &'a self,
+        key: &'a FrameKey,
+    ) -> impl Iterator<Item = &'a Arc<Prediction>> + 'a {
+        self.predictions
+            .values()
+            .filter_map(move |frames| frames.get(key))
+    }
+
+    /// Forgets every model's prediction of one frame (its files changed on disk).
+    pub fn forget_frame(&mut self, key: &FrameKey) {
+        for frames in self.predictions.values_mut() {
+            frames.remove(key);
+        }
+        self.from_cache.remove(key);
+        if self
+            .texture_of
+            .as_ref()
+            .is_some_and(|(_, shown)| shown == key)
+        {
+            self.texture_of = None;
+        }
+        self.revision += 1;
+    }
+
     /// Starts a new model thread after the old one ended: what it held and was asked is gone.
     fn restart(&mut self) -> std::io::Result<()> {
         self.worker = ModelWorker::spawn(self.repaint.clone())?;
@@ -335,7 +361,10 @@ impl Workbench {
         if rgba.len() != size[0] * size[1] * 4 {
             return;
         }
-        let image = ColorImage::from_rgba_unmultiplied(size, &rgba);
+        let image = super::view::fit_texture(
+            ColorImage::from_rgba_unmultiplied(size, &rgba),
+            ctx.input(|i| i.max_texture_side),
+        );
         let options = TextureOptions {
             magnification: egui::TextureFilter::Nearest,
             minification: egui::TextureFilter::Linear,
@@ -378,6 +407,7 @@ mod tests {
                 seps: Vec::new(),
             },
             1.0,
+            None,
         );
         assert_eq!(prediction.extent_in_image(), (8.0, 6.0));
         assert_eq!(prediction.map_levels.len(), 12);

@@ -7,6 +7,7 @@ use std::time::Instant;
 
 use crate::annotate::FrameKey;
 use crate::dataset::Frame;
+use crate::predictions::cache::InputStamp;
 
 use super::super::app::Workbench;
 use super::super::messages::Level;
@@ -33,7 +34,9 @@ impl Workbench {
         if self.model.is_pending(&key) {
             return;
         }
-        let image = match self.loader.get(&key) {
+        // Files replaced since they were decoded: the worker reads them itself.
+        let replaced = self.recheck_images(&key, &frame);
+        let image = match self.loader.get(&key).filter(|_| !replaced) {
             Some(Ok(image)) => Some(image),
             Some(Err(e)) => {
                 self.message(Level::Error, format!("Model not run on {key}: {e}"));
@@ -81,6 +84,30 @@ impl Workbench {
             .map(|f| (FrameKey::new(&id, &f.name), f.clone()))
             .collect();
         let count = all.len();
+        // A frame predicted from files that were replaced since is predicted again.
+        let replaced: Vec<FrameKey> = all
+            .iter()
+            .filter(|(key, frame)| {
+                self.model
+                    .prediction(key)
+                    .and_then(|p| p.input.as_ref())
+                    .is_some_and(|stamp| InputStamp::of(frame).ok().as_ref() != Some(stamp))
+            })
+            .map(|(key, _)| key.clone())
+            .collect();
+        for key in &replaced {
+            self.model.forget_frame(key);
+        }
+        if let Some(first) = replaced.first() {
+            self.message(
+                Level::Info,
+                format!(
+                    "{} frame(s) of {id} changed on disk since the model ran on them (first \
+                     {first}): they are predicted again",
+                    replaced.len()
+                ),
+            );
+        }
         let frames: Vec<(FrameKey, Frame)> = all
             .into_iter()
             .filter(|(key, _)| self.model.prediction(key).is_none())
@@ -276,7 +303,7 @@ impl Workbench {
                     .predictions
                     .entry(prediction.origin.clone())
                     .or_default()
-                    .insert(key, Arc::new(prediction));
+                    .insert(key, Arc::new(*prediction));
                 self.model.revision += 1;
             }
             FrameOutcome::Failed(e) => {

@@ -20,7 +20,7 @@ use crate::dataset::{Frame, FrameImage, load_frame_image};
 use crate::detection::Detection;
 use crate::geometry::Point;
 use crate::network::{FramePrediction, ModelInfo, Network, NetworkError};
-use crate::predictions::cache::ModelKey;
+use crate::predictions::cache::{InputStamp, ModelKey};
 
 pub(super) use cache::Ahead;
 
@@ -82,10 +82,18 @@ pub struct Prediction {
     pub map_levels: Vec<u8>,
     /// Time of the inference alone (downsampling, network, extraction), without decoding.
     pub inference_ms: f64,
+    /// The stamp the frame's files had when they were read for it (`None`: unknown), so that a
+    /// prediction of files replaced since is not taken for theirs.
+    pub input: Option<InputStamp>,
 }
 
 impl Prediction {
-    pub(super) fn new(origin: &str, prediction: FramePrediction, inference_ms: f64) -> Self {
+    pub(super) fn new(
+        origin: &str,
+        prediction: FramePrediction,
+        inference_ms: f64,
+        input: Option<InputStamp>,
+    ) -> Self {
         let (map_height, map_width) = prediction.map.dim();
         let map_levels = prediction.map.iter().map(|&v| level(v)).collect();
         Self {
@@ -96,6 +104,7 @@ impl Prediction {
             map_height,
             map_levels,
             inference_ms,
+            input,
         }
     }
 
@@ -135,7 +144,7 @@ fn level(v: f32) -> u8 {
 /// What became of a frame the worker was asked to predict.
 #[derive(Clone, Debug)]
 pub(super) enum FrameOutcome {
-    Predicted(Prediction),
+    Predicted(Box<Prediction>),
     /// The frame could not be decoded or run; the text names the file or says why.
     Failed(String),
     /// No model could be loaded (reported by its own event).

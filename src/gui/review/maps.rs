@@ -370,6 +370,7 @@ mod tests {
             map_height: 10,
             map_levels: vec![255; 200],
             inference_ms: 0.0,
+            input: None,
         });
         let diff = render(&request(
             MapChoice::Difference,

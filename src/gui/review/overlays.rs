@@ -217,7 +217,10 @@ impl Workbench {
                 if map.rgba.len() != map.width * map.height * 4 {
                     return;
                 }
-                let image = ColorImage::from_rgba_unmultiplied(size, &map.rgba);
+                let image = crate::gui::view::fit_texture(
+                    ColorImage::from_rgba_unmultiplied(size, &map.rgba),
+                    ctx.input(|i| i.max_texture_side),
+                );
                 let options = TextureOptions {
                     magnification: egui::TextureFilter::Nearest,
                     minification: egui::TextureFilter::Linear,

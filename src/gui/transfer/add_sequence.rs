@@ -127,6 +127,8 @@ impl AddSequenceDialog {
             poses: typed_path(&self.poses),
             source,
             transfer: self.transfer,
+            // The plan the dialog shows is the one Add writes, so it decodes every file.
+            headers_only: false,
         })
     }
 

@@ -18,7 +18,7 @@ use crate::gui::loader::LoadResult;
 /// What a run's helper thread has ready for the next frame.
 pub(in crate::gui::predict) enum Ahead {
     Cached(Cached),
-    /// Decoded, with the stamp its files had before (`None`: not to be cached).
+    /// Decoded, with the stamp its files had before (`None`: they could not be read).
     Decoded {
         stamp: Option<InputStamp>,
         image: LoadResult,
@@ -58,13 +58,9 @@ pub(super) fn load_keyed(source: &ModelSource) -> Result<(Network, ModelKey), Ne
     }
 }
 
-/// Decodes a frame, stamping its files first when it is to be cached.
-fn decode(frame: &Frame, stamped: bool) -> Ahead {
-    let stamp = if stamped {
-        InputStamp::of(frame).ok()
-    } else {
-        None
-    };
+/// Decodes a frame, stamping its files first.
+fn decode(frame: &Frame) -> Ahead {
+    let stamp = InputStamp::of(frame).ok();
     let image = load_frame_image(frame)
         .map(Arc::new)
         .map_err(|e| e.to_string());
@@ -84,9 +80,9 @@ pub(super) fn read_ahead(
             Some(Ok(cached)) => Ahead::Cached(cached),
             Some(Err(miss)) => {
                 tracing::debug!(sequence, frame = %frame.name, ?miss, "not in the cache");
-                decode(frame, true)
+                decode(frame)
             }
-            None => decode(frame, false),
+            None => decode(frame),
         };
         if tx.send(ahead).is_err() {
             return;
@@ -117,14 +113,17 @@ impl Worker {
             return (FrameOutcome::NoModel, false);
         }
         let Some(cache) = self.cache(root) else {
+            // The UI hands over the loader's image only once it has checked it against the
+            // files' stamp.
+            let stamp = InputStamp::of(frame).ok();
             let result = self.infer(frame, image.map(Ok));
-            return (self.outcome(result), false);
+            return (self.outcome(result, stamp), false);
         };
         match cache.lookup(sequence, frame) {
             Ok(cached) => (self.cached_outcome(cached), true),
             Err(miss) => {
                 tracing::debug!(sequence, frame = %frame.name, ?miss, "not in the cache");
-                self.predict_ahead(sequence, frame, Some(&cache), decode(frame, true))
+                self.predict_ahead(sequence, frame, Some(&cache), decode(frame))
             }
         }
     }
@@ -147,23 +146,30 @@ impl Worker {
                 {
                     self.cache_not_written(&e.to_string());
                 }
-                (self.outcome(result), false)
+                (self.outcome(result, stamp), false)
             }
         }
     }
 
-    fn outcome(&self, result: Result<(FramePrediction, f64), FrameOutcome>) -> FrameOutcome {
+    fn outcome(
+        &self,
+        result: Result<(FramePrediction, f64), FrameOutcome>,
+        input: Option<InputStamp>,
+    ) -> FrameOutcome {
         match (result, &self.network) {
-            (Ok((prediction, ms)), Some(network)) => {
-                FrameOutcome::Predicted(Prediction::new(network.origin(), prediction, ms))
-            }
+            (Ok((prediction, ms)), Some(network)) => FrameOutcome::Predicted(Box::new(
+                Prediction::new(network.origin(), prediction, ms, input),
+            )),
             (Ok(_), None) => FrameOutcome::NoModel,
             (Err(outcome), _) => outcome,
         }
     }
 
     fn cached_outcome(&self, cached: Cached) -> FrameOutcome {
-        self.outcome(Ok((cached.prediction, cached.inference_ms)))
+        self.outcome(
+            Ok((cached.prediction, cached.inference_ms)),
+            Some(cached.input),
+        )
     }
 
     /// Says once per model thread that the cache cannot be written; the log has every case.
