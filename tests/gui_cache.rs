@@ -129,7 +129,48 @@ fn reopening_reads_the_cache_and_a_changed_frame_or_model_is_predicted_again() {
         .arg(&report)
         .assert()
         .success();
-    assert!(report.join("report.json").is_file());
+    // … and scores as `stemmark predict`'s folder of the same frames does: the same SEPs, so
+    // the same AP and counts, table and curves alike.
+    let cli = dir.path().join("cli-pred");
+    Cmd::cargo_bin("stemmark")
+        .unwrap()
+        .arg("predict")
+        .arg(&root)
+        .arg("--out")
+        .arg(&cli)
+        .assert()
+        .success();
+    let cli_report = dir.path().join("cli-report");
+    Cmd::cargo_bin("stemmark")
+        .unwrap()
+        .arg("eval")
+        .arg(&root)
+        .arg(&cli)
+        .arg("--out")
+        .arg(&cli_report)
+        .assert()
+        .success();
+    let scores = |report: &Path| -> Vec<serde_json::Value> {
+        let r: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(report.join("report.json")).unwrap()).unwrap();
+        let seq = r["sequences"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|s| s["sequence"] == "A-W4")
+            .unwrap()
+            .clone();
+        let mut out = vec![seq["n_detections"].clone(), seq["table"].clone()];
+        out.extend(seq["curves"].as_array().unwrap().iter().cloned());
+        out
+    };
+    let from_cache = scores(&report);
+    assert!(
+        from_cache[1]["tp"].as_u64().unwrap() > 0,
+        "{:?}",
+        from_cache[1]
+    );
+    assert_eq!(from_cache, scores(&cli_report));
 
     // Second session: nothing inferred, the same predictions, and review mode shows them.
     let mut h = open(&root);

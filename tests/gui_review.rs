@@ -12,6 +12,7 @@ use std::path::{Path, PathBuf};
 
 use assert_cmd::Command as Cmd;
 use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
 use stemmark::annotate::FrameKey;
 use stemmark::dataset::{Dataset, FrameAnnotation, load_predictions};
 use stemmark::evaluation::{FrameInput, evaluate};
@@ -424,4 +425,130 @@ fn two_predictions_sets_compared_curve_table_and_the_errors_only_one_makes() {
     h.state_mut().set_review_compare(None);
     h.step();
     assert!(h.state().comparison().is_none());
+}
+
+/// A predictions folder written by hand, scored by hand (DESIGN §4.4) rather than by the
+/// library the panel calls: two frames, four certain SEPs and one uncertain, seven detections.
+/// Ranked: 0.9 TP, 0.8 TP, 0.7 FP, 0.65 ignored (the uncertain SEP), 0.6 TP, 0.5 FP (its SEP
+/// taken), 0.3 FP. AP = 0.5 × 1 + 0.25 × 0.75 = 0.6875; MAD (2 + 5 + 5) / 3 = 4 px. The score
+/// slider is dragged with the pointer to between 0.5 and 0.6, which leaves out the last two.
+#[test]
+fn a_hand_written_predictions_folder_gives_the_hand_computed_counts_and_ap() {
+    use stemmark::dataset::{FrameStatus, Predictions, ScoredSep, save_predictions};
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    let config = stemmark::synthetic::SynthConfig {
+        sequences: vec!["A-W4".into()],
+        frames: 2,
+        width: 480,
+        height: 320,
+        fields: Default::default(),
+        name: "kittest-review-hand".into(),
+        ..stemmark::synthetic::SynthConfig::default()
+    };
+    stemmark::synthetic::generate_dataset(&config, &root, &|_, _| {}).unwrap();
+    let dataset = Dataset::open(&root).unwrap();
+    let seq = dataset.sequence("A-W4").unwrap();
+    let truth: [&[([f64; 2], bool)]; 2] = [
+        &[
+            ([100.0, 100.0], false),
+            ([200.0, 100.0], false),
+            ([300.0, 100.0], false),
+        ],
+        &[([100.0, 200.0], false), ([300.0, 200.0], true)],
+    ];
+    let detections: [&[(f64, f64, f64)]; 2] = [
+        &[
+            (102.0, 100.0, 0.9),
+            (50.0, 250.0, 0.7),
+            (205.0, 100.0, 0.6),
+            (101.0, 101.0, 0.5),
+        ],
+        &[
+            (100.0, 205.0, 0.8),
+            (302.0, 200.0, 0.65),
+            (400.0, 300.0, 0.3),
+        ],
+    ];
+    let pred = dir.path().join("pred-by-hand");
+    for (k, frame) in seq.frames.iter().enumerate() {
+        let mut ann = dataset.load_annotation(seq, frame).unwrap();
+        let template = ann.plants[0].clone();
+        ann.plants = truth[k]
+            .iter()
+            .zip(1u64..)
+            .map(|((sep, uncertain), id)| stemmark::dataset::Plant {
+                id,
+                sep: *sep,
+                polygon: None,
+                uncertain: *uncertain,
+                class: "sugar_beet".into(),
+                ..template.clone()
+            })
+            .collect();
+        ann.status = FrameStatus::Done;
+        dataset.save_annotation(seq, frame, &ann).unwrap();
+        let file = Predictions {
+            schema_version: 1,
+            sequence: "A-W4".into(),
+            frame: frame.name.clone(),
+            downsample: 2.0,
+            source: None,
+            seps: detections[k]
+                .iter()
+                .map(|&(x, y, score)| ScoredSep { x, y, score })
+                .collect(),
+            extra: Default::default(),
+        };
+        save_predictions(
+            &pred.join("A-W4").join(format!("{}.json", frame.name)),
+            &file,
+        )
+        .unwrap();
+    }
+
+    let mut h = open_with_predictions(&root, &pred);
+    h.state_mut().set_review_cut(12.0, 0.0);
+    h.step();
+    let got = &h.state().review_outcomes().unwrap().evaluation;
+    assert_eq!((got.tp, got.fp, got.fn_count, got.ignored), (3, 3, 1, 1));
+    assert!((got.ap - 0.6875).abs() < 1e-12, "AP {}", got.ap);
+    assert!((got.mad_px.unwrap() - 4.0).abs() < 1e-12);
+    let rows = h.state().review_table().unwrap().unwrap();
+    let row = rows.iter().find(|r| r.sequence == "A-W4").unwrap();
+    assert!((row.ap - 0.6875).abs() < 1e-12, "table AP {}", row.ap);
+    assert_eq!(row.n_gt, 4);
+
+    // The score slider dragged from its left end to 55 % of its rail.
+    let rail = h
+        .get_by(|n| {
+            n.role() == egui::accesskit::Role::Slider
+                && n.label().as_deref() == Some("Score cut-off")
+        })
+        .rect();
+    let from = egui::pos2(rail.left() + 2.0, rail.center().y);
+    let to = egui::pos2(rail.left() + 0.55 * rail.width(), rail.center().y);
+    h.hover_at(from);
+    h.step();
+    h.drag_at(from);
+    h.step();
+    for k in 1..=10 {
+        h.hover_at(from.lerp(to, k as f32 / 10.0));
+        h.step();
+    }
+    h.drop_at(to);
+    h.step();
+    h.step();
+    let (_, cut) = h.state().review_cut();
+    assert!(cut > 0.5 && cut < 0.6, "the slider stopped at {cut}");
+    let got = &h.state().review_outcomes().unwrap().evaluation;
+    assert_eq!((got.tp, got.fp, got.fn_count, got.ignored), (3, 1, 1, 1));
+    let counts: Vec<usize> = (0..2)
+        .map(|f| h.state().review_counts(f).unwrap().errors())
+        .collect();
+    assert_eq!(
+        counts,
+        [2, 0],
+        "frame 1: one FP and one FN; frame 2: none left"
+    );
 }

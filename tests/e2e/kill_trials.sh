@@ -7,8 +7,11 @@
 #   TRIALS trials (default 30): start the workbench on a small generated dataset, wait for the
 #   frame, click CLICKS (default 10) SEPs 0.05 s apart with xdotool, send the signal 0.1 s after
 #   the last click, and count the SEPs in the frame's annotation file afterwards (the file is
-#   emptied before each trial). Every annotation file must stay valid JSON. Prints one line per
-#   trial and a summary per signal. Needs Xvfb, xdotool, python3 and Mesa, as tests/e2e/xvfb.sh.
+#   emptied before each trial). Every annotation file must stay valid JSON, and a SIGTERM must
+#   lose nothing: it fails on any SEP missing after one, or on a process that does not exit
+#   within 10 s (a SIGKILL may lose the last click of a burst: counted, not failed). Prints one
+#   line per trial and a summary per signal. Needs Xvfb, xdotool, python3 and Mesa, as
+#   tests/e2e/xvfb.sh. CI runs 3 trials of each.
 set -euo pipefail
 
 BIN=$(realpath "${1:?usage: kill_trials.sh BINARY [TRIALS] [CLICKS]}")
@@ -94,6 +97,10 @@ for signal in KILL TERM; do
         [ "$n" -eq "$CLICKS" ] && complete=$((complete + 1))
         [ "$TRIAL_EXITED" = no ] && stuck=$((stuck + 1))
         echo "SIG$signal trial $t: $n of $CLICKS SEPs on disk"
+        if [ "$signal" = TERM ]; then
+            [ "$n" -eq "$CLICKS" ] || fail "SIGTERM trial $t lost $((CLICKS - n)) of $CLICKS SEPs"
+            [ "$TRIAL_EXITED" = yes ] || fail "SIGTERM trial $t: the workbench did not exit within 10 s"
+        fi
     done
     echo "SIG$signal: $TRIALS trials, $total of $((TRIALS * CLICKS)) SEPs on disk, $complete trials with every SEP; $stuck did not exit within 10 s; every file valid JSON"
 done
