@@ -623,3 +623,53 @@ proptest! {
         prop_assert_eq!(&ann, &timeline[last]);
     }
 }
+
+/// A save that still fails when the workbench closes (here a folder stands where the file goes;
+/// a full disk fails the same way): the edit is kept outside the dataset, in the recovery
+/// folder, and the next opening says where.
+#[test]
+fn an_edit_that_cannot_be_saved_at_quit_is_kept_outside_and_listed_next_time() {
+    use stemmark::annotate::Document;
+    use stemmark::annotate::recovery::{dataset_folder, kept_edits};
+    let dir = tempfile::tempdir().unwrap();
+    let ds = dataset(dir.path(), &["0001"]);
+    let path = annotation_path(dir.path(), "0001");
+    std::fs::create_dir_all(path.join("blocker")).unwrap();
+    let user_data = tempfile::tempdir().unwrap();
+    let recovery = user_data.path().join("recovery");
+    let folder = dataset_folder(&recovery, &ds.root);
+    let options = AutosaveOptions {
+        retry_after: Duration::from_secs(60),
+        recovery: Some(folder.clone()),
+        ..AutosaveOptions::default()
+    };
+    let autosave = Autosave::for_dataset(&ds, options).unwrap();
+    let key = FrameKey::new("A-W4", "0001");
+    let mut ann = FrameAnnotation::new(ImageSize {
+        width: WIDTH,
+        height: HEIGHT,
+    });
+    add_point(&mut ann, &ds.meta, 5.0, 5.0);
+    add_point(&mut ann, &ds.meta, 9.0, 7.0);
+    autosave.save(&key, &ann);
+    let event = next_event(&autosave);
+    assert!(matches!(event, SaveEvent::Failed { .. }), "{event:?}");
+    let report = autosave.flush();
+    assert_eq!(report.failed, std::slice::from_ref(&key));
+    let kept = folder.join("A-W4/0001.json");
+    assert_eq!(report.recovered, [(key.clone(), kept.clone())]);
+    drop(autosave);
+    assert!(!kept.starts_with(&ds.root), "outside the dataset");
+    let back: FrameAnnotation = serde_json::from_slice(&std::fs::read(&kept).unwrap()).unwrap();
+    assert_eq!(back.plants.len(), 2, "the unsaved edit, whole");
+
+    std::fs::remove_dir_all(&path).unwrap();
+    let doc = Document::open_with_recovery(&ds.root, &Default::default(), Some(recovery)).unwrap();
+    let notice = doc
+        .notices()
+        .iter()
+        .find(|n| n.contains("could not save when it last closed"))
+        .unwrap_or_else(|| panic!("no notice in {:?}", doc.notices()));
+    assert!(notice.contains(&kept.display().to_string()), "{notice}");
+    assert_eq!(kept_edits(&folder), [kept]);
+}

@@ -29,6 +29,7 @@ pub mod edit;
 pub mod history;
 pub mod lock;
 pub mod overlay;
+pub mod recovery;
 
 pub use autosave::{
     Autosave, AutosaveError, AutosaveOptions, FlushReport, SaveEvent, SaveProblem, Target,

@@ -433,9 +433,10 @@ impl Workbench {
         };
         match doc.flush() {
             Some(report) if !report.all_saved() => tracing::error!(
-                "closing with unsaved frames: failed {:?}, in conflict {:?} (the workbench's \
-                 versions kept in {:?})",
+                "closing with unsaved frames: failed {:?} (kept outside the dataset in {:?}), in \
+                 conflict {:?} (the workbench's versions kept in {:?})",
                 report.failed,
+                report.recovered,
                 report.conflicts,
                 report.kept
             ),

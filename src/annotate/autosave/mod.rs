@@ -45,6 +45,9 @@ pub struct AutosaveOptions {
     pub quiet: Duration,
     /// Delay before a failed write is tried again.
     pub retry_after: Duration,
+    /// Where a flush keeps the edits it could not write (a
+    /// [`super::recovery::dataset_folder`], outside the dataset); `None`: nowhere.
+    pub recovery: Option<PathBuf>,
 }
 
 impl Default for AutosaveOptions {
@@ -52,6 +55,7 @@ impl Default for AutosaveOptions {
         Self {
             quiet: Duration::from_millis(250),
             retry_after: Duration::from_secs(1),
+            recovery: None,
         }
     }
 }
@@ -149,6 +153,9 @@ pub struct FlushReport {
     /// Where the workbench's version of each frame in conflict was kept, beside the file that
     /// changed on disk (neither version is lost; the next opening says so).
     pub kept: Vec<(FrameKey, PathBuf)>,
+    /// Where each frame whose write failed was kept outside the dataset
+    /// ([`AutosaveOptions::recovery`]); the next opening lists them.
+    pub recovered: Vec<(FrameKey, PathBuf)>,
 }
 
 impl FlushReport {

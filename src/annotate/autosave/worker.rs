@@ -209,12 +209,35 @@ impl Worker {
                         }
                         report.conflicts.push(key.clone());
                     } else {
+                        // The write failed even now (a full disk): the edit goes outside.
+                        if let Some(folder) = &self.options.recovery {
+                            let kept = checked_bytes(&path_of(key), &pending.ann, meta).and_then(
+                                |bytes| {
+                                    super::super::recovery::keep(folder, &self.root, key, &bytes)
+                                        .map_err(|e| e.to_string())
+                                },
+                            );
+                            match kept {
+                                Ok(path) => {
+                                    tracing::warn!(
+                                        "frame {key} could not be saved: its edit is kept in {}",
+                                        path.display()
+                                    );
+                                    report.recovered.push((key.clone(), path));
+                                }
+                                Err(e) => tracing::error!(
+                                    "frame {key} could not be saved, nor kept in {}: {e}",
+                                    folder.display()
+                                ),
+                            }
+                        }
                         report.failed.push(key.clone());
                     }
                 }
                 report.conflicts.sort();
                 report.failed.sort();
                 report.kept.sort();
+                report.recovered.sort();
                 let _ = reply.send(report);
             }
         }

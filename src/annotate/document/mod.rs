@@ -72,6 +72,16 @@ impl Document {
     /// holds it, or for the plantcentroids layout), starts the autosave worker and reads every
     /// annotation, counting them in `loaded`. A file that does not load is kept as its error.
     pub fn open(root: &Path, loaded: &AtomicUsize) -> Result<Self, DocumentError> {
+        Self::open_with_recovery(root, loaded, crate::annotate::recovery::recovery_root())
+    }
+
+    /// [`Self::open`], with the edits a failed save leaves at quit kept under `recovery` (see
+    /// [`crate::annotate::recovery`]; `None`: not kept).
+    pub fn open_with_recovery(
+        root: &Path,
+        loaded: &AtomicUsize,
+        recovery: Option<PathBuf>,
+    ) -> Result<Self, DocumentError> {
         let dataset = Dataset::open(root)?;
         let root = dataset.root.clone();
         let mut notices = Vec::new();
@@ -116,6 +126,18 @@ impl Document {
                 kept.display()
             ));
         }
+        let recovery =
+            recovery.map(|dir| crate::annotate::recovery::dataset_folder(&dir, &dataset.root));
+        if let Some(folder) = &recovery {
+            for kept in crate::annotate::recovery::kept_edits(folder) {
+                notices.push(format!(
+                    "An edit the workbench could not save when it last closed (disk full?) is kept \
+                     outside the dataset (the frame holds what was saved before): {}; compare it \
+                     with the frame, copy it over the frame's file, or remove it",
+                    kept.display()
+                ));
+            }
+        }
         for (sequence, target) in crate::dataset::annotations_linked_outside(&dataset) {
             notices.push(format!(
                 "{sequence}: annotations/ is a link to {}, outside the dataset: edits of its \
@@ -146,7 +168,10 @@ impl Document {
                 Autosave::spawn(
                     Target::for_dataset(&dataset),
                     Some(baseline),
-                    AutosaveOptions::default(),
+                    AutosaveOptions {
+                        recovery,
+                        ..AutosaveOptions::default()
+                    },
                 )
                 .map_err(|e| DocumentError::Autosave(e.to_string()))?,
             );
