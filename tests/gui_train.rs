@@ -87,7 +87,7 @@ fn train_on_this_dataset_trains_uses_and_compares_the_new_model() {
         "each sequence's finished frames"
     );
     assert!(
-        h.query_by_label("about 9 min").is_some(),
+        h.query_by_label("about 4 min").is_some(),
         "300 steps at the 2-core CPU figure"
     );
 

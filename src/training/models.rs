@@ -13,9 +13,9 @@ use crate::annotate::changes::STATE_DIR;
 pub const MODELS_DIR: &str = "models";
 
 /// Seconds per training step on the CPU when no model of the dataset tells better: `stemmark
-/// train` of 40 frames for 300 steps (the export and three validations included) took 524 s on
-/// 2 cores of an AMD EPYC with other work running.
-pub const DEFAULT_CPU_SECONDS_PER_STEP: f64 = 1.75;
+/// train` of 40 real frames of 1296 × 966 px (32 trained, 8 held out) for 300 steps, the export
+/// and three validations included, took 207 s on 2 cores of an AMD EPYC (1,000 steps: 578 s).
+pub const DEFAULT_CPU_SECONDS_PER_STEP: f64 = 0.7;
 
 /// `<dataset>/.stemmark/models`.
 pub fn models_dir(dataset_root: &Path) -> PathBuf {
