@@ -12,6 +12,7 @@ use proptest::prelude::*;
 use proptest::test_runner::{Config, TestRunner};
 use stemmark::dataset::{Dataset, FrameAnnotation, ImageSize, Plant, save_annotation_file};
 use stemmark::geometry::Point;
+use stemmark::interop::coco::CocoOrigin;
 use stemmark::interop::{
     ImportOptions, InteropFormat, export_dataset, prepare_import_with, read_annotations_with,
 };
@@ -106,7 +107,7 @@ fn fuzz_importer(format: InteropFormat) {
     let tmp = tempfile::tempdir().unwrap();
     let dataset = annotated_dataset(&tmp.path().join("ds"));
     let exported = tmp.path().join("exported");
-    export_dataset(&dataset, format, &exported).unwrap();
+    export_dataset(&dataset, format, &exported, CocoOrigin::Centre).unwrap();
     let mut seeds: Vec<Vec<u8>> = snapshot(&exported).into_values().collect();
     let prefix = match format {
         InteropFormat::Labelme => "labelme_",

@@ -14,6 +14,7 @@ use stemmark::dataset::{
     save_annotation_file, save_dataset_meta, save_sequence_meta,
 };
 use stemmark::geometry::Point;
+use stemmark::interop::coco::CocoOrigin;
 use stemmark::interop::{
     InteropError, InteropFormat, export_dataset, import_into, read_annotations,
 };
@@ -143,7 +144,7 @@ fn round_trip(format: InteropFormat, keep_status: bool) {
     let dir = tempfile::tempdir().unwrap();
     let source = dataset(&dir.path().join("src"), true);
     let out = dir.path().join("out");
-    let files = export_dataset(&source, format, &out).unwrap();
+    let files = export_dataset(&source, format, &out, CocoOrigin::Centre).unwrap();
     assert!(!files.is_empty());
     let target = dataset(&dir.path().join("dst"), false);
     let read = read_annotations(format, &out, None, &target.meta).unwrap();
@@ -191,7 +192,7 @@ fn coco_keypoints_are_pixel_indices() {
     let dir = tempfile::tempdir().unwrap();
     let source = dataset(&dir.path().join("src"), true);
     let out = dir.path().join("out");
-    export_dataset(&source, InteropFormat::Coco, &out).unwrap();
+    export_dataset(&source, InteropFormat::Coco, &out, CocoOrigin::Centre).unwrap();
     let doc: serde_json::Value =
         serde_json::from_slice(&std::fs::read(out.join("A-W4.json")).unwrap()).unwrap();
     let first = &doc["annotations"][0];
@@ -202,6 +203,39 @@ fn coco_keypoints_are_pixel_indices() {
     let poly = &doc["annotations"][2];
     assert_eq!(poly["segmentation"][0].as_array().unwrap().len(), 8);
     assert_eq!(poly["attributes"]["uncertain"], true);
+}
+
+/// For the route COCO → datumaro → CVAT (datumaro passes keypoints on as they are, CVAT reads
+/// them as continuous coordinates), `--coco-origin corner` writes the SEPs themselves, and the
+/// file says so; either file imports back onto the SEPs, its origin read from `info`.
+#[test]
+fn coco_keypoints_at_the_corner_origin_for_datumaro_and_cvat() {
+    let dir = tempfile::tempdir().unwrap();
+    let source = dataset(&dir.path().join("src"), true);
+    for (origin, name, shift) in [
+        (CocoOrigin::Corner, "corner", 0.0),
+        (CocoOrigin::Centre, "centre", 0.5),
+    ] {
+        let out = dir.path().join(name);
+        export_dataset(&source, InteropFormat::Coco, &out, origin).unwrap();
+        let file = out.join("A-W4.json");
+        let doc: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(&file).unwrap()).unwrap();
+        assert_eq!(doc["info"]["stemmark_keypoint_origin"], name);
+        let k = doc["annotations"][0]["keypoints"].as_array().unwrap();
+        assert!((k[0].as_f64().unwrap() - (10.123_456_789_012 - shift)).abs() < 1e-12);
+        // Read back with the default origin (auto): the SEPs as they were.
+        let back = read_annotations(InteropFormat::Coco, &file, None, &source.meta).unwrap();
+        let seq = source.sequence("A-W4").unwrap();
+        for entry in &back[0].frames {
+            let frame = seq.frame(&entry.frame).unwrap();
+            let want = source.load_annotation(seq, frame).unwrap();
+            for (got, want) in entry.annotation.plants.iter().zip(&want.plants) {
+                let d = (got.sep[0] - want.sep[0]).hypot(got.sep[1] - want.sep[1]);
+                assert!(d < 1e-9, "{name}: {:?} against {:?}", got.sep, want.sep);
+            }
+        }
+    }
 }
 
 #[test]

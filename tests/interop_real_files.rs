@@ -153,7 +153,7 @@ fn exports_keep_status_area_and_an_image_path_labelme_can_open() {
     ds.save_annotation(seq, &seq.frames[0], &ann).unwrap();
 
     let out = dir.path().join("labelme");
-    export_dataset(&ds, InteropFormat::Labelme, &out).unwrap();
+    export_dataset(&ds, InteropFormat::Labelme, &out, CocoOrigin::Centre).unwrap();
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("A-W4/0001.json")).unwrap())
             .unwrap();
@@ -178,7 +178,7 @@ fn exports_keep_status_area_and_an_image_path_labelme_can_open() {
     assert_eq!((report.summary.frames, report.exit_code()), (2, 0));
 
     let out = dir.path().join("cvat");
-    export_dataset(&ds, InteropFormat::Cvat, &out).unwrap();
+    export_dataset(&ds, InteropFormat::Cvat, &out, CocoOrigin::Centre).unwrap();
     let other = target(&dir.path().join("cvat-back"));
     import_with(&other, InteropFormat::Cvat, &out, None, false, &lenient()).unwrap();
     let seq = &other.sequences[0];
@@ -190,7 +190,7 @@ fn exports_keep_status_area_and_an_image_path_labelme_can_open() {
     assert_eq!(statuses, [FrameStatus::InProgress, FrameStatus::Unlabelled]);
 
     let out = dir.path().join("coco");
-    export_dataset(&ds, InteropFormat::Coco, &out).unwrap();
+    export_dataset(&ds, InteropFormat::Coco, &out, CocoOrigin::Centre).unwrap();
     let coco: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("A-W4.json")).unwrap()).unwrap();
     // (2σ)² with σ = 17 px at half resolution: 68 px at full resolution.

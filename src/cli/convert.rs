@@ -75,7 +75,9 @@ pub struct ConvertArgs {
     /// Add unknown labels to the dataset as classes (point or polygon, after their shapes)
     #[arg(long)]
     pub add_classes: bool,
-    /// Origin of COCO keypoints
+    /// Origin of COCO keypoints: how an import reads them (auto: our export's `info` says, else
+    /// corner for datumaro/CVAT files, else centre), and where an export writes them (auto and
+    /// centre: pixel indices; corner: for a file that goes through datumaro into CVAT)
     #[arg(long, value_enum, default_value_t = CocoOriginArg::Auto)]
     pub coco_origin: CocoOriginArg,
 }
@@ -84,7 +86,11 @@ pub fn run(args: &ConvertArgs, ui: &Ui) -> Result<ExitCode> {
     match (args.to, args.from, &args.out, &args.into) {
         (Some(to), None, Some(out), _) => {
             let dataset = Dataset::open(&args.input)?;
-            let files = export_dataset(&dataset, to.into(), out)
+            let origin = match args.coco_origin {
+                CocoOriginArg::Corner => CocoOrigin::Corner,
+                CocoOriginArg::Auto | CocoOriginArg::Centre => CocoOrigin::Centre,
+            };
+            let files = export_dataset(&dataset, to.into(), out, origin)
                 .with_context(|| format!("cannot convert {}", args.input.display()))?;
             ui.say(format!(
                 "wrote {} file(s) into {}",

@@ -26,6 +26,16 @@ const FORMAT: &str = "COCO JSON";
 /// One sequence as a COCO document. Image ids are 1, 2, … in frame order; category ids 1, 2, …
 /// in the dataset's class order; annotation ids 1, 2, … over the sequence.
 pub fn to_json(seq: &SequenceAnnotations, meta: &DatasetMeta) -> Value {
+    to_json_at(seq, meta, CocoOrigin::Centre)
+}
+
+/// [`to_json`] with keypoints at `origin`: `Centre` (pixel indices, COCO's own tools and
+/// detectron2; the default) or `Corner` (continuous coordinates, as datumaro and CVAT read and
+/// pass them on: export with it for a COCO file that goes through datumaro into CVAT). The file
+/// says which in `info.stemmark_keypoint_origin`, which our import reads.
+pub fn to_json_at(seq: &SequenceAnnotations, meta: &DatasetMeta, origin: CocoOrigin) -> Value {
+    let corner = origin == CocoOrigin::Corner;
+    let shift = if corner { 0.0 } else { 0.5 };
     let categories: Vec<Value> = meta
         .classes
         .iter()
@@ -56,7 +66,7 @@ pub fn to_json(seq: &SequenceAnnotations, meta: &DatasetMeta) -> Value {
                 "id": annotations.len() + 1,
                 "image_id": image_id,
                 "category_id": category_id,
-                "keypoints": [plant.sep[0] - 0.5, plant.sep[1] - 0.5, 2],
+                "keypoints": [plant.sep[0] - shift, plant.sep[1] - shift, 2],
                 "num_keypoints": 1,
                 "iscrowd": 0,
                 "attributes": {
@@ -98,7 +108,8 @@ pub fn to_json(seq: &SequenceAnnotations, meta: &DatasetMeta) -> Value {
     }
     json!({
         "info": {"description": format!("{} {}", meta.name, seq.sequence),
-                 "stemmark_sequence": seq.sequence, "version": "1.0"},
+                 "stemmark_sequence": seq.sequence, "version": "1.0",
+                 "stemmark_keypoint_origin": if corner { ORIGIN_CORNER } else { ORIGIN_CENTRE }},
         "licenses": [],
         "images": images,
         "annotations": annotations,
@@ -109,6 +120,10 @@ pub fn to_json(seq: &SequenceAnnotations, meta: &DatasetMeta) -> Value {
 fn num(v: Option<&Value>) -> Option<f64> {
     v.and_then(Value::as_f64)
 }
+
+/// `info.stemmark_keypoint_origin` of our export: keypoints at pixel centres, or corners.
+const ORIGIN_CENTRE: &str = "centre";
+const ORIGIN_CORNER: &str = "corner";
 
 /// Which origin a COCO file's keypoints use.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -256,9 +271,16 @@ pub fn from_json(
     let corner = match ctx.options.coco_origin {
         CocoOrigin::Corner => true,
         CocoOrigin::Centre => false,
-        CocoOrigin::Auto => annotations
-            .iter()
-            .any(|a| a.pointer("/attributes/occluded").is_some()),
+        CocoOrigin::Auto => match doc
+            .pointer("/info/stemmark_keypoint_origin")
+            .and_then(Value::as_str)
+        {
+            Some(ORIGIN_CORNER) => true,
+            Some(ORIGIN_CENTRE) => false,
+            _ => annotations
+                .iter()
+                .any(|a| a.pointer("/attributes/occluded").is_some()),
+        },
     };
     let shift = if corner { 0.0 } else { 0.5 };
     let mut ids: HashMap<usize, PlantIds> = HashMap::new();

@@ -54,6 +54,7 @@ pub fn export_dataset(
     dataset: &Dataset,
     format: InteropFormat,
     out: &Path,
+    coco_origin: coco::CocoOrigin,
 ) -> Result<Vec<PathBuf>, InteropError> {
     if out.exists()
         && std::fs::read_dir(out)
@@ -69,16 +70,18 @@ pub fn export_dataset(
         });
     }
     let sequences = collect(dataset)?;
-    write_sequences(&sequences, &dataset.meta, format, out)
+    write_sequences(&sequences, &dataset.meta, format, out, coco_origin)
 }
 
 /// Writes `sequences` in `format` into `out` (as [`export_dataset`] does; `out` is not checked
-/// for other content here). Returns the files written.
+/// for other content here), COCO keypoints at `coco_origin` (`Auto` is `Centre`, see
+/// [`coco::to_json_at`]). Returns the files written.
 pub fn write_sequences(
     sequences: &[SequenceAnnotations],
     meta: &DatasetMeta,
     format: InteropFormat,
     out: &Path,
+    coco_origin: coco::CocoOrigin,
 ) -> Result<Vec<PathBuf>, InteropError> {
     let mut files = Vec::new();
     for seq in sequences {
@@ -100,7 +103,8 @@ pub fn write_sequences(
             }
             InteropFormat::Coco => {
                 let path = out.join(format!("{}.json", seq.sequence));
-                write_bytes(&path, &json_bytes(&coco::to_json(seq, meta)))?;
+                let value = coco::to_json_at(seq, meta, coco_origin);
+                write_bytes(&path, &json_bytes(&value))?;
                 files.push(path);
             }
             InteropFormat::Cvat => {

@@ -273,8 +273,14 @@ fn export_annotations(
     };
     let sequences =
         collect_with(&snapshot.dataset, &load).map_err(|e| format!("Not exported: {e}"))?;
-    let files = write_sequences(&sequences, &snapshot.dataset.meta, format, out)
-        .map_err(|e| format!("Not exported: {e}"))?;
+    let files = write_sequences(
+        &sequences,
+        &snapshot.dataset.meta,
+        format,
+        out,
+        crate::interop::coco::CocoOrigin::Centre,
+    )
+    .map_err(|e| format!("Not exported: {e}"))?;
     let frames: usize = sequences.iter().map(|s| s.frames.len()).sum();
     Ok(format!(
         "Exported {} as {} into {} ({})",
