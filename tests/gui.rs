@@ -1195,6 +1195,53 @@ fn the_help_window_scrolls_closes_with_esc_and_keeps_keys_and_clicks_from_the_ap
     assert_ne!(h.state().current_key().unwrap(), key);
 }
 
+/// At laptop sizes the help fits the window: its title, the single-key shortcuts of its key
+/// column and Close are all inside (they were cut on both sides at 1280×720 and 1440×900).
+#[test]
+fn the_help_fits_the_window_at_laptop_sizes() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    dataset(&root);
+    for size in [
+        egui::Vec2::new(1280.0, 720.0),
+        egui::Vec2::new(1440.0, 900.0),
+        egui::Vec2::new(1024.0, 640.0),
+    ] {
+        let app = Workbench::new(Source::Path(root.clone())).unwrap();
+        let mut h = Harness::builder()
+            .with_size(size)
+            .with_max_steps(20)
+            .build_ui_state(|ui, app: &mut Workbench| app.ui(ui), app);
+        wait(&mut h, "the dataset", |a| {
+            !a.is_opening() && a.frame_on_screen()
+        });
+        h.key_press(egui::Key::F1);
+        settle(&mut h);
+        for label in ["Shortcuts", "Close"] {
+            assert!(
+                h.query_all_by_label(label)
+                    .any(|node| inside(node.rect(), size)),
+                "{label:?} is off the window at {size:?}"
+            );
+        }
+        // The single-key shortcuts, each scrolled into view in the list (its left edge on the
+        // window, not cut off beside it).
+        for key in ["R", "E", "]", "[", "F1"] {
+            h.query_all_by_label(key)
+                .last()
+                .unwrap_or_else(|| panic!("the key {key:?} is not listed"))
+                .scroll_to_me();
+            settle(&mut h);
+            assert!(
+                h.query_all_by_label(key)
+                    .any(|node| inside(node.rect(), size)),
+                "{key:?} scrolled off the window at {size:?}"
+            );
+        }
+        drop(h);
+    }
+}
+
 #[test]
 fn right_drag_and_two_finger_scroll_pan_and_the_wheel_zooms_in_fine_steps() {
     let dir = tempfile::tempdir().unwrap();

@@ -429,3 +429,36 @@ fn images_replaced_on_disk_are_shown_and_predicted_anew() {
         "000001 now holds 000002's pixels, as 000000 does"
     );
 }
+
+/// "Colours fit the map": the overlay's colour map ends at the map's own maximum (the legend
+/// says it), so a model whose peaks stay low still shows; unticked, it ends at 1 again.
+#[test]
+fn the_overlay_colours_can_fit_the_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dataset(dir.path(), 1);
+    let mut h = open(&root);
+    press(&mut h, Modifiers::NONE, egui::Key::R);
+    wait(&mut h, "the frame's prediction", |a| {
+        !a.is_model_busy() && a.prediction_overlay_on_screen()
+    });
+    assert_eq!(h.state().prediction_overlay_top(), 1.0);
+    let highest = *h
+        .state()
+        .prediction_of_current_frame()
+        .unwrap()
+        .map_levels
+        .iter()
+        .max()
+        .unwrap();
+    h.get_by_label("Colours fit the map").click();
+    h.step();
+    h.step();
+    assert_eq!(
+        h.state().prediction_overlay_top(),
+        f32::from(highest) / 255.0
+    );
+    h.get_by_label("Colours fit the map").click();
+    h.step();
+    h.step();
+    assert_eq!(h.state().prediction_overlay_top(), 1.0);
+}

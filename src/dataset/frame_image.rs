@@ -115,13 +115,7 @@ pub fn load_frame_image(frame: &Frame) -> Result<FrameImage, DatasetError> {
 /// the same pixel here; `what` names it in errors (`"NIR image"`). A missing file is
 /// [`DatasetError::Missing`]; a truncated or corrupt one [`DatasetError::Image`].
 pub fn read_png(path: &Path, what: &'static str) -> Result<DynamicImage, DatasetError> {
-    let mut decoder = ImageReader::open(path)
-        .map_err(|source| io_error(path, what, source))?
-        .with_guessed_format()
-        .map_err(|source| io_error(path, what, source))?
-        .into_decoder()
-        .map_err(|e| image_error(path, what, e))?;
-    let orientation = decoder.orientation().unwrap_or(Orientation::NoTransforms);
+    let (decoder, orientation) = decoder(path, what)?;
     let mut image = DynamicImage::from_decoder(decoder).map_err(|e| image_error(path, what, e))?;
     image.apply_orientation(orientation);
     Ok(image)
@@ -130,14 +124,8 @@ pub fn read_png(path: &Path, what: &'static str) -> Result<DynamicImage, Dataset
 /// Width and height from an image header, without decoding the pixels, upright as
 /// [`read_png`] returns the image.
 pub fn read_png_size(path: &Path, what: &'static str) -> Result<ImageSize, DatasetError> {
-    let mut decoder = ImageReader::open(path)
-        .map_err(|source| io_error(path, what, source))?
-        .with_guessed_format()
-        .map_err(|source| io_error(path, what, source))?
-        .into_decoder()
-        .map_err(|e| image_error(path, what, e))?;
+    let (decoder, orientation) = decoder(path, what)?;
     let (width, height) = decoder.dimensions();
-    let orientation = decoder.orientation().unwrap_or(Orientation::NoTransforms);
     Ok(if turns_sideways(orientation) {
         ImageSize {
             width: height,
@@ -146,6 +134,21 @@ pub fn read_png_size(path: &Path, what: &'static str) -> Result<ImageSize, Datas
     } else {
         ImageSize { width, height }
     })
+}
+
+/// The decoder of an image file (its format told by its signature) and its EXIF orientation.
+fn decoder(
+    path: &Path,
+    what: &'static str,
+) -> Result<(impl ImageDecoder, Orientation), DatasetError> {
+    let mut decoder = ImageReader::open(path)
+        .map_err(|source| io_error(path, what, source))?
+        .with_guessed_format()
+        .map_err(|source| io_error(path, what, source))?
+        .into_decoder()
+        .map_err(|e| image_error(path, what, e))?;
+    let orientation = decoder.orientation().unwrap_or(Orientation::NoTransforms);
+    Ok((decoder, orientation))
 }
 
 /// Whether applying `orientation` swaps an image's width and height (EXIF orientations 5 to 8).

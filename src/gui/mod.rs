@@ -71,7 +71,7 @@ pub fn run(dataset: Option<PathBuf>) -> anyhow::Result<()> {
         viewport: egui::ViewportBuilder::default()
             .with_title("stemmark")
             .with_app_id("stemmark")
-            .with_inner_size([1440.0, 900.0])
+            .with_inner_size(FIRST_SIZE)
             .with_drag_and_drop(true),
         ..eframe::NativeOptions::default()
     };
@@ -79,6 +79,7 @@ pub fn run(dataset: Option<PathBuf>) -> anyhow::Result<()> {
         app,
         stop,
         settings_path,
+        fitted: false,
     };
     eframe::run_native(
         "stemmark",
@@ -88,12 +89,38 @@ pub fn run(dataset: Option<PathBuf>) -> anyhow::Result<()> {
     .map_err(|e| anyhow::anyhow!("cannot open the window: {e}"))
 }
 
+/// The first window's size, where the monitor has room for it.
+const FIRST_SIZE: [f32; 2] = [1440.0, 900.0];
+
 /// The workbench in its window: a termination signal closes it like its close button.
 struct Window {
     app: Workbench,
     stop: shutdown::StopRequest,
     /// Where the view settings are kept between launches.
     settings_path: Option<PathBuf>,
+    /// The first window was made to fit its monitor.
+    fitted: bool,
+}
+
+impl Window {
+    /// On a monitor smaller than the first window (a 1280 × 720 laptop), shrinks the window to
+    /// fit it with room for the desktop's panels, once, as soon as the monitor's size is known.
+    fn fit_to_monitor(&mut self, ctx: &egui::Context) {
+        if self.fitted {
+            return;
+        }
+        let Some(monitor) = ctx.input(|i| i.viewport().monitor_size) else {
+            return;
+        };
+        self.fitted = true;
+        let [w, h] = FIRST_SIZE;
+        let fit = egui::vec2(w.min(monitor.x * 0.94), h.min(monitor.y * 0.88));
+        if fit.x < w || fit.y < h {
+            ctx.send_viewport_cmd(egui::ViewportCommand::InnerSize(fit));
+            let at = egui::pos2((monitor.x - fit.x) / 2.0, (monitor.y - fit.y) / 4.0);
+            ctx.send_viewport_cmd(egui::ViewportCommand::OuterPosition(at));
+        }
+    }
 }
 
 impl eframe::App for Window {
@@ -101,6 +128,7 @@ impl eframe::App for Window {
         if self.stop.is_set() {
             ui.ctx().send_viewport_cmd(egui::ViewportCommand::Close);
         }
+        self.fit_to_monitor(ui.ctx());
         self.app.ui(ui);
     }
 

@@ -198,7 +198,7 @@ mod tests {
     #[test]
     fn the_estimate_says_what_it_stands_on() {
         let (secs, basis) = estimate_seconds(&[], 300, "cpu").unwrap();
-        assert!((secs - 525.0).abs() < 1e-9);
+        assert!((secs - 210.0).abs() < 1e-9, "300 steps at 0.7 s: {secs}");
         assert!(basis.contains("2 CPU cores"), "{basis}");
         assert!(estimate_seconds(&[], 300, "cuda").is_none());
     }

@@ -99,47 +99,66 @@ pub(super) fn help_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     if !app.help_open {
         return;
     }
-    let height = ui.ctx().content_rect().height();
+    // The window fits the screen, whatever its size: the keys in a column of their own, each
+    // command's name above its description, wrapped (a three-column grid of unwrapped text was
+    // wider than 1280 px and was cut on both sides).
+    let screen = ui.ctx().content_rect();
+    let width = (screen.width() - 64.0).clamp(260.0, 640.0);
+    let keys_width = (width * 0.32).min(190.0);
+    let text_width = width - keys_width - 24.0;
     let modal = egui::Modal::new(egui::Id::unique("shortcuts")).show(ui.ctx(), |ui| {
-        ui.set_max_width(620.0);
+        ui.set_width(width);
         ui.heading("Shortcuts");
         egui::ScrollArea::vertical()
-            .max_height((height - 140.0).max(120.0))
+            .max_height((screen.height() - 140.0).max(120.0))
             .show(ui, |ui| {
-                egui::Grid::new("shortcuts").striped(true).show(ui, |ui| {
-                    for command in Command::all().into_iter().filter(|c| c.is_listed()) {
-                        let mut keys = command.shortcut_text(ui.ctx()).unwrap_or_default();
-                        if command == Command::Redo
-                            && let Some(alt) = Command::RedoAlt.shortcut_text(ui.ctx())
-                        {
-                            keys = format!("{keys} or {alt}");
+                let row = |ui: &mut egui::Ui, keys: &str, what: &str, more: &str| {
+                    ui.add_sized(
+                        [keys_width, 0.0],
+                        egui::Label::new(egui::RichText::new(keys).strong()).wrap(),
+                    );
+                    ui.vertical(|ui| {
+                        ui.set_max_width(text_width);
+                        ui.add(egui::Label::new(what).wrap());
+                        if !more.is_empty() {
+                            ui.add(egui::Label::new(egui::RichText::new(more).weak()).wrap());
                         }
-                        ui.label(keys);
-                        ui.label(command.label());
-                        ui.label(command.tooltip());
-                        ui.end_row();
-                    }
-                    for (keys, what) in [
-                        ("Enter", "Close the polygon being drawn"),
-                        ("Backspace", "Remove the polygon's last vertex"),
-                        ("Esc", "Cancel the polygon, or clear the selection"),
-                        (
-                            "Mouse wheel, Ctrl + wheel or pinch",
-                            "Zoom about the cursor",
-                        ),
-                        (
-                            "Right drag, middle drag, Space + drag, or two-finger scroll",
-                            "Pan",
-                        ),
-                        ("Drag on empty canvas (select tool)", "Select with a box"),
-                        ("Shift + click", "Add to or remove from the selection"),
-                    ] {
-                        ui.label(keys);
-                        ui.label(what);
-                        ui.label("");
-                        ui.end_row();
-                    }
-                });
+                    });
+                    ui.end_row();
+                };
+                egui::Grid::new("shortcuts")
+                    .striped(true)
+                    .num_columns(2)
+                    .min_col_width(keys_width)
+                    .max_col_width(text_width)
+                    .show(ui, |ui| {
+                        for command in Command::all().into_iter().filter(|c| c.is_listed()) {
+                            let mut keys = command.shortcut_text(ui.ctx()).unwrap_or_default();
+                            if command == Command::Redo
+                                && let Some(alt) = Command::RedoAlt.shortcut_text(ui.ctx())
+                            {
+                                keys = format!("{keys} or {alt}");
+                            }
+                            row(ui, &keys, &command.label(), &command.tooltip());
+                        }
+                        for (keys, what) in [
+                            ("Enter", "Close the polygon being drawn"),
+                            ("Backspace", "Remove the polygon's last vertex"),
+                            ("Esc", "Cancel the polygon, or clear the selection"),
+                            (
+                                "Mouse wheel, Ctrl + wheel or pinch",
+                                "Zoom about the cursor",
+                            ),
+                            (
+                                "Right drag, middle drag, Space + drag, or two-finger scroll",
+                                "Pan",
+                            ),
+                            ("Drag on empty canvas (select tool)", "Select with a box"),
+                            ("Shift + click", "Add to or remove from the selection"),
+                        ] {
+                            row(ui, keys, what, "");
+                        }
+                    });
             });
         ui.separator();
         if ui

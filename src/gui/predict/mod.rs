@@ -54,10 +54,18 @@ pub fn overlay_colors() -> Vec<[u8; 4]> {
 
 /// The RGBA bytes of a prediction's overlay.
 pub fn colorize(levels: &[u8]) -> Vec<u8> {
+    colorize_to(levels, u8::MAX)
+}
+
+/// The RGBA bytes of a prediction's overlay with the colour map spread over levels 0 to `top`
+/// (a map whose peaks reach 0.3 then uses every colour, and is no faint haze).
+pub fn colorize_to(levels: &[u8], top: u8) -> Vec<u8> {
     let table = overlay_colors();
+    let top = u32::from(top.max(1));
     let mut out = Vec::with_capacity(levels.len() * 4);
     for &l in levels {
-        out.extend(table.get(usize::from(l)).copied().unwrap_or_default());
+        let index = (u32::from(l) * 255 / top).min(255) as usize;
+        out.extend(table.get(index).copied().unwrap_or_default());
     }
     out
 }
@@ -129,6 +137,8 @@ pub struct ModelState {
     pub show: bool,
     /// Opacity of the likelihood overlay, 0 to 1.
     pub opacity: f32,
+    /// Spread the overlay's colours from 0 to the map's maximum instead of 0 to 1.
+    pub fit_colours: bool,
     /// The model file typed in the side panel ("Load model…" uses it before any dialog).
     pub path_input: String,
     /// Answers that belong to an older dataset carry an older epoch and are dropped.
@@ -136,6 +146,8 @@ pub struct ModelState {
     texture: Option<TextureHandle>,
     /// The (model, frame) the texture shows; `None` when it shows nothing current.
     texture_of: Option<(String, FrameKey)>,
+    /// The map level the texture's colour map tops out at (255: the fixed range 0 to 1).
+    texture_top: u8,
     pub last_inference_ms: Option<f64>,
     /// Grows with every change to the predictions held ([`Self::revision`]).
     revision: u64,
@@ -156,10 +168,12 @@ impl ModelState {
             outcome: None,
             show: true,
             opacity: 0.6,
+            fit_colours: false,
             path_input: String::new(),
             epoch: 0,
             texture: None,
             texture_of: None,
+            texture_top: u8::MAX,
             last_inference_ms: None,
             revision: 0,
         })
@@ -353,10 +367,20 @@ impl Workbench {
             return;
         }
         let wanted = (prediction.origin.clone(), key);
-        if self.model.texture_of.as_ref() == Some(&wanted) {
+        let top = if self.model.fit_colours {
+            prediction
+                .map_levels
+                .iter()
+                .copied()
+                .max()
+                .unwrap_or(u8::MAX)
+        } else {
+            u8::MAX
+        };
+        if self.model.texture_of.as_ref() == Some(&wanted) && self.model.texture_top == top {
             return;
         }
-        let rgba = colorize(&prediction.map_levels);
+        let rgba = colorize_to(&prediction.map_levels, top);
         let size = [prediction.map_width, prediction.map_height];
         if rgba.len() != size[0] * size[1] * 4 {
             return;
@@ -377,6 +401,13 @@ impl Workbench {
             }
         }
         self.model.texture_of = Some(wanted);
+        self.model.texture_top = top;
+    }
+
+    /// The likelihood the overlay's colour map ends at: 1, or the map's maximum when the
+    /// colours fit the map.
+    pub fn prediction_overlay_top(&self) -> f32 {
+        f32::from(self.model.texture_top) / 255.0
     }
 }
 

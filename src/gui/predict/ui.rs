@@ -58,6 +58,11 @@ pub(in crate::gui) fn model_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     ui.checkbox(&mut app.model.show, Command::TogglePredictions.label())
         .on_hover_text(Command::TogglePredictions.tooltip());
     ui.add(egui::Slider::new(&mut app.model.opacity, 0.0..=1.0).text("Map opacity"));
+    ui.checkbox(&mut app.model.fit_colours, "Colours fit the map")
+        .on_hover_text(
+            "Spread the colours from 0 to the map's highest value (the legend says it) instead \
+             of 0 to 1: a model whose peaks stay low is then visible",
+        );
 
     run_progress_ui(app, ui);
     if let Some((level, text)) = &app.model.outcome {
@@ -196,6 +201,7 @@ pub(in crate::gui) fn paint_overlay(app: &Workbench, painter: &egui::Painter, t:
         painter.clip_rect(),
         raise,
         "Predicted likelihood (transparent at 0)",
+        app.prediction_overlay_top(),
     );
 }
 
@@ -248,8 +254,14 @@ pub(in crate::gui) fn likelihood_legend(
     rect: Rect,
     raise: f32,
     title: &str,
+    top: f32,
 ) {
     let colors = overlay_colors();
+    let top_label = if top >= 1.0 {
+        "1".to_owned()
+    } else {
+        format!("{top:.2} (max)")
+    };
     crate::gui::panels::colour_bar_legend(
         painter,
         rect,
@@ -259,7 +271,7 @@ pub(in crate::gui) fn likelihood_legend(
             let [r, g, b, _] = colors.get(index).copied().unwrap_or_default();
             [r, g, b]
         },
-        &[(0.0, "0"), (1.0, "1")],
+        &[(0.0, "0"), (1.0, top_label.as_str())],
         title,
     );
 }

@@ -313,7 +313,7 @@ fn legend(painter: &egui::Painter, rect: Rect, raise: f32, choice: MapChoice, ap
         ),
         _ => "Predicted likelihood (transparent at 0)".to_owned(),
     };
-    super::super::predict::likelihood_legend(painter, rect, raise, &title);
+    super::super::predict::likelihood_legend(painter, rect, raise, &title, 1.0);
 }
 
 /// The map controls of the review panel: the choice, the opacity and what the map is.
