@@ -1104,6 +1104,19 @@ fn settle(h: &mut Harness<'_, Workbench>) {
     }
 }
 
+/// The workbench on `root` in a window of `size`, its frame on screen.
+fn open_at(root: &Path, size: egui::Vec2) -> Harness<'static, Workbench> {
+    let app = Workbench::new(Source::Path(root.to_owned())).unwrap();
+    let mut h = Harness::builder()
+        .with_size(size)
+        .with_max_steps(20)
+        .build_ui_state(|ui, app: &mut Workbench| app.ui(ui), app);
+    wait(&mut h, "the dataset", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
+    h
+}
+
 fn inside(rect: egui::Rect, size: egui::Vec2) -> bool {
     rect.min.x >= 0.0 && rect.min.y >= 0.0 && rect.max.x <= size.x && rect.max.y <= size.y
 }
@@ -1117,14 +1130,7 @@ fn every_toolbar_command_and_the_last_message_are_reachable_at_laptop_and_deskto
         egui::Vec2::new(1280.0, 720.0),
         egui::Vec2::new(1920.0, 1080.0),
     ] {
-        let app = Workbench::new(Source::Path(root.clone())).unwrap();
-        let mut h = Harness::builder()
-            .with_size(size)
-            .with_max_steps(20)
-            .build_ui_state(|ui, app: &mut Workbench| app.ui(ui), app);
-        wait(&mut h, "the dataset", |a| {
-            !a.is_opening() && a.frame_on_screen()
-        });
+        let mut h = open_at(&root, size);
         for label in TOOLBAR {
             let on_screen = h
                 .query_all_by_label(label)
@@ -1207,14 +1213,7 @@ fn the_help_fits_the_window_at_laptop_sizes() {
         egui::Vec2::new(1440.0, 900.0),
         egui::Vec2::new(1024.0, 640.0),
     ] {
-        let app = Workbench::new(Source::Path(root.clone())).unwrap();
-        let mut h = Harness::builder()
-            .with_size(size)
-            .with_max_steps(20)
-            .build_ui_state(|ui, app: &mut Workbench| app.ui(ui), app);
-        wait(&mut h, "the dataset", |a| {
-            !a.is_opening() && a.frame_on_screen()
-        });
+        let mut h = open_at(&root, size);
         h.key_press(egui::Key::F1);
         settle(&mut h);
         for label in ["Shortcuts", "Close"] {
