@@ -29,6 +29,20 @@ fn run(args: &[&str]) -> (i32, String, String) {
     )
 }
 
+/// `stemmark add-sequence DS --id ID --rgb RGB --nir NIR`.
+fn add_pair(ds: &Path, id: &str, rgb: &Path, nir: &Path) -> (i32, String, String) {
+    run(&[
+        "add-sequence",
+        s(ds),
+        "--id",
+        id,
+        "--rgb",
+        s(rgb),
+        "--nir",
+        s(nir),
+    ])
+}
+
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
@@ -142,16 +156,7 @@ fn three_cameras_make_one_dataset_and_a_labelme_import_lists_what_it_left_out() 
     assert_eq!(code, 0, "{err}");
 
     let (rgb, nir) = camera_png_pairs(&cams.join("one"));
-    let (code, out, err) = run(&[
-        "add-sequence",
-        s(&ds),
-        "--id",
-        "A-W4",
-        "--rgb",
-        s(&rgb),
-        "--nir",
-        s(&nir),
-    ]);
+    let (code, out, err) = add_pair(&ds, "A-W4", &rgb, &nir);
     assert_eq!(code, 0, "{out}{err}");
     assert!(
         out.contains("3 frame(s) for sequence A-W4: 40×30 (3)"),
@@ -223,16 +228,7 @@ fn three_cameras_make_one_dataset_and_a_labelme_import_lists_what_it_left_out() 
     // The same sequence again, spelled the folder way: refused, nothing changes.
     let before = snapshot(&ds);
     let (rgb, nir) = (cams.join("one/rgb"), cams.join("one/nir"));
-    let (code, _, err) = run(&[
-        "add-sequence",
-        s(&ds),
-        "--id",
-        "A_W4",
-        "--rgb",
-        s(&rgb),
-        "--nir",
-        s(&nir),
-    ]);
+    let (code, _, err) = add_pair(&ds, "A_W4", &rgb, &nir);
     assert_eq!(code, 2);
     assert!(
         err.contains("clashes with the dataset's sequence \"A-W4\""),
@@ -377,16 +373,7 @@ fn every_bad_camera_folder_is_refused_naming_the_file_and_changes_nothing() {
     assert_eq!(code, 0, "{err}");
     // A sequence the id_clash case collides with.
     let one = camera_png_pairs(&tmp.path().join("one"));
-    let (code, _, err) = run(&[
-        "add-sequence",
-        s(&ds),
-        "--id",
-        "A_W4",
-        "--rgb",
-        s(&one.0),
-        "--nir",
-        s(&one.1),
-    ]);
+    let (code, _, err) = add_pair(&ds, "A_W4", &one.0, &one.1);
     assert_eq!(code, 0, "{err}");
     let mut cases: Vec<PathBuf> = std::fs::read_dir(corpus())
         .unwrap()
@@ -805,16 +792,7 @@ fn jpeg_frames_with_an_exif_orientation_come_in_upright() {
     let ds = tmp.path().join("ds");
     let (code, _, err) = run(&["new", s(&ds), "--classes", "plant:point"]);
     assert_eq!(code, 0, "{err}");
-    let (code, out, err) = run(&[
-        "add-sequence",
-        s(&ds),
-        "--id",
-        "A-W4",
-        "--rgb",
-        s(&rgb),
-        "--nir",
-        s(&nir),
-    ]);
+    let (code, out, err) = add_pair(&ds, "A-W4", &rgb, &nir);
     assert_eq!(code, 0, "{out}{err}");
     assert!(out.contains("32×48"), "{out}");
     assert!(
@@ -853,16 +831,7 @@ fn jpeg_frames_with_an_exif_orientation_come_in_upright() {
     // The plantcentroids export names every image `.png`: the JPEG (turned) and a 16-bit TIFF
     // sequence come out as real PNGs holding the pixels the dataset shows.
     let (rgb, nir) = camera_tiff_suffixes(&tmp.path().join("tiff"));
-    let (code, out, err) = run(&[
-        "add-sequence",
-        s(&ds),
-        "--id",
-        "B-W5",
-        "--rgb",
-        s(&rgb),
-        "--nir",
-        s(&nir),
-    ]);
+    let (code, out, err) = add_pair(&ds, "B-W5", &rgb, &nir);
     assert_eq!(code, 0, "{out}{err}");
     let lm = tmp.path().join("labelme/B-W5");
     std::fs::create_dir_all(&lm).unwrap();

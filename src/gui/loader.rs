@@ -80,9 +80,8 @@ impl FrameCache {
     /// Inserts as [`Self::insert`] does, with the stamp the files had before they were decoded.
     pub fn insert_stamped(&mut self, key: FrameKey, value: LoadResult, stamp: Option<InputStamp>) {
         self.insert(key.clone(), value);
-        if let Some(stamp) = stamp
-            && self.entries.contains_key(&key)
-        {
+        // The entry just inserted is never evicted.
+        if let Some(stamp) = stamp {
             self.stamps.insert(key, stamp);
         }
     }

@@ -136,16 +136,11 @@ pub fn probe(path: &Path) -> Result<ImageInfo, IngestError> {
             ));
         }
         if layout.four_bands() {
-            drop(reader);
-            let mut decoder = tiff_bands::open(path)?;
-            let (width, height) = decoder
-                .dimensions()
-                .map_err(|e| tiff_bands::error(path, e))?;
-            check_side(path, width, height)?;
+            check_side(path, layout.width, layout.height)?;
             return Ok(ImageInfo {
                 path: path.to_owned(),
-                width,
-                height,
+                width: layout.width,
+                height: layout.height,
                 channels: 4,
                 bit_depth: u8::try_from(layout.bits).unwrap_or(16),
                 format,

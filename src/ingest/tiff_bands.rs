@@ -22,6 +22,9 @@ const MAX_PAGES_COUNTED: usize = 10_000;
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TiffLayout {
     pub pages: usize,
+    /// The first page's size.
+    pub width: u32,
+    pub height: u32,
     pub samples: u16,
     pub bits: u16,
     /// `PhotometricInterpretation`: 1 MINISBLACK, 2 RGB, 5 CMYK, …
@@ -45,28 +48,34 @@ impl TiffLayout {
     }
 }
 
-pub(super) fn error(path: &Path, error: tiff::TiffError) -> IngestError {
+fn error(path: &Path, error: tiff::TiffError) -> IngestError {
     IngestError::image(
         path,
         format!("cannot decode the TIFF (truncated or corrupt?): {error}"),
     )
 }
 
-pub(super) fn open(path: &Path) -> Result<Decoder<std::io::BufReader<std::fs::File>>, IngestError> {
+/// The decoder's limits: a decoded frame as large as `image`'s limits allow.
+fn limits() -> Limits {
+    let mut limits = Limits::default();
+    limits.decoding_buffer_size = usize::try_from(MAX_DECODED_BYTES).unwrap_or(usize::MAX);
+    limits
+}
+
+fn open(path: &Path) -> Result<Decoder<std::io::BufReader<std::fs::File>>, IngestError> {
     let file = std::fs::File::open(path).map_err(|source| IngestError::Read {
         path: path.to_owned(),
         source,
     })?;
-    let mut limits = Limits::default();
-    limits.decoding_buffer_size = usize::try_from(MAX_DECODED_BYTES).unwrap_or(usize::MAX);
     Ok(Decoder::new(std::io::BufReader::new(file))
         .map_err(|e| error(path, e))?
-        .with_limits(limits))
+        .with_limits(limits()))
 }
 
 /// Reads the tags that matter here and counts the pages (their headers only).
 pub fn layout(path: &Path) -> Result<TiffLayout, IngestError> {
     let mut decoder = open(path)?;
+    let (width, height) = decoder.dimensions().map_err(|e| error(path, e))?;
     let mut tag = |tag: Tag, default: u16| -> Result<u16, IngestError> {
         Ok(decoder
             .find_tag_unsigned_vec::<u16>(tag)
@@ -89,34 +98,14 @@ pub fn layout(path: &Path) -> Result<TiffLayout, IngestError> {
     }
     Ok(TiffLayout {
         pages,
+        width,
+        height,
         samples,
         bits,
         photometric,
         planar,
         extra,
     })
-}
-
-/// A decoder on the file, or on its bytes patched in memory.
-enum Source {
-    File(Decoder<std::io::BufReader<std::fs::File>>),
-    Memory(Decoder<std::io::Cursor<Vec<u8>>>),
-}
-
-impl Source {
-    fn dimensions(&mut self) -> tiff::TiffResult<(u32, u32)> {
-        match self {
-            Self::File(d) => d.dimensions(),
-            Self::Memory(d) => d.dimensions(),
-        }
-    }
-
-    fn read_image(&mut self) -> tiff::TiffResult<DecodingResult> {
-        match self {
-            Self::File(d) => d.read_image(),
-            Self::Memory(d) => d.read_image(),
-        }
-    }
 }
 
 /// Sets the PhotometricInterpretation (tag 262, one SHORT) of a TIFF's first image directory in
@@ -190,30 +179,22 @@ pub fn decode_four_bands(path: &Path, layout: &TiffLayout) -> Result<DynamicImag
              pixel-interleaved (for example gdal_translate -co INTERLEAVE=PIXEL)",
         ));
     }
-    let mut decoder = if layout.photometric == 2 {
-        // The tiff crate reads RGB as 3 samples and drops a 4th it is not told is alpha; read
-        // as MINISBLACK, the same bytes come out as all 4 bands.
-        let mut bytes = std::fs::read(path).map_err(|source| IngestError::Read {
-            path: path.to_owned(),
-            source,
-        })?;
-        if !set_first_photometric(&mut bytes, 1) {
-            return Err(IngestError::image(
-                path,
-                "cannot find the TIFF's PhotometricInterpretation tag (a malformed header?)",
-            ));
-        }
-        let mut limits = Limits::default();
-        limits.decoding_buffer_size = usize::try_from(MAX_DECODED_BYTES).unwrap_or(usize::MAX);
-        Source::Memory(
-            Decoder::new(std::io::Cursor::new(bytes))
-                .map_err(|e| error(path, e))?
-                .with_limits(limits),
-        )
-    } else {
-        Source::File(open(path)?)
-    };
-    let (width, height) = decoder.dimensions().map_err(|e| error(path, e))?;
+    let mut bytes = std::fs::read(path).map_err(|source| IngestError::Read {
+        path: path.to_owned(),
+        source,
+    })?;
+    // The tiff crate reads RGB as 3 samples and drops a 4th it is not told is alpha; read as
+    // MINISBLACK, the same bytes come out as all 4 bands.
+    if layout.photometric == 2 && !set_first_photometric(&mut bytes, 1) {
+        return Err(IngestError::image(
+            path,
+            "cannot find the TIFF's PhotometricInterpretation tag (a malformed header?)",
+        ));
+    }
+    let mut decoder = Decoder::new(std::io::Cursor::new(bytes))
+        .map_err(|e| error(path, e))?
+        .with_limits(limits());
+    let (width, height) = (layout.width, layout.height);
     let size_error = || {
         IngestError::image(
             path,

@@ -25,15 +25,11 @@ const FORMAT: &str = "COCO JSON";
 
 /// One sequence as a COCO document. Image ids are 1, 2, … in frame order; category ids 1, 2, …
 /// in the dataset's class order; annotation ids 1, 2, … over the sequence.
-pub fn to_json(seq: &SequenceAnnotations, meta: &DatasetMeta) -> Value {
-    to_json_at(seq, meta, CocoOrigin::Centre)
-}
-
-/// [`to_json`] with keypoints at `origin`: `Centre` (pixel indices, COCO's own tools and
-/// detectron2; the default) or `Corner` (continuous coordinates, as datumaro and CVAT read and
-/// pass them on: export with it for a COCO file that goes through datumaro into CVAT). The file
-/// says which in `info.stemmark_keypoint_origin`, which our import reads.
-pub fn to_json_at(seq: &SequenceAnnotations, meta: &DatasetMeta, origin: CocoOrigin) -> Value {
+/// Keypoints are at `origin`: `Centre` (pixel indices, COCO's own tools and detectron2; the
+/// default) or `Corner` (continuous coordinates, as datumaro and CVAT read and pass them on:
+/// export with it for a COCO file that goes through datumaro into CVAT); `Auto` is `Centre`. The
+/// file says which in `info.stemmark_keypoint_origin`, which our import reads.
+pub fn to_json(seq: &SequenceAnnotations, meta: &DatasetMeta, origin: CocoOrigin) -> Value {
     let corner = origin == CocoOrigin::Corner;
     let shift = if corner { 0.0 } else { 0.5 };
     let categories: Vec<Value> = meta

@@ -75,7 +75,7 @@ pub fn export_dataset(
 
 /// Writes `sequences` in `format` into `out` (as [`export_dataset`] does; `out` is not checked
 /// for other content here), COCO keypoints at `coco_origin` (`Auto` is `Centre`, see
-/// [`coco::to_json_at`]). Returns the files written.
+/// [`coco::to_json`]). Returns the files written.
 pub fn write_sequences(
     sequences: &[SequenceAnnotations],
     meta: &DatasetMeta,
@@ -103,7 +103,7 @@ pub fn write_sequences(
             }
             InteropFormat::Coco => {
                 let path = out.join(format!("{}.json", seq.sequence));
-                let value = coco::to_json_at(seq, meta, coco_origin);
+                let value = coco::to_json(seq, meta, coco_origin);
                 write_bytes(&path, &json_bytes(&value))?;
                 files.push(path);
             }

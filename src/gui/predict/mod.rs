@@ -146,8 +146,9 @@ pub struct ModelState {
     texture: Option<TextureHandle>,
     /// The (model, frame) the texture shows; `None` when it shows nothing current.
     texture_of: Option<(String, FrameKey)>,
-    /// The map level the texture's colour map tops out at (255: the fixed range 0 to 1).
-    texture_top: u8,
+    /// Whether the texture's colours fit its map, and the map level its colour map tops out at
+    /// (255: the fixed range 0 to 1).
+    texture_fit: (bool, u8),
     pub last_inference_ms: Option<f64>,
     /// Grows with every change to the predictions held ([`Self::revision`]).
     revision: u64,
@@ -173,7 +174,7 @@ impl ModelState {
             epoch: 0,
             texture: None,
             texture_of: None,
-            texture_top: u8::MAX,
+            texture_fit: (false, u8::MAX),
             last_inference_ms: None,
             revision: 0,
         })
@@ -367,7 +368,12 @@ impl Workbench {
             return;
         }
         let wanted = (prediction.origin.clone(), key);
-        let top = if self.model.fit_colours {
+        let fit = self.model.fit_colours;
+        if self.model.texture_of.as_ref() == Some(&wanted) && self.model.texture_fit.0 == fit {
+            return;
+        }
+        // The map's maximum, only when the texture is made again (not every UI frame).
+        let top = if fit {
             prediction
                 .map_levels
                 .iter()
@@ -377,9 +383,6 @@ impl Workbench {
         } else {
             u8::MAX
         };
-        if self.model.texture_of.as_ref() == Some(&wanted) && self.model.texture_top == top {
-            return;
-        }
         let rgba = colorize_to(&prediction.map_levels, top);
         let size = [prediction.map_width, prediction.map_height];
         if rgba.len() != size[0] * size[1] * 4 {
@@ -401,13 +404,13 @@ impl Workbench {
             }
         }
         self.model.texture_of = Some(wanted);
-        self.model.texture_top = top;
+        self.model.texture_fit = (fit, top);
     }
 
     /// The likelihood the overlay's colour map ends at: 1, or the map's maximum when the
     /// colours fit the map.
     pub fn prediction_overlay_top(&self) -> f32 {
-        f32::from(self.model.texture_top) / 255.0
+        f32::from(self.model.texture_fit.1) / 255.0
     }
 }
 
