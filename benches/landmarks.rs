@@ -71,6 +71,9 @@ fn landmark(id: u64, x_m: f64, y_m: f64) -> Landmark {
         frames_seen: 2,
         frames_visible: 2,
         mean_score: None,
+        observations: 0,
+        spread_mm: None,
+        covariance_m2: None,
         sources: Vec::new(),
     }
 }

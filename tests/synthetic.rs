@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 use stemmark::dataset::model::{DatasetMeta, FrameAnnotation, FrameStatus, SequenceMeta};
 use stemmark::geometry::polygon_sep_of;
 use stemmark::synthetic::{
-    GSD_MM_PER_PX, Pose, SynthConfig, SynthError, frame_statistics, generate_dataset,
-    median_statistics, render_frame,
+    GSD_MM_PER_PX, Pose, SynthConfig, SynthError, YAW_ERROR_SIGMA_RAD, frame_statistics,
+    generate_dataset, median_statistics, render_frame,
 };
 
 /// Frame size of the small datasets.
@@ -51,16 +51,25 @@ fn generate(config: &SynthConfig, out: &Path) {
     generate_dataset(config, out, &|_, _| {}).unwrap();
 }
 
+/// The poses of `poses.csv` (with the error model's covariance on every row) or
+/// `poses_true.csv` (without).
 fn read_poses(path: &Path) -> Vec<Pose> {
     let mut reader = csv::Reader::from_path(path).unwrap();
-    assert_eq!(
-        reader.headers().unwrap(),
-        vec!["frame", "x_m", "y_m", "yaw_rad"]
-    );
+    let recorded = path.ends_with("poses.csv");
+    let mut header = vec!["frame", "x_m", "y_m", "yaw_rad"];
+    if recorded {
+        header.extend(["cov_xx_m2", "cov_xy_m2", "cov_yy_m2", "cov_yaw_rad2"]);
+    }
+    assert_eq!(reader.headers().unwrap(), header);
+    let var = stemmark::synthetic::pose_error_variance_m2();
     reader
         .records()
         .map(|r| {
             let r = r.unwrap();
+            if recorded {
+                let cov: Vec<f64> = (4..8).map(|c| r[c].parse().unwrap()).collect();
+                assert_eq!(cov, [var, 0.0, var, YAW_ERROR_SIGMA_RAD.powi(2)]);
+            }
             Pose {
                 x_m: r[1].parse().unwrap(),
                 y_m: r[2].parse().unwrap(),

@@ -148,6 +148,9 @@ pub fn synth(args: &SynthArgs, ui: &Ui) -> Result<()> {
     if let Some(depth) = &args.bit_depth {
         config.bit_depth = if depth == "16" { 16 } else { 8 };
     }
+    if args.pose_errors == "correlated" {
+        config.pose_errors = crate::synthetic::PoseErrors::Correlated;
+    }
     let total = config.sequences.len() * config.frames;
     let bar = ui.progress(total, "synth");
     let summary = crate::synthetic::generate_dataset(&config, &args.out, &|done, total| {
@@ -519,6 +522,7 @@ pub fn demo(args: &DemoArgs, ui: &Ui) -> Result<()> {
             frames: args.frames,
             fields: Vec::new(),
             bit_depth: None,
+            pose_errors: "independent".to_owned(),
         };
         synth(&synth_args, ui)?;
     }

@@ -10,7 +10,8 @@ use crate::dataset::frame_image::read_png_size;
 use crate::dataset::poses::{POSES_FILE, read_poses};
 use crate::dataset::{Dataset, Layout};
 use crate::landmarks::io::MAP_JSON;
-use crate::landmarks::map::MapSource;
+use crate::landmarks::map::{DEFAULT_GATE_PROBABILITY, DEFAULT_SEP_SIGMA_M, MapSource};
+use crate::landmarks::merge::MergeMethod;
 use crate::landmarks::sequence::{seps_of_annotation, seps_of_predictions, sequence_map};
 use crate::landmarks::{
     BuildOptions, DEFAULT_MATCH_RADIUS_MM, DEFAULT_MERGE_RADIUS_MM, FrameInput, check_comparable,
@@ -31,15 +32,46 @@ pub struct LandmarksArgs {
     /// Use the annotated SEPs instead
     #[arg(long)]
     pub annotations: bool,
-    /// SEPs of different frames closer than this are one plant, mm (the GNSS 95 % error)
+    /// How SEPs of different frames become one plant: `gated` (a Mahalanobis gate on the poses'
+    /// covariances, at most one SEP of a frame per plant) or `paper` (the paper's: within the
+    /// merge radius, chained)
+    #[arg(long, value_enum, default_value_t = Merge::Gated)]
+    pub merge: Merge,
+    /// `paper`: SEPs of different frames closer than this are one plant, mm (the GNSS 95 % error)
     #[arg(long, default_value_t = DEFAULT_MERGE_RADIUS_MM)]
     pub merge_radius_mm: f64,
+    /// `gated`: the gate's probability (the χ² quantile, two degrees of freedom, it stands for)
+    #[arg(long, default_value_t = DEFAULT_GATE_PROBABILITY)]
+    pub gate: f64,
+    /// `gated`: the 95 % position error of poses whose poses.csv row has no covariance, mm (the
+    /// GNSS's stated error)
+    #[arg(long, default_value_t = DEFAULT_MERGE_RADIUS_MM)]
+    pub pose_error_mm: f64,
+    /// `gated`: a SEP's own localisation error on the ground, σ a axis, mm
+    #[arg(long, default_value_t = DEFAULT_SEP_SIGMA_M * 1e3)]
+    pub sep_sigma_mm: f64,
     /// Leave out detections scored below this
     #[arg(long)]
     pub min_score: Option<f64>,
     /// Output folder: map.json, map.csv, map.geojson
     #[arg(long)]
     pub out: PathBuf,
+}
+
+/// `--merge`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Merge {
+    Gated,
+    Paper,
+}
+
+impl From<Merge> for MergeMethod {
+    fn from(m: Merge) -> Self {
+        match m {
+            Merge::Gated => MergeMethod::Gated,
+            Merge::Paper => MergeMethod::Paper,
+        }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -62,6 +94,20 @@ pub fn landmarks(args: &LandmarksArgs, ui: &Ui) -> Result<()> {
             "--merge-radius-mm must be a number of millimetres ≥ 0, not {}",
             args.merge_radius_mm
         );
+    }
+    if !(args.gate > 0.0 && args.gate < 1.0) {
+        bail!(
+            "--gate must be a probability between 0 and 1 (e.g. 0.999), not {}",
+            args.gate
+        );
+    }
+    for (flag, value) in [
+        ("--pose-error-mm", args.pose_error_mm),
+        ("--sep-sigma-mm", args.sep_sigma_mm),
+    ] {
+        if !(value.is_finite() && value > 0.0) {
+            bail!("{flag} must be a number of millimetres > 0, not {value}");
+        }
     }
     if let Some(s) = args.min_score
         && !s.is_finite()
@@ -143,7 +189,11 @@ pub fn landmarks(args: &LandmarksArgs, ui: &Ui) -> Result<()> {
         });
     }
     let options = BuildOptions {
+        method: args.merge.into(),
         merge_radius_m: args.merge_radius_mm * 1e-3,
+        gate_probability: args.gate,
+        assumed_error_p95_m: args.pose_error_mm * 1e-3,
+        sep_sigma_m: args.sep_sigma_mm * 1e-3,
         min_score: args.min_score,
     };
     let source = MapSource {

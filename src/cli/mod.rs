@@ -102,6 +102,11 @@ pub struct SynthArgs {
     /// Bit depth of the PNG images
     #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(["8", "16"]))]
     pub bit_depth: Option<String>,
+    /// The recorded poses' errors: drawn anew for every frame, or correlated along the run as
+    /// GNSS fused with odometry gives (same distribution per frame: 50 % under 3.1 mm, 95 %
+    /// under 7.9 mm)
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(["independent", "correlated"]), default_value = "independent")]
+    pub pose_errors: String,
 }
 
 #[derive(Debug, Args)]

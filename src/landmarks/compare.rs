@@ -485,6 +485,9 @@ mod tests {
             frames_seen: 1,
             frames_visible: 1,
             mean_score: None,
+            observations: 0,
+            spread_mm: None,
+            covariance_m2: None,
             sources: Vec::new(),
         }
     }

@@ -281,6 +281,9 @@ fn read_csv_map(path: &Path, bytes: &[u8]) -> Result<LandmarkMap, MapError> {
             frames_seen: 0,
             frames_visible: 0,
             mean_score: None,
+            observations: 0,
+            spread_mm: None,
+            covariance_m2: None,
             sources: Vec::new(),
         });
     }

@@ -6,7 +6,9 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use super::georef::{footprint_radius_m, frame_sees, ground_from_image};
-use super::merge::{Observation, merge_observations};
+use super::merge::{
+    MergeMethod, Observation, Sym2, add, chi2_2dof, inverse, merge_gated, merge_observations,
+};
 use crate::dataset::Camera;
 use crate::dataset::poses::FramePose;
 
@@ -104,6 +106,16 @@ pub struct Landmark {
     /// Mean score of its SEPs that have one.
     #[serde(default)]
     pub mean_score: Option<f64>,
+    /// The SEPs it was placed from (its certain ones; all of them when none is certain).
+    #[serde(default)]
+    pub observations: usize,
+    /// Their root-mean-square distance from its position, mm (none for a single SEP).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spread_mm: Option<f64>,
+    /// The covariance of its position, `[xx, xy, yy]`, m²: the information-weighted mean's, from
+    /// its SEPs' covariances (gated merge only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub covariance_m2: Option<[f64; 3]>,
     #[serde(default)]
     pub sources: Vec<SourceSep>,
 }
@@ -120,8 +132,13 @@ pub struct LandmarkMap {
     pub dataset: String,
     pub sequence: String,
     pub source: MapSource,
-    /// SEPs of different frames closer than this were merged.
+    /// The paper's merge radius: with `merge.method` `paper` (or no `merge`, in maps written
+    /// before it), SEPs of different frames closer than this were merged.
     pub merge_radius_m: f64,
+    /// How SEPs were merged; absent in maps written before the gated merge (they used the
+    /// paper's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub merge: Option<MergeSettings>,
     /// SEPs scored below this were left out.
     #[serde(default)]
     pub min_score: Option<f64>,
@@ -143,12 +160,34 @@ impl LandmarkMap {
             sequence: String::new(),
             source,
             merge_radius_m: 0.0,
+            merge: None,
             min_score: None,
             camera: None,
             frames: FrameCounts::default(),
             landmarks: Vec::new(),
         }
     }
+}
+
+/// How a map's SEPs were merged.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct MergeSettings {
+    pub method: MergeMethod,
+    /// `gated`: the gate's probability, and the squared Mahalanobis distance it is (χ², two
+    /// degrees of freedom).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gate_probability: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gate_chi2: Option<f64>,
+    /// `gated`: the 95 % position error taken for poses without a covariance, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub assumed_error_p95_m: Option<f64>,
+    /// `gated`: the SEPs' own localisation error on the ground, σ a axis, m.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sep_sigma_m: Option<f64>,
+    /// Frames used whose pose carried a position covariance.
+    #[serde(default)]
+    pub poses_with_covariance: usize,
 }
 
 /// One SEP of a frame, as the map builder takes it.
@@ -174,10 +213,26 @@ pub struct FrameInput {
     pub seps: Option<Vec<SepInput>>,
 }
 
+/// The radius of a 2-D isotropic Gaussian's 95 % circle over its σ a axis: √(2 ln 20).
+pub const P95_OVER_SIGMA: f64 = 2.447_746_830_680_816;
+/// The default gate probability of the gated merge (chosen on validation fields, README).
+pub const DEFAULT_GATE_PROBABILITY: f64 = 0.999;
+/// The default localisation error of a SEP on the ground, σ a axis (about 3 px at 0.3 mm).
+pub const DEFAULT_SEP_SIGMA_M: f64 = 0.001;
+
 /// What [`build_landmarks`] does.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BuildOptions {
+    pub method: MergeMethod,
+    /// `paper`: SEPs of different frames closer than this are one plant.
     pub merge_radius_m: f64,
+    /// `gated`: the probability of the Mahalanobis gate.
+    pub gate_probability: f64,
+    /// `gated`: the 95 % position error of poses without a covariance (the GNSS's stated
+    /// error), taken as an isotropic Gaussian.
+    pub assumed_error_p95_m: f64,
+    /// `gated`: the SEP's own localisation error on the ground, σ a axis.
+    pub sep_sigma_m: f64,
     /// SEPs with a score below this are left out (SEPs without a score are kept).
     pub min_score: Option<f64>,
 }
@@ -185,22 +240,56 @@ pub struct BuildOptions {
 impl Default for BuildOptions {
     fn default() -> Self {
         Self {
+            method: MergeMethod::Gated,
             merge_radius_m: 0.0079,
+            gate_probability: DEFAULT_GATE_PROBABILITY,
+            assumed_error_p95_m: 0.0079,
+            sep_sigma_m: DEFAULT_SEP_SIGMA_M,
             min_score: None,
         }
+    }
+}
+
+impl BuildOptions {
+    /// The settings a map built with these options records.
+    pub fn settings(&self, poses_with_covariance: usize) -> MergeSettings {
+        let gated = self.method == MergeMethod::Gated;
+        MergeSettings {
+            method: self.method,
+            gate_probability: gated.then_some(self.gate_probability),
+            gate_chi2: gated.then(|| chi2_2dof(self.gate_probability)),
+            assumed_error_p95_m: gated.then_some(self.assumed_error_p95_m),
+            sep_sigma_m: gated.then_some(self.sep_sigma_m),
+            poses_with_covariance,
+        }
+    }
+
+    /// The covariance of the ground point `ground` of a SEP seen from `pose`: the pose's position
+    /// covariance (or the assumed error), its heading's variance through the lever arm from the
+    /// pose to the point, and the SEP's own error.
+    fn observation_covariance(&self, pose: &FramePose, ground: [f64; 2]) -> Sym2 {
+        let assumed = (self.assumed_error_p95_m / P95_OVER_SIGMA).powi(2);
+        let position = pose.covariance_m2.unwrap_or([assumed, 0.0, assumed]);
+        // d(ground)/d(yaw) is the lever arm turned by 90°: (−oy, ox).
+        let (ox, oy) = (ground[0] - pose.x_m, ground[1] - pose.y_m);
+        let yaw = pose.yaw_variance_rad2.unwrap_or(0.0);
+        let heading = [yaw * oy * oy, -yaw * ox * oy, yaw * ox * ox];
+        let sep = self.sep_sigma_m * self.sep_sigma_m;
+        add(add(position, heading), [sep, 0.0, sep])
     }
 }
 
 /// Georeferences every SEP of every frame with a pose and merges them (see
 /// [`super::merge`]). Frames are taken in name order whatever their order in `frames`, so the
 /// result does not depend on it. A landmark's position is the mean of its certain SEPs' ground
-/// points (of all of them if none is certain), summed in (frame, index) order; landmarks are
-/// numbered in order of x, then y.
+/// points (of all of them if none is certain), summed in (frame, index) order, weighted by their
+/// information (inverse covariance) with the gated merge; landmarks are numbered in order of x,
+/// then y. Also returns the frame counts and the settings the map records.
 pub fn build_landmarks(
     frames: &[FrameInput],
     camera: &Camera,
     options: &BuildOptions,
-) -> (Vec<Landmark>, FrameCounts) {
+) -> (Vec<Landmark>, FrameCounts, MergeSettings) {
     let mut order: Vec<&FrameInput> = frames.iter().collect();
     order.sort_by(|a, b| a.name.cmp(&b.name));
     let mut counts = FrameCounts {
@@ -208,7 +297,8 @@ pub fn build_landmarks(
         ..FrameCounts::default()
     };
     let mut observations = Vec::new();
-    let mut sources: Vec<(SourceSep, Option<String>)> = Vec::new();
+    let mut sources: Vec<Placed> = Vec::new();
+    let mut with_covariance = 0;
     let mut posed: Vec<(u32, &FrameInput, FramePose)> = Vec::new();
     for (rank, frame) in order.iter().enumerate() {
         let Some(pose) = frame.pose else {
@@ -221,6 +311,7 @@ pub fn build_landmarks(
             continue;
         };
         counts.used += 1;
+        with_covariance += usize::from(pose.covariance_m2.is_some());
         let rank = rank as u32;
         posed.push((rank, frame, pose));
         for (index, sep) in seps.iter().enumerate() {
@@ -230,14 +321,16 @@ pub fn build_landmarks(
                 continue;
             }
             let [x_m, y_m] = ground_from_image(&pose, camera, sep.u_px, sep.v_px);
+            let cov_m2 = options.observation_covariance(&pose, [x_m, y_m]);
             observations.push(Observation {
                 frame: rank,
                 index: index as u32,
                 x_m,
                 y_m,
+                cov_m2,
             });
-            sources.push((
-                SourceSep {
+            sources.push(Placed {
+                sep: SourceSep {
                     frame: frame.name.clone(),
                     index,
                     u_px: sep.u_px,
@@ -248,40 +341,87 @@ pub fn build_landmarks(
                     plant_id: sep.plant_id,
                     uncertain: sep.uncertain,
                 },
-                sep.class.clone(),
-            ));
+                class: sep.class.clone(),
+                cov_m2,
+            });
         }
     }
-    let clusters = merge_observations(&observations, options.merge_radius_m);
+    let gated = options.method == MergeMethod::Gated;
+    let clusters = if gated {
+        merge_gated(&observations, chi2_2dof(options.gate_probability))
+    } else {
+        merge_observations(&observations, options.merge_radius_m)
+    };
     let mut landmarks: Vec<Landmark> = clusters
         .iter()
-        .filter_map(|members| landmark_of(members, &sources))
+        .filter_map(|members| landmark_of(members, &sources, gated))
         .collect();
     count_visible(&mut landmarks, &posed, camera);
     landmarks.sort_by(|a, b| a.x_m.total_cmp(&b.x_m).then(a.y_m.total_cmp(&b.y_m)));
     for (k, landmark) in landmarks.iter_mut().enumerate() {
         landmark.id = k as u64 + 1;
     }
-    (landmarks, counts)
+    (landmarks, counts, options.settings(with_covariance))
 }
 
-fn landmark_of(members: &[usize], sources: &[(SourceSep, Option<String>)]) -> Option<Landmark> {
-    let members: Vec<&(SourceSep, Option<String>)> =
-        members.iter().filter_map(|&i| sources.get(i)).collect();
+/// A georeferenced SEP with its class and the covariance of its ground point.
+struct Placed {
+    sep: SourceSep,
+    class: Option<String>,
+    cov_m2: Sym2,
+}
+
+/// The information-weighted mean of `placed` and its covariance, or `None` where a covariance
+/// is not positive definite.
+fn weighted_mean(placed: &[&Placed]) -> Option<([f64; 2], Sym2)> {
+    let mut information = [0.0; 3];
+    let mut weighted = [0.0; 2];
+    for p in placed {
+        let i = inverse(p.cov_m2)?;
+        information = add(information, i);
+        weighted[0] += i[0] * p.sep.x_m + i[1] * p.sep.y_m;
+        weighted[1] += i[1] * p.sep.x_m + i[2] * p.sep.y_m;
+    }
+    let c = inverse(information)?;
+    Some((
+        [
+            c[0] * weighted[0] + c[1] * weighted[1],
+            c[1] * weighted[0] + c[2] * weighted[1],
+        ],
+        c,
+    ))
+}
+
+fn landmark_of(members: &[usize], sources: &[Placed], gated: bool) -> Option<Landmark> {
+    let members: Vec<&Placed> = members.iter().filter_map(|&i| sources.get(i)).collect();
     if members.is_empty() {
         return None;
     }
-    let uncertain = members.iter().all(|(s, _)| s.uncertain);
-    let placed: Vec<&SourceSep> = members
+    let uncertain = members.iter().all(|p| p.sep.uncertain);
+    let placed: Vec<&Placed> = members
         .iter()
-        .map(|(s, _)| s)
-        .filter(|s| uncertain || !s.uncertain)
+        .copied()
+        .filter(|p| uncertain || !p.sep.uncertain)
         .collect();
     let n = placed.len().max(1) as f64;
-    let x_m = placed.iter().map(|s| s.x_m).sum::<f64>() / n;
-    let y_m = placed.iter().map(|s| s.y_m).sum::<f64>() / n;
+    let mean = [
+        placed.iter().map(|p| p.sep.x_m).sum::<f64>() / n,
+        placed.iter().map(|p| p.sep.y_m).sum::<f64>() / n,
+    ];
+    let (position, covariance_m2) = match gated.then(|| weighted_mean(&placed)).flatten() {
+        Some((position, covariance)) => (position, Some(covariance)),
+        None => (mean, None),
+    };
+    let [x_m, y_m] = position;
+    let spread_mm = (placed.len() > 1).then(|| {
+        let ss: f64 = placed
+            .iter()
+            .map(|p| (p.sep.x_m - x_m).powi(2) + (p.sep.y_m - y_m).powi(2))
+            .sum();
+        (ss / n).sqrt() * 1e3
+    });
     let mut classes: BTreeMap<&str, usize> = BTreeMap::new();
-    for (s, class) in &members {
+    for Placed { sep: s, class, .. } in &members {
         if let Some(class) = class
             && (uncertain || !s.uncertain)
         {
@@ -296,9 +436,9 @@ fn landmark_of(members: &[usize], sources: &[(SourceSep, Option<String>)]) -> Op
             _ => Some((name, count)),
         })
         .map(|(name, _)| name.to_owned());
-    let scores: Vec<f64> = members.iter().filter_map(|(s, _)| s.score).collect();
+    let scores: Vec<f64> = members.iter().filter_map(|p| p.sep.score).collect();
     let mean_score = (!scores.is_empty()).then(|| scores.iter().sum::<f64>() / scores.len() as f64);
-    let mut frames: Vec<&str> = members.iter().map(|(s, _)| s.frame.as_str()).collect();
+    let mut frames: Vec<&str> = members.iter().map(|p| p.sep.frame.as_str()).collect();
     frames.dedup();
     Some(Landmark {
         id: 0,
@@ -309,7 +449,10 @@ fn landmark_of(members: &[usize], sources: &[(SourceSep, Option<String>)]) -> Op
         frames_seen: frames.len(),
         frames_visible: frames.len(),
         mean_score,
-        sources: members.iter().map(|(s, _)| s.clone()).collect(),
+        observations: placed.len(),
+        spread_mm,
+        covariance_m2,
+        sources: members.iter().map(|p| p.sep.clone()).collect(),
     })
 }
 
@@ -390,11 +533,20 @@ mod tests {
                 ..frame("c", 0.03, vec![sep(1.0, 1.0, 1.0)])
             },
         ];
-        let options = BuildOptions {
-            merge_radius_m: 0.0079,
-            min_score: Some(0.5),
-        };
-        let (landmarks, counts) = build_landmarks(&frames, &camera(), &options);
+        for method in [MergeMethod::Gated, MergeMethod::Paper] {
+            let options = BuildOptions {
+                method,
+                min_score: Some(0.5),
+                ..BuildOptions::default()
+            };
+            two_frames_one_plant(&frames, &options);
+        }
+    }
+
+    fn two_frames_one_plant(frames: &[FrameInput], options: &BuildOptions) {
+        let (landmarks, counts, settings) = build_landmarks(frames, &camera(), options);
+        assert_eq!(settings.method, options.method);
+        assert_eq!(settings.poses_with_covariance, 0);
         assert_eq!(counts.total, 3);
         assert_eq!(counts.used, 2);
         assert_eq!(counts.without_pose_names, vec!["c".to_owned()]);
@@ -405,10 +557,74 @@ mod tests {
         assert!((l.mean_score.unwrap() - 0.7).abs() < 1e-12);
         assert_eq!(l.class.as_deref(), Some("sugar_beet"));
         assert_eq!(l.sources[0].frame, "a");
+        assert_eq!((l.observations, l.spread_mm), (2, Some(0.0)));
+        assert_eq!(
+            l.covariance_m2.is_some(),
+            options.method == MergeMethod::Gated
+        );
         // Frame order does not matter.
-        let mut reversed = frames.clone();
+        let mut reversed = frames.to_vec();
         reversed.reverse();
-        assert_eq!(build_landmarks(&reversed, &camera(), &options).0, landmarks);
+        assert_eq!(build_landmarks(&reversed, &camera(), options).0, landmarks);
+    }
+
+    #[test]
+    fn the_gate_reads_the_poses_covariances() {
+        // One plant seen by two frames 12 mm apart on the ground (pose errors): beyond the
+        // paper's radius; within the gate of the assumed 7.9 mm error; not within the gate of
+        // poses that say they are good to 1 mm.
+        let mut frames = vec![
+            frame("a", 0.0, vec![sep(50.0, 50.0, 1.0)]),
+            frame("b", 0.012, vec![sep(10.0, 50.0, 1.0)]), // 0.012 − 40 · 0.0003 = 0
+        ];
+        frames[1].pose = Some(FramePose::new(0.024, 0.0, 0.0)); // now 12 mm off
+        let paper = BuildOptions {
+            method: MergeMethod::Paper,
+            ..BuildOptions::default()
+        };
+        let count =
+            |frames: &[FrameInput], o: &BuildOptions| build_landmarks(frames, &camera(), o).0.len();
+        assert_eq!(count(&frames, &paper), 2);
+        assert_eq!(count(&frames, &BuildOptions::default()), 1);
+        let (merged, _, _) = build_landmarks(&frames, &camera(), &BuildOptions::default());
+        let spread = merged[0].spread_mm.unwrap();
+        assert!((spread - 6.0).abs() < 1e-9, "{spread}");
+        for f in &mut frames {
+            if let Some(p) = &mut f.pose {
+                p.covariance_m2 = Some([1e-6, 0.0, 1e-6]);
+            }
+        }
+        let (kept, _, settings) = build_landmarks(&frames, &camera(), &BuildOptions::default());
+        assert_eq!((kept.len(), settings.poses_with_covariance), (2, 2));
+    }
+
+    #[test]
+    fn a_sep_s_covariance_adds_the_heading_s_lever_arm_and_its_own_error() {
+        let options = BuildOptions {
+            sep_sigma_m: 0.002,
+            ..BuildOptions::default()
+        };
+        let mut pose = FramePose::new(1.0, 2.0, 0.3);
+        pose.covariance_m2 = Some([4e-6, 1e-6, 9e-6]);
+        pose.yaw_variance_rad2 = Some(1e-4);
+        // 0.1 m ahead in x: a heading error moves it across, in y, by 0.1 m a radian.
+        let c = options.observation_covariance(&pose, [1.1, 2.0]);
+        let want = [4e-6 + 4e-6, 1e-6, 9e-6 + 1e-4 * 0.01 + 4e-6];
+        assert!(
+            c.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-15),
+            "{c:?}"
+        );
+        // 0.1 m to the side in y: moved in x.
+        let c = options.observation_covariance(&pose, [1.0, 2.1]);
+        let want = [4e-6 + 1e-4 * 0.01 + 4e-6, 1e-6, 9e-6 + 4e-6];
+        assert!(
+            c.iter().zip(want).all(|(a, b)| (a - b).abs() < 1e-15),
+            "{c:?}"
+        );
+        // Without a covariance: the assumed 95 % error as an isotropic Gaussian.
+        let c = options.observation_covariance(&FramePose::new(0.0, 0.0, 0.0), [0.0, 0.0]);
+        let var = (0.0079 / P95_OVER_SIGMA).powi(2) + 4e-6;
+        assert!((c[0] - var).abs() < 1e-15 && c[1] == 0.0 && (c[2] - var).abs() < 1e-15);
     }
 
     #[test]
@@ -420,7 +636,7 @@ mod tests {
             frame("b", 0.0, vec![sep(50.0, 50.0, 1.0)]),
             frame("c", 1.0, vec![u]),
         ];
-        let (landmarks, _) = build_landmarks(&frames, &camera(), &BuildOptions::default());
+        let (landmarks, _, _) = build_landmarks(&frames, &camera(), &BuildOptions::default());
         let flags: Vec<bool> = landmarks.iter().map(|l| l.uncertain).collect();
         assert_eq!(flags, vec![false, false, true]);
     }

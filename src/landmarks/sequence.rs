@@ -49,7 +49,7 @@ pub fn sequence_map(
     options: &BuildOptions,
     source: MapSource,
 ) -> LandmarkMap {
-    let (landmarks, counts) = build_landmarks(frames, camera, options);
+    let (landmarks, counts, merge) = build_landmarks(frames, camera, options);
     LandmarkMap {
         format: MAP_FORMAT.to_owned(),
         schema_version: MAP_SCHEMA_VERSION,
@@ -58,6 +58,7 @@ pub fn sequence_map(
         sequence: sequence.meta.id.clone(),
         source,
         merge_radius_m: options.merge_radius_m,
+        merge: Some(merge),
         min_score: options.min_score,
         camera: Some(camera.clone()),
         frames: counts,

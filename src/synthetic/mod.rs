@@ -31,7 +31,8 @@ pub use stats::{
     statistics_table_markdown,
 };
 pub use trajectory::{
-    POSE_ERROR_MEDIAN_M, POSE_ERROR_P95_M, Pose, YAW_ERROR_SIGMA_RAD, sample_pose_error,
+    POSE_ERROR_MEDIAN_M, POSE_ERROR_P95_M, Pose, PoseErrors, YAW_ERROR_SIGMA_RAD,
+    correlated_pose_errors, pose_error_variance_m2, sample_pose_error,
 };
 
 use crate::dataset::model::{Camera, Extra};
@@ -73,6 +74,8 @@ pub struct SynthConfig {
     pub weeds_per_m2: BTreeMap<String, f64>,
     /// `name` in `dataset.json`.
     pub name: String,
+    /// How the recorded poses' errors behave along a run.
+    pub pose_errors: PoseErrors,
 }
 
 impl Default for SynthConfig {
@@ -100,6 +103,7 @@ impl Default for SynthConfig {
                 ("D".to_owned(), 3.0),
             ]),
             name: "stemmark synthetic demo".to_owned(),
+            pose_errors: PoseErrors::Independent,
         }
     }
 }

@@ -10,7 +10,7 @@ use serde_json::{Value, json};
 
 use super::plan::{SequencePlan, plan_all};
 use super::render::{RenderedFrame, render_planned};
-use super::trajectory::Pose;
+use super::trajectory::{Pose, PoseErrors, YAW_ERROR_SIGMA_RAD, pose_error_variance_m2};
 use super::{CAMERA_HEIGHT_M, GENERATOR_NAME, GSD_MM_PER_PX, SynthConfig, SynthError, camera_for};
 use crate::dataset::io::{write_atomic, write_json_atomic};
 use crate::dataset::model::{DatasetMeta, Extra, SCHEMA_VERSION, SequenceMeta};
@@ -154,6 +154,7 @@ fn sequence_meta(plan: &SequencePlan, runs_of_field: usize) -> SequenceMeta {
             "runs_of_field": runs_of_field,
             "poses": "poses.csv",
             "poses_true": "poses_true.csv",
+            "pose_errors": plan.pose_errors,
             "landmarks_true": "landmarks_true.csv",
         }),
     );
@@ -165,29 +166,47 @@ fn sequence_meta(plan: &SequencePlan, runs_of_field: usize) -> SequenceMeta {
         field: Some(plan.field_name.clone()),
         notes: Some(format!(
             "Synthetic run {} of field {}, {} weeks after germination. poses.csv holds the \
-             recorded (noisy) poses, poses_true.csv the poses the frames were rendered from.",
-            plan.run, plan.field_name, plan.week
+             recorded (noisy) poses, their errors {}, with the error model's covariance; \
+             poses_true.csv the poses the frames were rendered from.",
+            plan.run,
+            plan.field_name,
+            plan.week,
+            match plan.pose_errors {
+                PoseErrors::Independent => "independent from frame to frame",
+                PoseErrors::Correlated => "correlated along the run (GNSS fused with odometry)",
+            }
         )),
         extra,
     }
 }
 
-fn poses_csv(poses: &[Pose], path: &Path) -> Result<Vec<u8>, SynthError> {
+/// `poses.csv` or `poses_true.csv`. The recorded poses carry the error model's covariance
+/// (`cov_*` columns: the position error's, isotropic, and the heading's variance), as a GNSS
+/// receiver or a fusion filter states its own; the true poses have none.
+fn poses_csv(poses: &[Pose], path: &Path, with_covariance: bool) -> Result<Vec<u8>, SynthError> {
     let csv_err = |source| SynthError::Csv {
         path: path.to_path_buf(),
         source,
     };
     let mut w = csv::Writer::from_writer(Vec::new());
-    w.write_record(["frame", "x_m", "y_m", "yaw_rad"])
-        .map_err(csv_err)?;
+    let mut header = vec!["frame", "x_m", "y_m", "yaw_rad"];
+    if with_covariance {
+        header.extend(["cov_xx_m2", "cov_xy_m2", "cov_yy_m2", "cov_yaw_rad2"]);
+    }
+    w.write_record(&header).map_err(csv_err)?;
+    let var = pose_error_variance_m2().to_string();
+    let yaw_var = YAW_ERROR_SIGMA_RAD.powi(2).to_string();
     for (k, p) in poses.iter().enumerate() {
-        w.write_record([
+        let mut row = vec![
             frame_name(k),
             p.x_m.to_string(),
             p.y_m.to_string(),
             p.yaw_rad.to_string(),
-        ])
-        .map_err(csv_err)?;
+        ];
+        if with_covariance {
+            row.extend([var.clone(), "0".to_owned(), var.clone(), yaw_var.clone()]);
+        }
+        w.write_record(&row).map_err(csv_err)?;
     }
     w.into_inner().map_err(|e| SynthError::Io {
         action: "write the CSV file",
@@ -303,12 +322,12 @@ pub fn generate_dataset(
         let path = dir.join("sequence.json");
         write_json_atomic(&path, &sequence_meta(plan, runs))
             .map_err(io_err("write the sequence description", &path))?;
-        for (file, poses) in [
-            ("poses.csv", &plan.poses_recorded),
-            ("poses_true.csv", &plan.poses_true),
+        for (file, poses, with_covariance) in [
+            ("poses.csv", &plan.poses_recorded, true),
+            ("poses_true.csv", &plan.poses_true, false),
         ] {
             let path = dir.join(file);
-            let bytes = poses_csv(poses, &path)?;
+            let bytes = poses_csv(poses, &path, with_covariance)?;
             write_atomic(&path, &bytes).map_err(io_err("write the poses", &path))?;
         }
         seq_dirs.push(dir);

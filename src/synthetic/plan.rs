@@ -11,7 +11,7 @@ use rand_distr::{Distribution, StandardNormal};
 use super::field::Field;
 use super::hash::{derive, fnv1a};
 use super::soil::{Moisture, Soil};
-use super::trajectory::{Pose, recorded_path, true_path};
+use super::trajectory::{Pose, PoseErrors, recorded_path, true_path};
 use super::{GSD_MM_PER_PX, SynthConfig, SynthError};
 
 /// Margin of the field beyond the frames' footprints, mm: the largest plant reaches this far.
@@ -84,6 +84,8 @@ pub(crate) struct SequencePlan {
     pub sun_azimuth: f64,
     pub poses_true: Vec<Pose>,
     pub poses_recorded: Vec<Pose>,
+    /// How the recorded poses' errors were drawn.
+    pub pose_errors: PoseErrors,
     pub looks: Vec<FrameLook>,
     pub width: u32,
     pub height: u32,
@@ -264,7 +266,7 @@ fn plan_some(
         let Some(world) = worlds.get(&field).cloned() else {
             continue;
         };
-        let poses_recorded = recorded_path(run_seed, &poses_true);
+        let poses_recorded = recorded_path(run_seed, &poses_true, config.pose_errors);
         let mut rng = ChaCha8Rng::seed_from_u64(derive(run_seed, "sun", 0));
         plans.push(SequencePlan {
             id: id.clone(),
@@ -276,6 +278,7 @@ fn plan_some(
             sun_azimuth: rng.random_range(0.0..std::f64::consts::TAU),
             poses_true,
             poses_recorded,
+            pose_errors: config.pose_errors,
             looks: frame_looks(run_seed, config.frames),
             width: config.width,
             height: config.height,

@@ -184,9 +184,11 @@ impl Workbench {
             return;
         }
         let options = BuildOptions {
+            method: self.maps.merge,
             merge_radius_m: self.maps.merge_radius_mm.max(0.0) * 1e-3,
             min_score: (from == BuildFrom::Predictions && self.maps.min_score > 0.0)
                 .then_some(self.maps.min_score),
+            ..BuildOptions::default()
         };
         let source = MapSource {
             kind: match from {

@@ -25,6 +25,7 @@ use std::path::PathBuf;
 use crate::annotate::FrameKey;
 use crate::dataset::poses::PoseTable;
 use crate::geometry::Point;
+use crate::landmarks::merge::MergeMethod;
 use crate::landmarks::{Comparison, DEFAULT_MATCH_RADIUS_MM, DEFAULT_MERGE_RADIUS_MM, LandmarkMap};
 
 use super::app::Workbench;
@@ -125,7 +126,10 @@ pub struct MapsState {
     maps: [Option<ShownMap>; 2],
     /// Landmarks at most this far apart may match, mm.
     pub match_radius_mm: f64,
-    /// For maps built here: SEPs of different frames closer than this are one plant, mm.
+    /// For maps built here: how SEPs of different frames become one plant.
+    pub merge: MergeMethod,
+    /// For maps built here with the paper's merge: SEPs of different frames closer than this are
+    /// one plant, mm.
     pub merge_radius_mm: f64,
     /// For maps built from predictions: detections scored below this are left out.
     pub min_score: f64,
@@ -150,6 +154,7 @@ impl Default for MapsState {
             path_input: [String::new(), String::new()],
             maps: [None, None],
             match_radius_mm: DEFAULT_MATCH_RADIUS_MM,
+            merge: MergeMethod::Gated,
             merge_radius_mm: DEFAULT_MERGE_RADIUS_MM,
             min_score: 0.0,
             read_jobs: [None, None],

@@ -4,6 +4,7 @@
 use egui::RichText;
 
 use crate::landmarks::Comparison;
+use crate::landmarks::merge::MergeMethod;
 
 use super::super::actions::Action;
 use super::super::app::Workbench;
@@ -127,15 +128,31 @@ fn settings_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 "Landmarks of A and B at most this far apart may match (the paper's 70 mm)",
             );
         ui.separator();
-        ui.label("Merge radius (mm)");
-        ui.add(
-            egui::DragValue::new(&mut app.maps.merge_radius_mm)
-                .range(0.0..=100.0)
-                .speed(0.1),
-        )
-        .on_hover_text(
-            "For maps built here: SEPs of different frames closer than this are one plant",
-        );
+        ui.label("Merge");
+        egui::ComboBox::from_id_salt("map merge")
+            .selected_text(app.maps.merge.name())
+            .show_ui(ui, |ui| {
+                ui.selectable_value(&mut app.maps.merge, MergeMethod::Gated, "gated")
+                    .on_hover_text(
+                        "A Mahalanobis gate on the poses' covariances (or the 7.9 mm GNSS error \
+                         where poses.csv has none); at most one SEP of a frame per plant",
+                    );
+                ui.selectable_value(&mut app.maps.merge, MergeMethod::Paper, "paper")
+                    .on_hover_text("The paper's: SEPs within the merge radius, chained");
+            })
+            .response
+            .on_hover_text("For maps built here: how SEPs of different frames become one plant");
+        if app.maps.merge == MergeMethod::Paper {
+            ui.label("Merge radius (mm)");
+            ui.add(
+                egui::DragValue::new(&mut app.maps.merge_radius_mm)
+                    .range(0.0..=100.0)
+                    .speed(0.1),
+            )
+            .on_hover_text(
+                "For maps built here: SEPs of different frames closer than this are one plant",
+            );
+        }
         ui.label("Min score");
         ui.add(
             egui::DragValue::new(&mut app.maps.min_score)
