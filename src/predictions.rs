@@ -71,6 +71,25 @@ pub fn unfinished_mark(command: &str) -> String {
     format!(".stemmark-{command}-unfinished")
 }
 
+/// The score cut-off of the model that wrote a predictions folder, as `stemmark predict` records
+/// it in its marker (the model card's); `None` for a folder of `detect`, or of a model without
+/// one.
+pub fn model_cut_off(dir: &Path) -> Option<crate::network::ScoreCutOff> {
+    let marker: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join(PREDICT_MARKER)).ok()?).ok()?;
+    let score = marker.get("score_cut_off")?.as_f64()?;
+    let from = marker
+        .get("score_cut_off_from")
+        .and_then(serde_json::Value::as_str)
+        .unwrap_or("the model's card");
+    (0.0..=1.0)
+        .contains(&score)
+        .then(|| crate::network::ScoreCutOff {
+            score,
+            from: from.to_owned(),
+        })
+}
+
 /// Where the predictions file of a frame goes.
 pub fn predictions_path(dir: &Path, sequence: &str, frame: &str) -> PathBuf {
     dir.join(sequence).join(format!("{frame}.json"))

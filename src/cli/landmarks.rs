@@ -50,7 +50,8 @@ pub struct LandmarksArgs {
     /// `gated`: a SEP's own localisation error on the ground, σ a axis, mm
     #[arg(long, default_value_t = DEFAULT_SEP_SIGMA_M * 1e3)]
     pub sep_sigma_mm: f64,
-    /// Leave out detections scored below this
+    /// Leave out detections scored below this (default with --pred: the model's cut-off, from
+    /// its card, that `stemmark predict` recorded in the folder)
     #[arg(long)]
     pub min_score: Option<f64>,
     /// Output folder: map.json, map.csv, map.geojson
@@ -188,13 +189,39 @@ pub fn landmarks(args: &LandmarksArgs, ui: &Ui) -> Result<()> {
             seps,
         });
     }
+    // The cut-off: --min-score, else the model's (its card's, recorded by predict).
+    let (min_score, min_score_from) = match (args.min_score, &args.pred) {
+        (Some(s), _) => (Some(s), Some("--min-score".to_owned())),
+        (None, Some(dir)) => match crate::predictions::model_cut_off(dir) {
+            Some(c) => (Some(c.score), Some(c.from)),
+            None => (None, None),
+        },
+        (None, None) => (None, None),
+    };
+    if args.pred.is_some() {
+        match (&min_score, &min_score_from) {
+            (Some(s), Some(from)) if from == "--min-score" => {
+                ui.say(format!("minimum score {s} (--min-score)"));
+            }
+            (Some(s), Some(from)) => {
+                ui.say(format!(
+                    "minimum score {s}: the model's cut-off, from {from}"
+                ));
+            }
+            _ => ui.say(
+                "no minimum score: the predictions folder names no model cut-off (a model \
+                 without a card, or `stemmark detect`); every detection is mapped, pass \
+                 --min-score to leave the weak ones out",
+            ),
+        }
+    }
     let options = BuildOptions {
         method: args.merge.into(),
         merge_radius_m: args.merge_radius_mm * 1e-3,
         gate_probability: args.gate,
         assumed_error_p95_m: args.pose_error_mm * 1e-3,
         sep_sigma_m: args.sep_sigma_mm * 1e-3,
-        min_score: args.min_score,
+        min_score,
     };
     let source = MapSource {
         kind: if args.pred.is_some() {
@@ -205,7 +232,8 @@ pub fn landmarks(args: &LandmarksArgs, ui: &Ui) -> Result<()> {
         .to_owned(),
         path: args.pred.as_ref().map(|p| p.display().to_string()),
     };
-    let map = sequence_map(&dataset, sequence, &camera, &frames, &options, source);
+    let mut map = sequence_map(&dataset, sequence, &camera, &frames, &options, source);
+    map.min_score_from = min_score_from;
     prepare_output_dir(&args.out, MAP_JSON, "landmarks")?;
     write_map_files(&args.out, &map)?;
     finish_output_dir(&args.out, "landmarks")?;
@@ -250,7 +278,8 @@ pub fn compare(args: &CompareMapsArgs, ui: &Ui) -> Result<()> {
     finish_output_dir(&args.out, "compare-maps")?;
     ui.say(format!(
         "{} matches within {} mm; recall {:.1} %, precision {:.1} %; error mean {:.2} mm \
-         (x {:.2} ± {:.2} mm, y {:.2} ± {:.2} mm); {} + {} outliers; report in {}",
+         (x {:.2} ± {:.2} mm, y {:.2} ± {:.2} mm; weighted by observations {:.2} mm); {} + {} \
+         outliers; report in {}",
         c.matches.len(),
         args.match_radius_mm,
         100.0 * c.recall,
@@ -260,6 +289,7 @@ pub fn compare(args: &CompareMapsArgs, ui: &Ui) -> Result<()> {
         c.errors.x_mm.std,
         c.errors.y_mm.mean,
         c.errors.y_mm.std,
+        c.weighted_errors.distance_mm.mean,
         c.outliers_a.len(),
         c.outliers_b.len(),
         args.out.display()

@@ -81,6 +81,8 @@ pub fn run(args: &PredictArgs, ui: &Ui) -> Result<usize> {
             "model": network.origin(),
             "downsample": info.downsample,
             "sigma_px": info.sigma_px,
+            "score_cut_off": network.score_cut_off().map(|c| c.score),
+            "score_cut_off_from": network.score_cut_off().map(|c| c.from.clone()),
             "frames": frames,
         })
     };

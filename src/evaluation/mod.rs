@@ -360,6 +360,42 @@ fn score(frames: &[FrameInput], ranked: &[Ranked], t: f64) -> Evaluation {
     }
 }
 
+/// A score cut-off and what the evaluation counts there.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OperatingPoint {
+    /// Detections scored at or above this are kept.
+    pub score: f64,
+    pub precision: f64,
+    pub recall: f64,
+    pub f1: f64,
+}
+
+/// The cut-off of a curve in rank order at which F1 = 2PR / (P + R) is highest: the model's
+/// operating point, where a map or a count needs one cut-off. Only cut-offs between two
+/// different scores count (a cut-off keeps every detection of its score); ties of F1 go to the
+/// highest cut-off. `None` for a curve without a true positive.
+pub fn best_f1(curve: &[PrPoint]) -> Option<OperatingPoint> {
+    let mut best: Option<OperatingPoint> = None;
+    for (k, p) in curve.iter().enumerate() {
+        if curve.get(k + 1).is_some_and(|next| next.score == p.score) {
+            continue;
+        }
+        if p.precision + p.recall <= 0.0 {
+            continue;
+        }
+        let f1 = 2.0 * p.precision * p.recall / (p.precision + p.recall);
+        if best.is_none_or(|b| f1 > b.f1) {
+            best = Some(OperatingPoint {
+                score: p.score,
+                precision: p.precision,
+                recall: p.recall,
+                f1,
+            });
+        }
+    }
+    best
+}
+
 /// All-point interpolated AP (PASCAL VOC 2010 and later) of a curve in rank order: the sum over
 /// the curve's points of the recall gained at that point times the precision envelope there
 /// (the highest precision at that point or any later one). An empty curve gives 0.
@@ -392,6 +428,33 @@ mod tests {
             uncertain: uncertain.iter().copied().map(Point::from).collect(),
             detections: dets.iter().map(|d| det(d[0], d[1], d[2])).collect(),
         }
+    }
+
+    #[test]
+    fn the_best_f1_cut_off_lies_between_two_scores() {
+        let p = |score, precision, recall| PrPoint {
+            score,
+            precision,
+            recall,
+        };
+        // 4 SEPs: hits at 0.9 and 0.8, a miss at 0.7, a hit and a miss both at 0.6, a hit at
+        // 0.5. F1 after each distinct score: 0.667, 0.571, 0.667 (0.6: P 3/5, R 3/4), 0.8.
+        let curve = [
+            p(0.9, 1.0, 0.25),
+            p(0.8, 1.0, 0.5),
+            p(0.7, 2.0 / 3.0, 0.5),
+            p(0.6, 0.75, 0.75),
+            p(0.6, 0.6, 0.75),
+            p(0.5, 4.0 / 6.0, 1.0),
+        ];
+        let best = best_f1(&curve).unwrap();
+        assert_eq!(best.score, 0.5);
+        assert!((best.f1 - 0.8).abs() < 1e-12);
+        // Without the last hit: 0.8 (F1 0.667) beats 0.6 (0.667 too: the higher cut-off wins).
+        let best = best_f1(&curve[..5]).unwrap();
+        assert_eq!(best.score, 0.8);
+        assert!(best_f1(&[]).is_none());
+        assert!(best_f1(&[p(0.4, 0.0, 0.0)]).is_none());
     }
 
     #[test]

@@ -37,6 +37,29 @@ pub struct Match {
     pub dx_mm: f64,
     pub dy_mm: f64,
     pub distance_mm: f64,
+    /// Its weight in the weighted errors: 1 / (1/n_A + 1/n_B), n a landmark's observations
+    /// (the inverse variance of the difference of two means of n equally good SEPs); a landmark
+    /// without observations (a CSV map's, e.g. the true plants) counts as exact; 1 where both
+    /// are.
+    #[serde(default = "one")]
+    pub weight: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// The weight of matching `a` and `b` (see [`Match::weight`]).
+pub fn match_weight(a: &Landmark, b: &Landmark) -> f64 {
+    let v = |l: &Landmark| {
+        if l.observations == 0 {
+            0.0
+        } else {
+            1.0 / l.observations as f64
+        }
+    };
+    let total = v(a) + v(b);
+    if total > 0.0 { 1.0 / total } else { 1.0 }
 }
 
 /// A landmark that is not in a match.
@@ -54,6 +77,29 @@ pub struct MeanStd {
 }
 
 impl MeanStd {
+    /// The weighted mean and the standard deviation with reliability weights
+    /// (√(Σw(x − μ)² / (Σw − Σw² / Σw)); 0 below two values or without weight).
+    pub fn weighted(values: &[f64], weights: &[f64]) -> Self {
+        let sum: f64 = weights.iter().sum();
+        if values.is_empty() || sum <= 0.0 {
+            return Self::default();
+        }
+        let mean = values.iter().zip(weights).map(|(v, w)| v * w).sum::<f64>() / sum;
+        let squares: f64 = weights.iter().map(|w| w * w).sum();
+        let denominator = sum - squares / sum;
+        let std = if values.len() < 2 || denominator <= 0.0 {
+            0.0
+        } else {
+            let ss: f64 = values
+                .iter()
+                .zip(weights)
+                .map(|(v, w)| w * (v - mean).powi(2))
+                .sum();
+            (ss / denominator).sqrt()
+        };
+        Self { mean, std }
+    }
+
     pub fn of(values: &[f64]) -> Self {
         if values.is_empty() {
             return Self::default();
@@ -80,6 +126,15 @@ pub struct ErrorStats {
     pub p95_mm: f64,
 }
 
+/// The errors of the matches weighted by [`Match::weight`], millimetres: landmarks placed from
+/// more SEPs count more.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+pub struct WeightedErrors {
+    pub x_mm: MeanStd,
+    pub y_mm: MeanStd,
+    pub distance_mm: MeanStd,
+}
+
 /// The counts of one map.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 pub struct SideCounts {
@@ -99,6 +154,7 @@ pub struct Comparison {
     pub precision: f64,
     pub recall: f64,
     pub errors: ErrorStats,
+    pub weighted_errors: WeightedErrors,
     /// Sorted by A's id.
     pub matches: Vec<Match>,
     pub outliers_a: Vec<Unmatched>,
@@ -258,6 +314,7 @@ pub fn compare_maps(a: &[Landmark], b: &[Landmark], match_radius_m: f64) -> Comp
             dx_mm,
             dy_mm,
             distance_mm: dx_mm.hypot(dy_mm),
+            weight: match_weight(la, lb),
         });
     }
 
@@ -303,6 +360,13 @@ pub fn compare_maps(a: &[Landmark], b: &[Landmark], match_radius_m: f64) -> Comp
         median_mm: quantile(&d, 0.5),
         p95_mm: quantile(&d, 0.95),
     };
+    let w: Vec<f64> = matches.iter().map(|m| m.weight).collect();
+    let distances: Vec<f64> = matches.iter().map(|m| m.distance_mm).collect();
+    let weighted_errors = WeightedErrors {
+        x_mm: MeanStd::weighted(&dx, &w),
+        y_mm: MeanStd::weighted(&dy, &w),
+        distance_mm: MeanStd::weighted(&distances, &w),
+    };
     let n = matches.len();
     Comparison {
         match_radius_m,
@@ -323,6 +387,7 @@ pub fn compare_maps(a: &[Landmark], b: &[Landmark], match_radius_m: f64) -> Comp
         recall: ratio(n, n + outliers_a.len()),
         precision: ratio(n, n + outliers_b.len()),
         errors,
+        weighted_errors,
         matches,
         outliers_a,
         outliers_b,
@@ -490,6 +555,32 @@ mod tests {
             covariance_m2: None,
             sources: Vec::new(),
         }
+    }
+
+    #[test]
+    fn weighted_errors_count_landmarks_of_more_observations_more() {
+        let seen = |mut l: Landmark, n| {
+            l.observations = n;
+            l
+        };
+        // Two matches: 2 mm off between landmarks of 4 SEPs each (weight 2), 8 mm off between
+        // landmarks of one SEP each (weight 0.5).
+        let a = [seen(lm(1, 0.0, 0.0), 4), seen(lm(2, 500.0, 0.0), 1)];
+        let b = [seen(lm(1, 2.0, 0.0), 4), seen(lm(2, 508.0, 0.0), 1)];
+        let c = compare_maps(&a, &b, 0.07);
+        let w: Vec<f64> = c.matches.iter().map(|m| m.weight).collect();
+        assert_eq!(w, [2.0, 0.5]);
+        assert!((c.errors.distance_mm.mean - 5.0).abs() < 1e-9);
+        // (2 · 2 + 0.5 · 8) / 2.5 = 3.2
+        assert!((c.weighted_errors.distance_mm.mean - 3.2).abs() < 1e-9);
+        assert!((c.weighted_errors.x_mm.mean - 3.2).abs() < 1e-9);
+        // Reliability weights: Σw(x − μ)² = 2 · 1.44 + 0.5 · 23.04 = 14.4 over 2.5 − 4.25 / 2.5.
+        let std = (14.4f64 / (2.5 - 4.25 / 2.5)).sqrt();
+        assert!((c.weighted_errors.x_mm.std - std).abs() < 1e-9);
+        // A map without observations (true plants from a CSV) counts as exact.
+        let truth = [lm(1, 0.0, 0.0)];
+        assert_eq!(compare_maps(&truth, &b[..1], 0.07).matches[0].weight, 4.0);
+        assert_eq!(compare_maps(&truth, &truth, 0.07).matches[0].weight, 1.0);
     }
 
     #[test]

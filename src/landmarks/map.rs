@@ -142,6 +142,10 @@ pub struct LandmarkMap {
     /// SEPs scored below this were left out.
     #[serde(default)]
     pub min_score: Option<f64>,
+    /// Where `min_score` came from: `--min-score`, or the model's card (its path, or the
+    /// built-in model's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_score_from: Option<String>,
     #[serde(default)]
     pub camera: Option<Camera>,
     #[serde(default)]
@@ -162,6 +166,7 @@ impl LandmarkMap {
             merge_radius_m: 0.0,
             merge: None,
             min_score: None,
+            min_score_from: None,
             camera: None,
             frames: FrameCounts::default(),
             landmarks: Vec::new(),
@@ -216,7 +221,7 @@ pub struct FrameInput {
 /// The radius of a 2-D isotropic Gaussian's 95 % circle over its σ a axis: √(2 ln 20).
 pub const P95_OVER_SIGMA: f64 = 2.447_746_830_680_816;
 /// The default gate probability of the gated merge (chosen on validation fields, README).
-pub const DEFAULT_GATE_PROBABILITY: f64 = 0.999;
+pub const DEFAULT_GATE_PROBABILITY: f64 = 0.9999;
 /// The default localisation error of a SEP on the ground, σ a axis (about 3 px at 0.3 mm).
 pub const DEFAULT_SEP_SIGMA_M: f64 = 0.001;
 

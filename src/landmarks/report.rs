@@ -8,7 +8,7 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
-use super::compare::{Comparison, ErrorStats, Match, SideCounts, Unmatched};
+use super::compare::{Comparison, ErrorStats, Match, SideCounts, Unmatched, WeightedErrors};
 use super::io::schema_for;
 use super::map::{CoordinateFrame, LandmarkMap};
 use super::{CompareError, plot};
@@ -60,6 +60,9 @@ pub struct ComparisonReport {
     pub counts: ReportCounts,
     /// Errors of the matches (B − A), millimetres.
     pub error_mm: ErrorStats,
+    /// The same weighted by each match's `weight` (landmarks placed from more SEPs count more).
+    #[serde(default)]
+    pub error_mm_weighted: WeightedErrors,
     /// The cumulative distribution of match distances: `[distance_mm, fraction at or below]`,
     /// ascending.
     pub cdf_mm: Vec<(f64, f64)>,
@@ -118,6 +121,7 @@ pub fn report_json(
             matches: c.matches.len(),
         },
         error_mm: c.errors,
+        error_mm_weighted: c.weighted_errors,
         cdf_mm: c.cdf(),
         matches: c.matches.clone(),
         outliers_a: c.outliers_a.clone(),
@@ -130,11 +134,21 @@ pub fn report_json(
 /// One row per landmark involved: `kind,a_id,b_id,a_x_m,a_y_m,b_x_m,b_y_m,dx_mm,dy_mm,distance_mm`
 /// (`kind`: match, outlier_a, outlier_b, ignored_a, ignored_b).
 pub fn report_csv(c: &Comparison) -> String {
-    let mut out = String::from("kind,a_id,b_id,a_x_m,a_y_m,b_x_m,b_y_m,dx_mm,dy_mm,distance_mm\n");
+    let mut out =
+        String::from("kind,a_id,b_id,a_x_m,a_y_m,b_x_m,b_y_m,dx_mm,dy_mm,distance_mm,weight\n");
     for m in &c.matches {
         out.push_str(&format!(
-            "match,{},{},{},{},{},{},{},{},{}\n",
-            m.a_id, m.b_id, m.a_m[0], m.a_m[1], m.b_m[0], m.b_m[1], m.dx_mm, m.dy_mm, m.distance_mm
+            "match,{},{},{},{},{},{},{},{},{},{}\n",
+            m.a_id,
+            m.b_id,
+            m.a_m[0],
+            m.a_m[1],
+            m.b_m[0],
+            m.b_m[1],
+            m.dx_mm,
+            m.dy_mm,
+            m.distance_mm,
+            m.weight
         ));
     }
     for (kind, list, is_a) in [
@@ -146,9 +160,9 @@ pub fn report_csv(c: &Comparison) -> String {
         for u in list {
             let (x, y) = (u.at_m[0], u.at_m[1]);
             if is_a {
-                out.push_str(&format!("{kind},{},,{x},{y},,,,,\n", u.id));
+                out.push_str(&format!("{kind},{},,{x},{y},,,,,,\n", u.id));
             } else {
-                out.push_str(&format!("{kind},,{},,,{x},{y},,,\n", u.id));
+                out.push_str(&format!("{kind},,{},,,{x},{y},,,,\n", u.id));
             }
         }
     }

@@ -60,6 +60,7 @@ pub fn sequence_map(
         merge_radius_m: options.merge_radius_m,
         merge: Some(merge),
         min_score: options.min_score,
+        min_score_from: None,
         camera: Some(camera.clone()),
         frames: counts,
         landmarks,

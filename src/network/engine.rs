@@ -34,6 +34,8 @@ type Plan = Arc<TypedRunnableModel>;
 pub struct Network {
     origin: String,
     info: ModelInfo,
+    /// The score cut-off the model's card states, where it has one.
+    score_cut_off: Option<ScoreCutOff>,
     model: InferenceModel,
     plans: Mutex<HashMap<(usize, usize), Plan>>,
     executor: Executor,
@@ -60,6 +62,31 @@ impl std::fmt::Debug for Network {
     }
 }
 
+/// A score cut-off set where a model was trained, and where it was read.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ScoreCutOff {
+    /// Detections scored at or above this are kept.
+    pub score: f64,
+    /// Where it comes from, for messages: `the built-in model's card`, or the card's path.
+    pub from: String,
+}
+
+/// The score cut-off of the model card `card.json` beside `model`, if it is one and states
+/// one in [0, 1]. A card that is missing, unreadable or of another kind is no cut-off: the
+/// model itself loads all the same.
+pub fn card_cut_off(model: &Path) -> Option<ScoreCutOff> {
+    let card = model.parent()?.join(crate::training::CARD_FILE);
+    let value: serde_json::Value = serde_json::from_slice(&std::fs::read(&card).ok()?).ok()?;
+    if value.get("kind")?.as_str()? != crate::training::CARD_KIND {
+        return None;
+    }
+    let score = value.get("score_cut_off")?.as_f64()?;
+    (0.0..=1.0).contains(&score).then(|| ScoreCutOff {
+        score,
+        from: card.display().to_string(),
+    })
+}
+
 /// One frame's prediction: the likelihood map at the network's resolution and the SEPs
 /// extracted from it (DESIGN §4.3), in full-resolution pixels.
 #[derive(Clone, Debug)]
@@ -83,7 +110,9 @@ impl Network {
             return Err(NetworkError::TooLarge { origin, bytes });
         }
         let data = std::fs::read(path).map_err(io)?;
-        Self::from_bytes(&data, origin)
+        let mut network = Self::from_bytes(&data, origin)?;
+        network.score_cut_off = card_cut_off(path);
+        Ok(network)
     }
 
     /// Parses and checks a model from the bytes of an ONNX file; `origin` names it in messages.
@@ -126,6 +155,7 @@ impl Network {
         let network = Self {
             origin,
             info,
+            score_cut_off: None,
             model,
             plans: Mutex::new(HashMap::new()),
             executor: executor(threads),
@@ -146,6 +176,16 @@ impl Network {
 
     pub fn info(&self) -> &ModelInfo {
         &self.info
+    }
+
+    /// The score cut-off of the model's card, where it has one.
+    pub fn score_cut_off(&self) -> Option<&ScoreCutOff> {
+        self.score_cut_off.as_ref()
+    }
+
+    /// Sets the score cut-off (the built-in model's, from its card in the README).
+    pub fn set_score_cut_off(&mut self, cut_off: Option<ScoreCutOff>) {
+        self.score_cut_off = cut_off;
     }
 
     /// Threads tract uses for one inference (default: all cores).

@@ -14,7 +14,10 @@ mod error;
 mod onnxruntime;
 
 pub use contract::ModelInfo;
-pub use engine::{ENGINE_TOLERANCE, FramePrediction, MAX_INPUT_PIXELS, MAX_MODEL_BYTES, Network};
+pub use engine::{
+    ENGINE_TOLERANCE, FramePrediction, MAX_INPUT_PIXELS, MAX_MODEL_BYTES, Network, ScoreCutOff,
+    card_cut_off,
+};
 
 /// The environment variable naming an onnxruntime library to run models on (the `onnxruntime`
 /// feature), read where no `--onnxruntime` is given; the workbench reads only this.
@@ -23,6 +26,13 @@ pub use error::NetworkError;
 
 /// How messages name the built-in model ([`Network::origin`] of [`Network::builtin`]).
 pub const BUILTIN_ORIGIN: &str = "the built-in model";
+
+/// The built-in model's score cut-off: the cut-off of highest F1 at the table threshold
+/// (12 mm) over its 72 validation frames (seed 202, A-W4, B-W5 and C-W8, 24 frames each; README,
+/// "Model card"): `stemmark eval`'s `overall.table.best_f1` there is 0.4795 (precision 0.968,
+/// recall 0.910, F1 0.938), kept here a hair below so that detection stays in.
+/// `stemmark landmarks --pred` takes it by default.
+pub const BUILTIN_SCORE_CUT_OFF: f64 = 0.479;
 
 /// The built-in model's ONNX file, shipped in `assets/` and compiled into the binary.
 pub const BUILTIN_ONNX: &[u8] = include_bytes!("../../assets/network/stemmark-sep.onnx");
@@ -40,6 +50,11 @@ impl Network {
     /// The built-in model (DESIGN §6), trained by the project's training package on synthetic
     /// fields; see the model card in the README.
     pub fn builtin() -> Result<Self, NetworkError> {
-        Self::from_bytes(BUILTIN_ONNX, BUILTIN_ORIGIN.to_owned())
+        let mut network = Self::from_bytes(BUILTIN_ONNX, BUILTIN_ORIGIN.to_owned())?;
+        network.set_score_cut_off(Some(ScoreCutOff {
+            score: BUILTIN_SCORE_CUT_OFF,
+            from: "the built-in model's card".to_owned(),
+        }));
+        Ok(network)
     }
 }

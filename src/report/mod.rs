@@ -22,8 +22,8 @@ use std::path::PathBuf;
 use serde::{Deserialize, Serialize};
 
 use crate::evaluation::{
-    Distance, DistanceError, Evaluation, EvaluationError, FrameInput, FrameInputError, PrPoint,
-    evaluate, evaluate_thresholds, valid_gsd,
+    Distance, DistanceError, Evaluation, EvaluationError, FrameInput, FrameInputError,
+    OperatingPoint, PrPoint, best_f1, evaluate, evaluate_thresholds, valid_gsd,
 };
 
 /// Name of the pooled row in the JSON, CSV, table and plots.
@@ -81,6 +81,9 @@ pub struct Summary {
     pub ignored: usize,
     pub n_gt: usize,
     pub n_detections: usize,
+    /// The cut-off of highest F1 ([`crate::evaluation::best_f1`]); none without a true positive.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub best_f1: Option<OperatingPoint>,
 }
 
 /// A PR curve: the summary at its threshold and one point per detection not ignored.
@@ -287,6 +290,7 @@ fn sequence_report(
         ignored: e.ignored,
         n_gt: e.n_gt,
         n_detections: e.n_detections,
+        best_f1: best_f1(&e.curve),
     };
     SequenceReport {
         sequence: name.to_owned(),

@@ -25,6 +25,10 @@ pub struct CheckpointScore {
     /// The table threshold, e.g. `12 mm`.
     pub threshold: String,
     pub sequences: Vec<SequenceScore>,
+    /// The cut-off of highest F1 over the validation frames at the threshold (the eval
+    /// report's `overall.table.best_f1`), where the package reported one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub score_cut_off: Option<f64>,
 }
 
 impl CheckpointScore {
@@ -42,6 +46,10 @@ impl CheckpointScore {
                 .unwrap_or_default()
                 .to_owned(),
             sequences: serde_json::from_value(value.get("sequences")?.clone()).ok()?,
+            score_cut_off: value
+                .get("score_cut_off")
+                .and_then(serde_json::Value::as_f64)
+                .filter(|s| (0.0..=1.0).contains(s)),
         })
     }
 
@@ -88,6 +96,10 @@ pub struct ModelCard {
     /// The checkpoint kept as `model.onnx`: the best mean validation AP.
     pub chosen_step: Option<u32>,
     pub validation_ap: Option<f64>,
+    /// The chosen checkpoint's cut-off of highest F1 on the validation frames: the model's
+    /// default minimum score where one cut-off is needed (`stemmark landmarks --pred`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub score_cut_off: Option<f64>,
     pub seconds: f64,
     pub device: String,
     pub cpu: Option<String>,

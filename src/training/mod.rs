@@ -24,7 +24,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::dataset::{Dataset, FrameStatus};
 
-pub use card::{CheckpointScore, FrameCounts, ModelCard, SequenceScore};
+pub use card::{CARD_FILE, CARD_KIND, CheckpointScore, FrameCounts, ModelCard, SequenceScore};
 pub use models::{
     DEFAULT_CPU_SECONDS_PER_STEP, DatasetModel, MODELS_DIR, check_model_name, estimate_seconds,
     list_models, models_dir, next_model_name, unfinished_trainings,

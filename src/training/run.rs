@@ -296,6 +296,7 @@ pub fn train(
         downsample,
         chosen_step: best.map(|b| b.step),
         validation_ap: best.map(|b| b.mean_ap),
+        score_cut_off: best.and_then(|b| b.score_cut_off),
         checkpoints: checkpoints.clone(),
         seconds: started.elapsed().as_secs_f64(),
         device: options.device.name().to_owned(),

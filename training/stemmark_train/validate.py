@@ -44,6 +44,9 @@ class ValidationResult:
     threshold: str
     report_dir: Path | None = None
     extra: dict = field(default_factory=dict)
+    # The cut-off of highest F1 over all validation frames at the table threshold
+    # (report.json's overall.table.best_f1.score): the model's operating point.
+    score_cut_off: float | None = None
 
     @property
     def mean_ap(self) -> float:
@@ -63,6 +66,7 @@ class ValidationResult:
             "mean_ap": self.mean_ap,
             "threshold": self.threshold,
             "sequences": [s.__dict__ for s in self.sequences],
+            "score_cut_off": self.score_cut_off,
         }
 
 
@@ -109,11 +113,14 @@ def read_report(report_dir: str | os.PathLike) -> ValidationResult:
     else:
         threshold = f"{thr.get('px', float('nan')):g} px"
     overall = report.get("overall")
+    best = ((overall or {}).get("table") or {}).get("best_f1") or {}
+    cut_off = best.get("score")
     return ValidationResult(
         sequences=[parse_score(r) for r in report.get("sequences", [])],
         overall=parse_score(overall) if overall else None,
         threshold=threshold,
         report_dir=Path(report_dir),
+        score_cut_off=float(cut_off) if cut_off is not None else None,
     )
 
 

@@ -31,6 +31,19 @@ def test_read_report(tmp_path):
     assert r.mean_ap == pytest.approx(0.8) and r.threshold == "12 mm"
     assert r.sequences[0].mad_mm == 2.5 and r.overall.ap == 0.8
     assert "A-W4 AP 0.900 MAD 2.50 mm" in r.summary()
+    # No true positive anywhere: no best F1, no cut-off.
+    assert r.score_cut_off is None and r.as_dict()["score_cut_off"] is None
+
+
+def test_the_cut_off_is_the_overall_best_f1(tmp_path):
+    table = dict(summary(0.8, 2.5, 8.3), best_f1={"score": 0.42, "precision": 0.9, "recall": 0.8, "f1": 0.847})
+    row = {"sequence": "overall", "n_frames": 2, "n_gt": 7, "n_uncertain": 0, "n_detections": 6,
+           "table": table, "curves": [], "merged_count": 0}
+    report = {"table_threshold": {"distance": "12mm", "px": 40.0, "mm": 12.0},
+              "sequences": [dict(row, sequence="A-W4")], "overall": row}
+    (tmp_path / "report.json").write_text(json.dumps(report))
+    r = read_report(tmp_path)
+    assert r.score_cut_off == 0.42 and r.as_dict()["score_cut_off"] == 0.42
 
 
 def test_find_stemmark_honours_an_explicit_path(tmp_path, monkeypatch):
@@ -53,6 +66,8 @@ def test_training_validates_with_stemmark(stemmark_bin, fake_export, synth_datas
     assert vals and vals[-1]["tag"] == "final"
     assert [s["sequence"] for s in vals[-1]["sequences"]] == [SEQUENCE]
     assert 0.0 <= vals[-1]["mean_ap"] <= 1.0
+    # The eval report's best F1 travels into the log line (none where nothing was found).
+    assert "score_cut_off" in vals[-1]
     ckpt_dir = tmp_path / "v.onnx.ckpt"
     assert (ckpt_dir / "best.onnx").is_file() and (ckpt_dir / "val_report_best" / "report.json").is_file()
     assert out.read_bytes() == (ckpt_dir / "best.onnx").read_bytes()
