@@ -1,5 +1,6 @@
 //! Speed of landmark maps: georeferencing and merging a 300-frame sequence with 50 SEPs per
-//! frame, and comparing two maps of 20,000 landmarks each (seeded data).
+//! frame (the gated merge, the default, and the paper's), and comparing two maps of 20,000
+//! landmarks each (seeded data).
 
 use std::hint::black_box;
 
@@ -8,6 +9,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use stemmark::dataset::poses::FramePose;
+use stemmark::landmarks::merge::MergeMethod;
 use stemmark::landmarks::{
     BuildOptions, FrameInput, Landmark, SepInput, build_landmarks, compare_maps, image_from_ground,
 };
@@ -128,6 +130,14 @@ fn bench(c: &mut Criterion) {
     c.bench_function("georeference and merge 300 frames x 50 SEPs", |b| {
         b.iter(|| build_landmarks(black_box(&frames), &camera, &options))
     });
+    let paper = BuildOptions {
+        method: MergeMethod::Paper,
+        ..options
+    };
+    c.bench_function(
+        "georeference and merge 300 frames x 50 SEPs, the paper's merge",
+        |b| b.iter(|| build_landmarks(black_box(&frames), &camera, &paper)),
+    );
     let (a, b_map) = maps(2);
     c.bench_function("compare two maps of 20000 landmarks", |b| {
         b.iter(|| compare_maps(black_box(&a), black_box(&b_map), 0.07))

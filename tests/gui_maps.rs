@@ -196,7 +196,11 @@ fn two_maps_compared_in_the_view_agree_with_compare_maps_and_a_click_opens_the_b
         ),
         format!("{:.2} mm", f(&e["distance_mm"]["mean"])),
     ] {
-        assert!(h.query_by_label(&text).is_some(), "the panel shows {text}");
+        // Precision and recall may show the same figure (both 100.0 % with the gated merge).
+        assert!(
+            h.query_all_by_label(&text).next().is_some(),
+            "the panel shows {text}"
+        );
     }
 
     // Another match radius: the library's comparison at it.
@@ -335,7 +339,23 @@ fn a_map_built_from_the_review_s_predictions_is_the_one_stemmark_landmarks_write
         };
         stemmark::predictions::write_predictions(&pred, &predictions).unwrap();
     }
+    // The marker `stemmark predict` writes, naming the model's cut-off: both leave out the
+    // 0.05 detections by it.
+    std::fs::write(
+        pred.join("predict.json"),
+        serde_json::json!({
+            "kind": "stemmark-predict",
+            "complete": true,
+            "model": "m.onnx",
+            "score_cut_off": 0.3,
+            "score_cut_off_from": "card.json of m.onnx",
+        })
+        .to_string(),
+    )
+    .unwrap();
     let cli = cli_map(&root, "E-W5", Some(&pred), &dir.path().join("map-pred"));
+    assert_eq!(cli.min_score, Some(0.3));
+    assert!(cli.landmarks.iter().all(|l| l.mean_score == Some(0.5)));
 
     let mut h = harness(Workbench::new(Source::Path(root.clone())).unwrap());
     wait(&mut h, "the dataset and its frame", |a| {
@@ -366,6 +386,8 @@ fn a_map_built_from_the_review_s_predictions_is_the_one_stemmark_landmarks_write
     assert_eq!(built.source.kind, "predictions");
     assert_eq!(built.landmarks, cli.landmarks);
     assert_eq!(built.frames.used, cli.frames.used);
+    assert_eq!(built.min_score, Some(0.3));
+    assert_eq!(built.min_score_from.as_deref(), Some("card.json of m.onnx"));
 }
 
 /// Shows the first frame of sequence `seq` (as the browser does).

@@ -15,7 +15,7 @@ use serde_json::Value;
 use stemmark::landmarks::LandmarkMap;
 use stemmark::landmarks::comparison_schema;
 use stemmark::landmarks::io::map_schema;
-use stemmark::synthetic::{SynthConfig, generate_dataset, sample_pose_error};
+use stemmark::synthetic::{PoseErrors, SynthConfig, generate_dataset, sample_pose_error};
 
 fn stemmark() -> Command {
     Command::cargo_bin("stemmark").unwrap()
@@ -60,6 +60,11 @@ fn three_runs(out: &Path, frames: usize) {
 }
 
 fn build(data: &Path, sequence: &str, out: &Path) -> LandmarkMap {
+    build_with(data, sequence, out, &[])
+}
+
+/// The annotation map of `sequence`, with `extra` arguments to `stemmark landmarks`.
+fn build_with(data: &Path, sequence: &str, out: &Path, extra: &[&str]) -> LandmarkMap {
     stemmark()
         .args([
             "landmarks",
@@ -68,6 +73,7 @@ fn build(data: &Path, sequence: &str, out: &Path) -> LandmarkMap {
             sequence,
             "--annotations",
         ])
+        .args(extra)
         .arg("--out")
         .arg(out)
         .assert()
@@ -249,6 +255,55 @@ fn two_runs_of_one_field_recover_the_pose_noise() {
     );
     assert!(truth["error_mm"]["distance_mm"]["mean"].as_f64().unwrap() < 4.0);
 
+    // The gated merge (the default) against the paper's: one landmark a plant, so the runs
+    // match one to one where the paper's radius leaves duplicates.
+    for seq in ["A-W4", "E-W5"] {
+        build_with(
+            &data,
+            seq,
+            &tmp.path().join(format!("paper_{seq}")),
+            &["--merge", "paper"],
+        );
+    }
+    let paper = compare(
+        &tmp.path().join("paper_A-W4"),
+        &tmp.path().join("paper_E-W5"),
+        &tmp.path().join("cmp_paper"),
+    );
+    let gated = compare(
+        &tmp.path().join("map_A-W4"),
+        &tmp.path().join("map_E-W5"),
+        &tmp.path().join("cmp_gated"),
+    );
+    let figures = |r: &Value| {
+        (
+            r["recall"].as_f64().unwrap(),
+            r["precision"].as_f64().unwrap(),
+        )
+    };
+    let ((pr, pp), (gr, gp)) = (figures(&paper), figures(&gated));
+    println!("A-W4 vs E-W5: paper recall {pr:.3} precision {pp:.3}, gated {gr:.3} {gp:.3}");
+    assert!(gr >= 0.95 && gp >= 0.95, "gated {gr} {gp}");
+    assert!(gr + gp > pr + pp, "gated {gr} {gp}, paper {pr} {pp}");
+    let a_map = &maps["A-W4"];
+    assert_eq!(a_map.merge.as_ref().unwrap().method.name(), "gated");
+    for l in &a_map.landmarks {
+        let mut frames: Vec<&str> = l.sources.iter().map(|s| s.frame.as_str()).collect();
+        frames.dedup();
+        assert_eq!(
+            frames.len(),
+            l.sources.len(),
+            "two SEPs of a frame in {}",
+            l.id
+        );
+        assert!(l.observations >= 1 && l.covariance_m2.is_some());
+    }
+    // Weighted by observations, the report's errors are still the noise model's size.
+    let weighted = gated["error_mm_weighted"]["distance_mm"]["mean"]
+        .as_f64()
+        .unwrap();
+    assert!(weighted > 0.5 && weighted < 8.0, "{weighted}");
+
     // GeoJSON: one point feature per landmark, in metres.
     let geo = read_json(&tmp.path().join("map_A-W4/map.geojson"));
     assert_eq!(geo["type"], "FeatureCollection");
@@ -257,6 +312,203 @@ fn two_runs_of_one_field_recover_the_pose_noise() {
         maps["A-W4"].landmarks.len()
     );
     assert_eq!(geo["features"][0]["geometry"]["type"], "Point");
+}
+
+/// `poses.csv` or `poses_true.csv` as (x, y) in metres, in frame order.
+fn positions(path: &Path) -> Vec<(f64, f64)> {
+    let mut reader = csv::Reader::from_path(path).unwrap();
+    reader
+        .records()
+        .map(|r| {
+            let r = r.unwrap();
+            (r[1].parse().unwrap(), r[2].parse().unwrap())
+        })
+        .collect()
+}
+
+#[test]
+fn correlated_pose_errors_have_the_paper_s_quantiles_and_drift_slowly() {
+    // 200 runs of 20 tiny frames (each run's errors start from the stationary distribution, so
+    // many short runs sample it better than a few long ones): the recorded poses' errors
+    // against the true ones.
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("small");
+    let config = SynthConfig {
+        seed: 9,
+        sequences: (0..200).map(|k| format!("S{k}-W5")).collect(),
+        frames: 20,
+        width: 16,
+        height: 16,
+        fields: Default::default(),
+        pose_errors: PoseErrors::Correlated,
+        ..SynthConfig::default()
+    };
+    generate_dataset(&config, &data, &|_, _| {}).unwrap();
+    let (mut lengths, mut steps) = (Vec::new(), Vec::new());
+    let (mut lag0, mut lag1) = (0.0, 0.0);
+    for seq in &config.sequences {
+        let dir = data.join("sequences").join(seq);
+        let recorded = positions(&dir.join("poses.csv"));
+        let truth = positions(&dir.join("poses_true.csv"));
+        let e: Vec<(f64, f64)> = recorded
+            .iter()
+            .zip(&truth)
+            .map(|(r, t)| (r.0 - t.0, r.1 - t.1))
+            .collect();
+        lengths.extend(e.iter().map(|d| d.0.hypot(d.1) * 1e3));
+        steps.extend(
+            e.windows(2)
+                .map(|w| (w[1].0 - w[0].0).hypot(w[1].1 - w[0].1) * 1e3),
+        );
+        lag0 += e.iter().map(|d| d.0 * d.0).sum::<f64>();
+        lag1 += e.windows(2).map(|w| w[0].0 * w[1].0).sum::<f64>();
+        let meta = read_json(&dir.join("sequence.json"));
+        assert_eq!(meta["synthetic"]["pose_errors"], "correlated");
+    }
+    lengths.sort_by(f64::total_cmp);
+    steps.sort_by(f64::total_cmp);
+    let (median, p95) = (quantile(&lengths, 0.5), quantile(&lengths, 0.95));
+    let step = quantile(&steps, 0.5);
+    let rho = lag1 / lag0;
+    println!(
+        "correlated pose errors over {} frames: median {median:.2} mm (paper 3.1), 95 % \
+         {p95:.2} mm (paper 7.9); consecutive frames differ by {step:.2} mm (median), lag-one \
+         correlation of x {rho:.2}",
+        lengths.len()
+    );
+    assert!((2.5..3.8).contains(&median), "median {median}");
+    assert!((6.3..9.8).contains(&p95), "p95 {p95}");
+    assert!(step < 1.5, "{step}");
+    assert!(rho > 0.8, "{rho}");
+
+    // Three full-size runs of one field through the binary: the poses carry their covariance,
+    // and the gated merge reads it.
+    let field = tmp.path().join("field");
+    stemmark()
+        .args([
+            "synth",
+            "--out",
+            field.to_str().unwrap(),
+            "--sequences",
+            "A-W4,E-W5",
+        ])
+        .args([
+            "--field",
+            "E-W5=A",
+            "--frames",
+            "16",
+            "--pose-errors",
+            "correlated",
+        ])
+        .assert()
+        .success();
+    let header = std::fs::read_to_string(field.join("sequences/A-W4/poses.csv")).unwrap();
+    assert!(
+        header.starts_with("frame,x_m,y_m,yaw_rad,cov_xx_m2,cov_xy_m2,cov_yy_m2,cov_yaw_rad2\n")
+    );
+    let maps: Vec<LandmarkMap> = ["A-W4", "E-W5"]
+        .iter()
+        .map(|seq| build(&field, seq, &tmp.path().join(format!("map_{seq}"))))
+        .collect();
+    for map in &maps {
+        let merge = map.merge.as_ref().unwrap();
+        assert_eq!(merge.poses_with_covariance, 16);
+    }
+    let report = compare(
+        &tmp.path().join("map_A-W4"),
+        &tmp.path().join("map_E-W5"),
+        &tmp.path().join("cmp"),
+    );
+    let (recall, precision) = (
+        report["recall"].as_f64().unwrap(),
+        report["precision"].as_f64().unwrap(),
+    );
+    println!("correlated poses, A-W4 vs E-W5: recall {recall:.3}, precision {precision:.3}");
+    assert!(recall >= 0.9 && precision >= 0.9, "{recall} {precision}");
+}
+
+#[test]
+fn maps_from_predictions_take_the_model_s_cut_off_unless_told() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = tmp.path().join("data");
+    let config = SynthConfig {
+        sequences: vec!["A-W4".into()],
+        frames: 2,
+        width: 480,
+        height: 320,
+        fields: Default::default(),
+        ..SynthConfig::default()
+    };
+    generate_dataset(&config, &data, &|_, _| {}).unwrap();
+    let pred = tmp.path().join("pred");
+    stemmark()
+        .arg("predict")
+        .arg(&data)
+        .arg("--out")
+        .arg(&pred)
+        .assert()
+        .success();
+    let marker = read_json(&pred.join("predict.json"));
+    assert_eq!(marker["score_cut_off"], 0.479);
+    assert_eq!(marker["score_cut_off_from"], "the built-in model's card");
+    let map_with = |extra: &[&str], out: &str, says: &str| -> Value {
+        let out = tmp.path().join(out);
+        stemmark()
+            .arg("landmarks")
+            .arg(&data)
+            .args(["--sequence", "A-W4", "--pred"])
+            .arg(&pred)
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .assert()
+            .success()
+            .stdout(predicates::str::contains(says));
+        read_json(&out.join("map.json"))
+    };
+    let map = map_with(
+        &[],
+        "m1",
+        "minimum score 0.479: the model's cut-off, from the built-in model's card",
+    );
+    assert_eq!(map["min_score"], 0.479);
+    assert_eq!(map["min_score_from"], "the built-in model's card");
+    let map = map_with(
+        &["--min-score", "0.2"],
+        "m2",
+        "minimum score 0.2 (--min-score)",
+    );
+    assert_eq!(map["min_score"], 0.2);
+    assert_eq!(map["merge"]["method"], "gated");
+    let map = map_with(
+        &["--merge", "paper", "--min-score", "0.2"],
+        "m3",
+        "(--min-score)",
+    );
+    assert_eq!(map["merge"]["method"], "paper");
+    assert!(map["merge"].get("gate_chi2").is_none());
+    // A folder whose marker names no cut-off (a model without a card): every detection, said.
+    let mut marker = marker;
+    marker["score_cut_off"] = Value::Null;
+    std::fs::write(pred.join("predict.json"), marker.to_string()).unwrap();
+    let map = map_with(&[], "m4", "no minimum score");
+    assert!(map["min_score"].is_null());
+    // Settings out of range are refused by name.
+    for (flag, value) in [
+        ("--gate", "1.5"),
+        ("--gate", "0"),
+        ("--sep-sigma-mm", "0"),
+        ("--pose-error-mm", "nan"),
+    ] {
+        stemmark()
+            .arg("landmarks")
+            .arg(&data)
+            .args(["--sequence", "A-W4", "--annotations", flag, value, "--out"])
+            .arg(tmp.path().join("refused"))
+            .assert()
+            .code(2)
+            .stderr(predicates::str::contains(flag));
+    }
 }
 
 fn schema_path(name: &str) -> PathBuf {

@@ -527,3 +527,35 @@ fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
         .or_else(|| payload.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "no reason given".to_owned())
 }
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used, clippy::expect_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cut_off_comes_from_a_model_card_beside_the_model() {
+        let dir = tempfile::tempdir().unwrap();
+        let model = dir.path().join("model.onnx");
+        assert_eq!(card_cut_off(&model), None, "no card");
+        let card = dir.path().join(crate::training::CARD_FILE);
+        let write = |value: serde_json::Value| std::fs::write(&card, value.to_string()).unwrap();
+        write(serde_json::json!({"kind": crate::training::CARD_KIND, "score_cut_off": 0.42}));
+        assert_eq!(
+            card_cut_off(&model),
+            Some(ScoreCutOff {
+                score: 0.42,
+                from: card.display().to_string()
+            })
+        );
+        // Another kind of file, no cut-off, or one out of [0, 1]: none.
+        write(serde_json::json!({"kind": "something else", "score_cut_off": 0.42}));
+        assert_eq!(card_cut_off(&model), None);
+        write(serde_json::json!({"kind": crate::training::CARD_KIND}));
+        assert_eq!(card_cut_off(&model), None);
+        write(serde_json::json!({"kind": crate::training::CARD_KIND, "score_cut_off": 3.0}));
+        assert_eq!(card_cut_off(&model), None);
+        std::fs::write(&card, b"{ not json").unwrap();
+        assert_eq!(card_cut_off(&model), None);
+    }
+}

@@ -142,6 +142,20 @@ impl Workbench {
         }
     }
 
+    /// The score cut-off of the model behind the predictions review mode shows: the card of the
+    /// model in use, or the one `stemmark predict` recorded in an opened folder.
+    pub(super) fn review_cut_off(&self) -> Option<crate::network::ScoreCutOff> {
+        match self.review.source {
+            super::super::review::SourceChoice::Model => {
+                self.model().and_then(|m| m.score_cut_off.clone())
+            }
+            super::super::review::SourceChoice::Folder(i) => self
+                .review_folders()
+                .get(i)
+                .and_then(|f| crate::predictions::model_cut_off(&f.dir)),
+        }
+    }
+
     /// Builds the map of the sequence on screen into `slot` in a job, from the annotations in
     /// memory or from the predictions the review shows.
     pub(super) fn build_map(&mut self, slot: MapSlot, from: BuildFrom) {
@@ -183,11 +197,21 @@ impl Workbench {
             );
             return;
         }
+        let (min_score, min_score_from) = match from {
+            BuildFrom::Annotations => (None, None),
+            BuildFrom::Predictions if self.maps.use_model_cut_off => match self.review_cut_off() {
+                Some(c) => (Some(c.score), Some(c.from)),
+                None => (None, None),
+            },
+            BuildFrom::Predictions => (
+                (self.maps.min_score > 0.0).then_some(self.maps.min_score),
+                (self.maps.min_score > 0.0).then(|| "the map view's Min score".to_owned()),
+            ),
+        };
         let options = BuildOptions {
             method: self.maps.merge,
             merge_radius_m: self.maps.merge_radius_mm.max(0.0) * 1e-3,
-            min_score: (from == BuildFrom::Predictions && self.maps.min_score > 0.0)
-                .then_some(self.maps.min_score),
+            min_score,
             ..BuildOptions::default()
         };
         let source = MapSource {
@@ -207,7 +231,10 @@ impl Workbench {
         let dataset = doc.dataset.clone();
         let name = format!("Building map {} of {}", slot.name(), sequence.id());
         match Job::spawn(&name, &self.repaint, move |_| {
-            build(&dataset, seq, frames, &options, source)
+            build(&dataset, seq, frames, &options, source).map(|mut shown| {
+                shown.map.min_score_from = min_score_from;
+                shown
+            })
         }) {
             Ok(job) => self.maps.build_job = Some((slot, job)),
             Err(e) => self.message(Level::Error, e),

@@ -131,7 +131,11 @@ pub struct MapsState {
     /// For maps built here with the paper's merge: SEPs of different frames closer than this are
     /// one plant, mm.
     pub merge_radius_mm: f64,
-    /// For maps built from predictions: detections scored below this are left out.
+    /// For maps built from predictions: leave out detections scored below the model's cut-off
+    /// (its card's; none where the model has no card) rather than below `min_score`.
+    pub use_model_cut_off: bool,
+    /// For maps built from predictions without the model's cut-off: detections scored below
+    /// this are left out.
     pub min_score: f64,
     read_jobs: [Option<Job<Result<ShownMap, String>>>; 2],
     build_job: Option<(MapSlot, Job<Result<ShownMap, String>>)>,
@@ -156,6 +160,7 @@ impl Default for MapsState {
             match_radius_mm: DEFAULT_MATCH_RADIUS_MM,
             merge: MergeMethod::Gated,
             merge_radius_mm: DEFAULT_MERGE_RADIUS_MM,
+            use_model_cut_off: true,
             min_score: 0.0,
             read_jobs: [None, None],
             build_job: None,

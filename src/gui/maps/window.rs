@@ -153,15 +153,33 @@ fn settings_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 "For maps built here: SEPs of different frames closer than this are one plant",
             );
         }
-        ui.label("Min score");
-        ui.add(
-            egui::DragValue::new(&mut app.maps.min_score)
-                .range(0.0..=1.0)
-                .speed(0.01),
-        )
-        .on_hover_text(
-            "For maps built from predictions: detections scored below this are left out",
-        );
+        let model_cut_off = app.review_cut_off();
+        let label = match &model_cut_off {
+            Some(c) => format!("Model's cut-off ({:.3})", c.score),
+            None => "Model's cut-off (none)".to_owned(),
+        };
+        ui.checkbox(&mut app.maps.use_model_cut_off, label)
+            .on_hover_text(match &model_cut_off {
+                Some(c) => format!(
+                    "For maps built from predictions: leave out detections scored below the \
+                     model's cut-off, from {} (its best F1 on validation)",
+                    c.from
+                ),
+                None => "For maps built from predictions: the model behind them has no card \
+                         with a cut-off, so every detection is mapped; untick to set one"
+                    .to_owned(),
+            });
+        if !app.maps.use_model_cut_off {
+            ui.label("Min score");
+            ui.add(
+                egui::DragValue::new(&mut app.maps.min_score)
+                    .range(0.0..=1.0)
+                    .speed(0.01),
+            )
+            .on_hover_text(
+                "For maps built from predictions: detections scored below this are left out",
+            );
+        }
     });
 }
 

@@ -63,6 +63,8 @@ pub struct LoadedModel {
     pub engine: String,
     /// Its key in the prediction cache ([`ModelKey`]): its folder there.
     pub cache_key: String,
+    /// The score cut-off of its card, where it has one.
+    pub score_cut_off: Option<crate::network::ScoreCutOff>,
 }
 
 /// One frame's prediction as the workbench keeps it.
@@ -319,6 +321,7 @@ impl Worker {
                     builtin: *source == ModelSource::Builtin,
                     engine: network.engine(),
                     cache_key: key.as_str().to_owned(),
+                    score_cut_off: network.score_cut_off().cloned(),
                 };
                 tracing::info!(model = %loaded.origin, ms = loaded.load_ms, "model loaded");
                 self.network = Some(network);

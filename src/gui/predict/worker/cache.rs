@@ -51,6 +51,7 @@ pub(super) fn load_keyed(source: &ModelSource) -> Result<(Network, ModelKey), Ne
             }
             let data = std::fs::read(path).map_err(io)?;
             let mut network = Network::from_bytes(&data, path.display().to_string())?;
+            network.set_score_cut_off(crate::network::card_cut_off(path));
             network.use_onnxruntime_from_env()?;
             let key = ModelKey::of(&data, network.info().downsample);
             Ok((network, key))
