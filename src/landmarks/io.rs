@@ -92,13 +92,15 @@ pub fn write_map_files(dir: &Path, map: &LandmarkMap) -> Result<(), MapError> {
     write_json_atomic(&json_path, map).map_err(write_err(&json_path))
 }
 
-/// One row per landmark: `id,x_m,y_m,class,uncertain,frames_seen,frames_visible,mean_score`.
+/// One row per landmark:
+/// `id,x_m,y_m,class,uncertain,frames_seen,frames_visible,mean_score,observations,spread_mm`.
 pub fn map_csv(map: &LandmarkMap) -> String {
-    let mut out =
-        String::from("id,x_m,y_m,class,uncertain,frames_seen,frames_visible,mean_score\n");
+    let mut out = String::from(
+        "id,x_m,y_m,class,uncertain,frames_seen,frames_visible,mean_score,observations,spread_mm\n",
+    );
     for l in &map.landmarks {
         out.push_str(&format!(
-            "{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{}\n",
             l.id,
             l.x_m,
             l.y_m,
@@ -106,7 +108,9 @@ pub fn map_csv(map: &LandmarkMap) -> String {
             l.uncertain,
             l.frames_seen,
             l.frames_visible,
-            l.mean_score.map(|s| s.to_string()).unwrap_or_default()
+            l.mean_score.map(|s| s.to_string()).unwrap_or_default(),
+            l.observations,
+            l.spread_mm.map(|s| s.to_string()).unwrap_or_default()
         ));
     }
     out
@@ -242,6 +246,8 @@ fn read_csv_map(path: &Path, bytes: &[u8]) -> Result<LandmarkMap, MapError> {
     let id_col = col("id").or_else(|| col("plant_id"));
     let class_col = col("class");
     let uncertain_col = col("uncertain");
+    // A map.csv's own count, so a map read back from its CSV weighs as it did.
+    let observations_col = col("observations");
     let mut landmarks = Vec::new();
     for (k, record) in reader.records().enumerate() {
         let record = record.map_err(|e| {
@@ -281,7 +287,10 @@ fn read_csv_map(path: &Path, bytes: &[u8]) -> Result<LandmarkMap, MapError> {
             frames_seen: 0,
             frames_visible: 0,
             mean_score: None,
-            observations: 0,
+            observations: observations_col
+                .and_then(|c| record.get(c))
+                .and_then(|s| s.parse().ok())
+                .unwrap_or(0),
             spread_mm: None,
             covariance_m2: None,
             sources: Vec::new(),
@@ -344,5 +353,20 @@ mod tests {
         assert_eq!(m.coordinate_frame.name, "local");
         let e = read_csv_map(Path::new("t.csv"), b"x_m,y_m\n1,2\n1,x\n").unwrap_err();
         assert!(e.to_string().starts_with("line 3:"), "{e}");
+        // A map.csv read back keeps its landmarks' observations (the weights of a comparison).
+        let mut map = LandmarkMap::empty(
+            CoordinateFrame::of_field(None),
+            MapSource {
+                kind: "annotations".into(),
+                path: None,
+            },
+        );
+        map.landmarks = m.landmarks.clone();
+        map.landmarks[0].observations = 3;
+        map.landmarks[0].spread_mm = Some(1.25);
+        let csv = map_csv(&map);
+        assert!(csv.ends_with(",3,1.25\n"), "{csv}");
+        let back = read_csv_map(Path::new("map.csv"), csv.as_bytes()).unwrap();
+        assert_eq!(back.landmarks[0].observations, 3);
     }
 }
