@@ -35,8 +35,8 @@ pub struct LandmarksArgs {
     /// How SEPs of different frames become one plant: `gated` (a Mahalanobis gate on the poses'
     /// covariances, at most one SEP of a frame per plant) or `paper` (the paper's: within the
     /// merge radius, chained)
-    #[arg(long, value_enum, default_value_t = Merge::Gated)]
-    pub merge: Merge,
+    #[arg(long, value_enum, default_value_t = MergeMethod::Gated)]
+    pub merge: MergeMethod,
     /// `paper`: SEPs of different frames closer than this are one plant, mm (the GNSS 95 % error)
     #[arg(long, default_value_t = DEFAULT_MERGE_RADIUS_MM)]
     pub merge_radius_mm: f64,
@@ -57,22 +57,6 @@ pub struct LandmarksArgs {
     /// Output folder: map.json, map.csv, map.geojson
     #[arg(long)]
     pub out: PathBuf,
-}
-
-/// `--merge`.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Merge {
-    Gated,
-    Paper,
-}
-
-impl From<Merge> for MergeMethod {
-    fn from(m: Merge) -> Self {
-        match m {
-            Merge::Gated => MergeMethod::Gated,
-            Merge::Paper => MergeMethod::Paper,
-        }
-    }
 }
 
 #[derive(Debug, Args)]
@@ -98,7 +82,7 @@ pub fn landmarks(args: &LandmarksArgs, ui: &Ui) -> Result<()> {
     }
     if !(args.gate > 0.0 && args.gate < 1.0) {
         bail!(
-            "--gate must be a probability between 0 and 1 (e.g. 0.999), not {}",
+            "--gate must be a probability between 0 and 1 (e.g. 0.9999), not {}",
             args.gate
         );
     }
@@ -216,7 +200,7 @@ pub fn landmarks(args: &LandmarksArgs, ui: &Ui) -> Result<()> {
         }
     }
     let options = BuildOptions {
-        method: args.merge.into(),
+        method: args.merge,
         merge_radius_m: args.merge_radius_mm * 1e-3,
         gate_probability: args.gate,
         assumed_error_p95_m: args.pose_error_mm * 1e-3,

@@ -143,16 +143,16 @@ impl Workbench {
     }
 
     /// The score cut-off of the model behind the predictions review mode shows: the card of the
-    /// model in use, or the one `stemmark predict` recorded in an opened folder.
+    /// model in use, or the one `stemmark predict` recorded in an opened folder (read with the
+    /// folder, not here: the map view asks every frame).
     pub(super) fn review_cut_off(&self) -> Option<crate::network::ScoreCutOff> {
         match self.review.source {
             super::super::review::SourceChoice::Model => {
                 self.model().and_then(|m| m.score_cut_off.clone())
             }
-            super::super::review::SourceChoice::Folder(i) => self
-                .review_folders()
-                .get(i)
-                .and_then(|f| crate::predictions::model_cut_off(&f.dir)),
+            super::super::review::SourceChoice::Folder(i) => {
+                self.review_folders().get(i).and_then(|f| f.cut_off.clone())
+            }
         }
     }
 

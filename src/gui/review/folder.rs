@@ -21,6 +21,8 @@ pub struct PredictionSet {
     pub seps: HashMap<FrameKey, Vec<ScoredSep>>,
     /// The map of every frame: the downsampling its SEPs were found at and its `.npy` file.
     pub maps: HashMap<FrameKey, FrameMap>,
+    /// The model's score cut-off that `stemmark predict` recorded in the folder, read with it.
+    pub cut_off: Option<crate::network::ScoreCutOff>,
 }
 
 /// Where a frame's likelihood map is.
@@ -96,6 +98,7 @@ pub fn read(dataset: &Dataset, dir: &Path) -> Result<PredictionSet, String> {
         dir: dir.to_owned(),
         seps,
         maps,
+        cut_off: crate::predictions::model_cut_off(dir),
     })
 }
 
