@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::georef::{footprint_radius_m, frame_sees, ground_from_image};
 use super::merge::{
-    MergeMethod, Observation, Sym2, add, chi2_2dof, inverse, merge_gated, merge_observations,
+    Information, MergeMethod, Observation, Sym2, add, chi2_2dof, merge_gated, merge_observations,
 };
 use crate::dataset::Camera;
 use crate::dataset::poses::FramePose;
@@ -379,22 +379,11 @@ struct Placed {
 /// The information-weighted mean of `placed` and its covariance, or `None` where a covariance
 /// is not positive definite.
 fn weighted_mean(placed: &[&Placed]) -> Option<([f64; 2], Sym2)> {
-    let mut information = [0.0; 3];
-    let mut weighted = [0.0; 2];
+    let mut fused = Information::default();
     for p in placed {
-        let i = inverse(p.cov_m2)?;
-        information = add(information, i);
-        weighted[0] += i[0] * p.sep.x_m + i[1] * p.sep.y_m;
-        weighted[1] += i[1] * p.sep.x_m + i[2] * p.sep.y_m;
+        fused = fused.add(Information::of([p.sep.x_m, p.sep.y_m], p.cov_m2)?);
     }
-    let c = inverse(information)?;
-    Some((
-        [
-            c[0] * weighted[0] + c[1] * weighted[1],
-            c[1] * weighted[0] + c[2] * weighted[1],
-        ],
-        c,
-    ))
+    fused.estimate()
 }
 
 fn landmark_of(members: &[usize], sources: &[Placed], gated: bool) -> Option<Landmark> {

@@ -104,7 +104,7 @@ pub(crate) fn add(a: Sym2, b: Sym2) -> Sym2 {
 }
 
 /// The inverse of a positive definite `m`, or `None`.
-pub(crate) fn inverse(m: Sym2) -> Option<Sym2> {
+fn inverse(m: Sym2) -> Option<Sym2> {
     let det = m[0] * m[2] - m[1] * m[1];
     (m.iter().all(|v| v.is_finite()) && m[0] > 0.0 && det > 0.0 && det.is_finite())
         .then(|| [m[2] / det, -m[1] / det, m[0] / det])
@@ -227,31 +227,55 @@ pub fn merge_observations_naive(observations: &[Observation], radius_m: f64) -> 
     canonical(observations, &mut sets)
 }
 
+/// Gaussian estimates of a point fused in information form: Σ Σᵢ⁻¹ and Σ Σᵢ⁻¹ xᵢ. The gated
+/// merge's landmarks and their placed positions are both this.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Information {
+    information: Sym2,
+    weighted: [f64; 2],
+}
+
+impl Information {
+    /// One point `x` of covariance `cov`, or `None` where `cov` is not positive definite.
+    pub(crate) fn of(x: [f64; 2], cov: Sym2) -> Option<Self> {
+        let i = inverse(cov)?;
+        Some(Self {
+            information: i,
+            weighted: [i[0] * x[0] + i[1] * x[1], i[1] * x[0] + i[2] * x[1]],
+        })
+    }
+
+    pub(crate) fn add(self, other: Self) -> Self {
+        Self {
+            information: add(self.information, other.information),
+            weighted: [
+                self.weighted[0] + other.weighted[0],
+                self.weighted[1] + other.weighted[1],
+            ],
+        }
+    }
+
+    /// The information-weighted mean and its covariance.
+    pub(crate) fn estimate(&self) -> Option<([f64; 2], Sym2)> {
+        let p = inverse(self.information)?;
+        let [a, b] = self.weighted;
+        Some(([p[0] * a + p[1] * b, p[1] * a + p[2] * b], p))
+    }
+}
+
 /// A landmark being built by [`merge_gated`]: its frames (sorted) and its information.
 #[derive(Clone, Debug)]
 struct Cluster {
     frames: Vec<u32>,
-    /// Σ Σᵢ⁻¹.
-    information: Sym2,
-    /// Σ Σᵢ⁻¹ xᵢ.
-    weighted: [f64; 2],
+    fused: Information,
 }
 
 impl Cluster {
     fn of(o: &Observation) -> Option<Self> {
-        let i = inverse(o.cov_m2)?;
         Some(Self {
             frames: vec![o.frame],
-            information: i,
-            weighted: [i[0] * o.x_m + i[1] * o.y_m, i[1] * o.x_m + i[2] * o.y_m],
+            fused: Information::of([o.x_m, o.y_m], o.cov_m2)?,
         })
-    }
-
-    /// The information-weighted mean and its covariance.
-    fn estimate(&self) -> Option<([f64; 2], Sym2)> {
-        let p = inverse(self.information)?;
-        let [a, b] = self.weighted;
-        Some(([p[0] * a + p[1] * b, p[1] * a + p[2] * b], p))
     }
 
     fn shares_a_frame(&self, other: &Cluster) -> bool {
@@ -271,11 +295,7 @@ impl Cluster {
         frames.extend(other.frames);
         frames.sort_unstable();
         self.frames = frames;
-        self.information = add(self.information, other.information);
-        self.weighted = [
-            self.weighted[0] + other.weighted[0],
-            self.weighted[1] + other.weighted[1],
-        ];
+        self.fused = self.fused.add(other.fused);
     }
 }
 
@@ -326,7 +346,7 @@ fn agglomerate(
         if a.shares_a_frame(b) {
             continue;
         }
-        let agree = match (a.estimate(), b.estimate()) {
+        let agree = match (a.fused.estimate(), b.fused.estimate()) {
             (Some((ma, pa)), Some((mb, pb))) => {
                 mahalanobis2([ma[0] - mb[0], ma[1] - mb[1]], add(pa, pb)) <= gate
             }
