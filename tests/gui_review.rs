@@ -552,3 +552,74 @@ fn a_hand_written_predictions_folder_gives_the_hand_computed_counts_and_ap() {
         "frame 1: one FP and one FN; frame 2: none left"
     );
 }
+
+/// Review mode's "overall" and `stemmark eval`'s are one definition: the annotated frames with
+/// predictions, pooled. With predictions for A-W4 only, E-W5's done frames are left out of
+/// both; and the command line the panel shows gives its counts at its distance and cut-off.
+#[test]
+fn the_panel_s_counts_and_overall_equal_stemmark_eval_on_its_command_line() {
+    use stemmark::synthetic::{SynthConfig, generate_dataset};
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    let config = SynthConfig {
+        sequences: vec!["A-W4".into(), "E-W5".into()],
+        frames: 2,
+        width: 480,
+        height: 320,
+        fields: Default::default(),
+        name: "kittest-overall".into(),
+        ..SynthConfig::default()
+    };
+    generate_dataset(&config, &root, &|_, _| {}).unwrap();
+    let pred = dir.path().join("pred");
+    Cmd::cargo_bin("stemmark")
+        .unwrap()
+        .args(["predict", "--sequence", "A-W4"])
+        .arg(&root)
+        .arg("--out")
+        .arg(&pred)
+        .assert()
+        .success();
+    let mut h = open_with_predictions(&root, &pred);
+    let rows = h.state().review_table().unwrap().unwrap();
+    let overall = rows.iter().find(|r| r.sequence == "overall").unwrap();
+    assert_eq!((overall.n_frames, overall.n_not_predicted), (2, 2));
+    let (overall_ap, overall_frames) = (overall.ap, overall.n_frames);
+
+    // The whole folder, as a user runs eval first: the same overall row.
+    let report = eval_report(&root, &pred, &dir.path().join("all"));
+    assert_eq!(
+        report["overall"]["table"]["ap"].as_f64().unwrap(),
+        overall_ap
+    );
+    assert_eq!(report["overall"]["n_frames"], overall_frames as u64);
+    assert_eq!(report["overall"]["n_not_predicted"], 2);
+    assert_eq!(report["sequences"].as_array().unwrap().len(), 1);
+
+    for (t, cut) in [(12.0, 0.3), (40.0, 0.479), (7.5, 0.0)] {
+        h.state_mut().set_review_cut(t, cut);
+        h.step();
+        let got = &h.state().review_outcomes().unwrap().evaluation;
+        let counts = (got.tp, got.fp, got.fn_count, got.ignored);
+        let args = h.state().review_eval_args().unwrap();
+        assert!(args.contains(&"--cut-off".to_owned()), "{args:?}");
+        let out = dir.path().join(format!("report-{t}-{cut}"));
+        Cmd::cargo_bin("stemmark")
+            .unwrap()
+            .args(&args)
+            .arg("--out")
+            .arg(&out)
+            .assert()
+            .success();
+        let report: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(out.join("report.json")).unwrap()).unwrap();
+        let table = &report["sequences"][0]["table"];
+        let count = |k: &str| table[k].as_u64().unwrap() as usize;
+        assert_eq!(
+            counts,
+            (count("tp"), count("fp"), count("fn"), count("ignored")),
+            "distance {t} px, cut-off {cut}: {args:?}"
+        );
+        assert_eq!(report["cut_off"].as_f64().unwrap(), cut);
+    }
+}

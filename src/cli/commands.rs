@@ -81,6 +81,10 @@ pub struct EvalArgs {
     /// Include frames whose status is not done or reviewed
     #[arg(long)]
     pub all_frames: bool,
+    /// Keep only detections scored at or above this, as review mode's score cut-off does
+    /// (the counts then match its panel; the curves and AP cover the kept detections)
+    #[arg(long)]
+    pub cut_off: Option<f64>,
     /// Report folder: report.json, report.csv, pr_curves.png, pr_curves.svg
     #[arg(long)]
     pub out: PathBuf,
@@ -431,14 +435,18 @@ pub fn eval(args: &EvalArgs, ui: &Ui) -> Result<crate::report::Report> {
     }
     let annotations = load_annotations(&dataset, &sequences, ui)?;
 
+    if let Some(cut) = args.cut_off
+        && !cut.is_finite()
+    {
+        bail!("--cut-off {cut}: give a finite score");
+    }
     let mut inputs: Vec<SequenceInput> = Vec::new();
-    let mut missing = 0usize;
     let mut skipped = 0usize;
+    let mut unpredicted_sequences = 0usize;
     for seq in &sequences {
         let mut input = SequenceInput {
             id: seq.meta.id.clone(),
-            frame_names: Vec::new(),
-            frames: Vec::new(),
+            ..SequenceInput::default()
         };
         for (_, i, ann) in annotations
             .iter()
@@ -449,12 +457,15 @@ pub fn eval(args: &EvalArgs, ui: &Ui) -> Result<crate::report::Report> {
                 continue;
             }
             let frame = &seq.frames[*i];
-            let detections = match predictions.remove(&(seq.meta.id.clone(), frame.name.clone())) {
-                Some(p) => p.seps,
-                None => {
-                    missing += 1;
-                    Vec::new()
-                }
+            // A frame without a predictions file was not predicted (a finished folder has a
+            // file for every frame it predicted, empty or not): it is left out and counted, as
+            // review mode leaves it out of its table.
+            let Some(detections) = predictions
+                .remove(&(seq.meta.id.clone(), frame.name.clone()))
+                .map(|p| p.seps)
+            else {
+                input.not_predicted += 1;
+                continue;
             };
             input.frame_names.push(frame.name.clone());
             input.frames.push(FrameInput {
@@ -463,18 +474,35 @@ pub fn eval(args: &EvalArgs, ui: &Ui) -> Result<crate::report::Report> {
                 detections,
             });
         }
+        if input.frames.is_empty() && input.not_predicted > 0 {
+            unpredicted_sequences += 1;
+            tracing::warn!(
+                "sequence {}: none of its {} annotated frames has predictions in {}; left out",
+                input.id,
+                input.not_predicted,
+                args.predictions.display()
+            );
+        }
         inputs.push(input);
     }
     let evaluated: usize = inputs.iter().map(|s| s.frames.len()).sum();
+    let missing: usize = inputs.iter().map(|s| s.not_predicted).sum();
     if evaluated == 0 {
+        if unpredicted_sequences > 0 {
+            bail!(
+                "no annotated frame of {} has predictions in {}",
+                args.dataset.display(),
+                args.predictions.display()
+            );
+        }
         bail!(
-            "no frame of {} is done or reviewed; pass --all-frames to evaluate the others",
+            "no frame of {} is done or reviewed and predicted; pass --all-frames to evaluate the others",
             args.dataset.display()
         );
     }
     if missing > 0 {
         tracing::warn!(
-            "{missing} evaluated frames have no predictions file in {}: counted as no detections",
+            "{missing} annotated frames have no predictions file in {}: left out",
             args.predictions.display()
         );
     }
@@ -493,6 +521,7 @@ pub fn eval(args: &EvalArgs, ui: &Ui) -> Result<crate::report::Report> {
         sequences: inputs,
         curve_thresholds,
         table_threshold,
+        cut_off: args.cut_off,
     };
     let report = crate::report::build_report(&input)?;
     prepare_output_dir(&args.out, REPORT_MARKER, "eval")?;
@@ -564,6 +593,7 @@ pub fn demo(args: &DemoArgs, ui: &Ui) -> Result<()> {
             table_threshold: None,
             sequence: Vec::new(),
             all_frames: false,
+            cut_off: None,
             out: args.out.join("report"),
         },
         ui,

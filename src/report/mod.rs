@@ -29,6 +29,10 @@ use crate::evaluation::{
 /// Name of the pooled row in the JSON, CSV, table and plots.
 pub const OVERALL: &str = "overall";
 
+/// What the pooled row covers, in the words `stemmark eval` and review mode both use.
+pub const OVERALL_MEANS: &str =
+    "the annotated frames with predictions of the sequences above, pooled";
+
 /// What `report.json` declares itself to be, and its version.
 pub const REPORT_FORMAT: &str = "stemmark-evaluation-report";
 pub const REPORT_VERSION: u32 = 1;
@@ -41,6 +45,10 @@ pub struct SequenceInput {
     /// One name per frame (the image file's stem), in the order of `frames`.
     pub frame_names: Vec<String>,
     pub frames: Vec<FrameInput>,
+    /// Frames counted as annotated that have no predictions: left out of the evaluation, and
+    /// said in the report so that a partial predictions folder is not mistaken for a whole one.
+    /// A sequence with none of its frames in `frames` gets no row, only this count overall.
+    pub not_predicted: usize,
 }
 
 /// Everything a report is built from.
@@ -54,6 +62,9 @@ pub struct ReportInput {
     pub curve_thresholds: Vec<Distance>,
     /// The threshold of the summary table (the paper's Table I) and of the merge search.
     pub table_threshold: Distance,
+    /// Keep only the detections scored at or above this (review mode's score cut-off); the
+    /// curves and AP then cover the kept detections only.
+    pub cut_off: Option<f64>,
 }
 
 /// A threshold as given and in both units.
@@ -94,7 +105,8 @@ pub struct Curve {
     pub points: Vec<PrPoint>,
 }
 
-/// One sequence, or all frames pooled ([`OVERALL`]).
+/// One sequence, or all frames pooled ([`OVERALL`]): the annotated frames with predictions
+/// of every sequence evaluated, as review mode's Table I pools them too.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SequenceReport {
     pub sequence: String,
@@ -103,6 +115,10 @@ pub struct SequenceReport {
     pub n_gt: usize,
     pub n_uncertain: usize,
     pub n_detections: usize,
+    /// Frames counted as annotated but without predictions, left out of `n_frames` and the
+    /// scores.
+    #[serde(default)]
+    pub n_not_predicted: usize,
     /// AP and MAD at the table threshold: one row of the paper's Table I.
     pub table: Summary,
     /// One per curve threshold, in the order given.
@@ -120,6 +136,9 @@ pub struct Report {
     pub gsd_mm_per_px: Option<f64>,
     pub table_threshold: Threshold,
     pub curve_thresholds: Vec<Threshold>,
+    /// The score cut-off the detections were cut at, if any.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cut_off: Option<f64>,
     pub sequences: Vec<SequenceReport>,
     pub overall: SequenceReport,
     /// SEP pairs merged by one detection, per sequence and frame, at the table threshold.
@@ -129,7 +148,7 @@ pub struct Report {
 /// Why a report could not be built or written.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
-    #[error("there is no sequence to evaluate")]
+    #[error("there is no frame to evaluate")]
     NoSequences,
     #[error(
         "sequence {sequence}: {names} frame names for {frames} frames; give one name per frame"
@@ -151,6 +170,8 @@ pub enum ReportError {
         frame: String,
         problem: FrameInputError,
     },
+    #[error("the score cut-off {0} is not a finite number")]
+    CutOff(f64),
     #[error("{0}")]
     Evaluation(EvaluationError),
     #[error("could not draw {what}: {message}")]
@@ -192,7 +213,7 @@ impl Threshold {
 /// threshold in mm without a ground sampling distance, and non-finite coordinates or scores
 /// (naming the sequence and frame).
 pub fn build_report(input: &ReportInput) -> Result<Report, ReportError> {
-    if input.sequences.is_empty() {
+    if input.sequences.iter().all(|s| s.frames.is_empty()) {
         return Err(ReportError::NoSequences);
     }
     let gsd = valid_gsd(input.gsd_mm_per_px);
@@ -218,6 +239,20 @@ pub fn build_report(input: &ReportInput) -> Result<Report, ReportError> {
             })?;
         }
     }
+    if let Some(cut) = input.cut_off
+        && !cut.is_finite()
+    {
+        return Err(ReportError::CutOff(cut));
+    }
+    let cut = |frames: &[FrameInput]| -> Vec<FrameInput> {
+        let mut frames = frames.to_vec();
+        if let Some(cut_off) = input.cut_off {
+            for frame in &mut frames {
+                frame.detections.retain(|d| d.score >= cut_off);
+            }
+        }
+        frames
+    };
     let curve_px: Vec<f64> = curve_thresholds.iter().map(|t| t.px).collect();
     let run = |frames: &[FrameInput]| -> Result<(Evaluation, Vec<Evaluation>), ReportError> {
         let at_table = evaluate(frames, table_threshold.px).map_err(ReportError::Evaluation)?;
@@ -227,11 +262,17 @@ pub fn build_report(input: &ReportInput) -> Result<Report, ReportError> {
 
     let mut sequences = Vec::with_capacity(input.sequences.len());
     let mut merged = Vec::new();
-    for sequence in &input.sequences {
+    let mut pooled = Vec::new();
+    // A sequence without a frame evaluated has no row; its frames left out count overall.
+    for sequence in input.sequences.iter().filter(|s| !s.frames.is_empty()) {
+        let sequence = SequenceInput {
+            frames: cut(&sequence.frames),
+            ..sequence.clone()
+        };
         let (at_table, curves) = run(&sequence.frames)?;
-        let pairs = merge::find_merged(sequence, &at_table, gsd);
+        let pairs = merge::find_merged(&sequence, &at_table, gsd);
         sequences.push(sequence_report(
-            &sequence.id,
+            (&sequence.id, sequence.not_predicted),
             &sequence.frames,
             (&at_table, &curves),
             (&table_threshold, &curve_thresholds),
@@ -239,18 +280,15 @@ pub fn build_report(input: &ReportInput) -> Result<Report, ReportError> {
             pairs.len(),
         ));
         merged.extend(pairs);
+        pooled.extend(sequence.frames);
     }
 
     // Pooling changes the ranking across frames but no detection's outcome (it competes only
     // within its frame), so the merged pairs of the sequences are those of the pool.
-    let pooled: Vec<FrameInput> = input
-        .sequences
-        .iter()
-        .flat_map(|s| s.frames.iter().cloned())
-        .collect();
     let (at_table, curves) = run(&pooled)?;
+    let not_predicted = input.sequences.iter().map(|s| s.not_predicted).sum();
     let overall = sequence_report(
-        OVERALL,
+        (OVERALL, not_predicted),
         &pooled,
         (&at_table, &curves),
         (&table_threshold, &curve_thresholds),
@@ -265,6 +303,7 @@ pub fn build_report(input: &ReportInput) -> Result<Report, ReportError> {
         gsd_mm_per_px: gsd,
         table_threshold,
         curve_thresholds,
+        cut_off: input.cut_off,
         sequences,
         overall,
         merged,
@@ -272,7 +311,7 @@ pub fn build_report(input: &ReportInput) -> Result<Report, ReportError> {
 }
 
 fn sequence_report(
-    name: &str,
+    (name, not_predicted): (&str, usize),
     frames: &[FrameInput],
     (at_table, curves): (&Evaluation, &[Evaluation]),
     (table_threshold, curve_thresholds): (&Threshold, &[Threshold]),
@@ -298,6 +337,7 @@ fn sequence_report(
         n_gt: frames.iter().map(|f| f.gt.len()).sum(),
         n_uncertain: frames.iter().map(|f| f.uncertain.len()).sum(),
         n_detections: frames.iter().map(|f| f.detections.len()).sum(),
+        n_not_predicted: not_predicted,
         table: summary(at_table, *table_threshold),
         curves: curves
             .iter()
@@ -326,7 +366,10 @@ pub fn summary_table(report: &Report) -> String {
         ),
         None => format!("{} px", write::number(threshold.px)),
     };
-    let mut out = format!("{} at {at}\n", report.dataset_name);
+    let cut = report
+        .cut_off
+        .map_or_else(String::new, |c| format!(", score cut-off {c}"));
+    let mut out = format!("{} at {at}{cut}\n", report.dataset_name);
     out.push_str(&format!(
         "{:<10} {:>6} {:>6} {:>7} {:>8} {:>8} {:>6} {:>6} {:>6} {:>7}\n",
         "sequence", "frames", "SEPs", "AP", "MAD px", "MAD mm", "TP", "FP", "FN", "merged"
@@ -348,5 +391,13 @@ pub fn summary_table(report: &Report) -> String {
             seq.merged_count
         ));
     }
+    out.push_str(&format!("{OVERALL}: {OVERALL_MEANS}"));
+    if report.overall.n_not_predicted > 0 {
+        out.push_str(&format!(
+            "; {} annotated frames without predictions left out",
+            report.overall.n_not_predicted
+        ));
+    }
+    out.push('\n');
     out
 }

@@ -55,6 +55,7 @@ fn input() -> ReportInput {
                 &[[100.0, 100.0, 0.5]],
             ),
         ],
+        not_predicted: 0,
     };
     let b = SequenceInput {
         id: "B-W5".to_owned(),
@@ -67,6 +68,7 @@ fn input() -> ReportInput {
             ),
             frame(&[[500.0, 500.0]], &[], &[[50.0, 50.0, 0.3]]),
         ],
+        not_predicted: 0,
     };
     ReportInput {
         dataset_name: "demo".to_owned(),
@@ -74,6 +76,7 @@ fn input() -> ReportInput {
         sequences: vec![a, b],
         curve_thresholds: vec![Distance::Mm(1.5), Distance::Mm(3.6)],
         table_threshold: Distance::Mm(3.6),
+        cut_off: None,
     }
 }
 
@@ -104,6 +107,32 @@ fn counts_per_sequence_and_pooled() {
     assert_eq!(a.curves.len(), 2);
     assert_eq!(a.curves[0].summary.tp, 4);
     assert_eq!(a.curves[0].points.len(), 5);
+}
+
+#[test]
+fn a_cut_off_keeps_the_detections_scored_at_or_above_it() {
+    let mut input = input();
+    input.cut_off = Some(0.55);
+    input.sequences[1].not_predicted = 2;
+    let report = build_report(&input).unwrap();
+    assert_eq!(report.cut_off, Some(0.55));
+    let [a, b] = &report.sequences[..] else {
+        panic!("two sequences")
+    };
+    // a2's only detection (0.5) is cut: its SEP turns from found to missed.
+    let t = &a.table;
+    assert_eq!((t.tp, t.fp, t.fn_count, t.ignored), (3, 1, 3, 1));
+    assert_eq!(a.n_detections, 5);
+    let t = &b.table;
+    assert_eq!((t.tp, t.fp, t.fn_count), (0, 0, 3));
+    assert_eq!((b.n_not_predicted, report.overall.n_not_predicted), (2, 2));
+    let o = &report.overall.table;
+    assert_eq!((o.tp, o.fp, o.fn_count), (3, 1, 6));
+    assert!(summary_table(&report).contains("score cut-off 0.55"));
+    assert!(summary_table(&report).contains("2 annotated frames without predictions left out"));
+
+    input.cut_off = Some(f64::NAN);
+    assert!(matches!(build_report(&input), Err(ReportError::CutOff(_))));
 }
 
 #[test]

@@ -145,8 +145,8 @@ impl Workbench {
         let gsd = doc.dataset.meta.gsd_mm_per_px;
         let mut sequences = Vec::new();
         for (s, sequence) in doc.dataset.sequences.iter().enumerate() {
-            let (frame_names, frames) = self
-                .counted_frames(key.0, s, key.3)
+            let counted = self.counted_frames(key.0, s, key.3);
+            let (frame_names, frames) = counted
                 .frames
                 .into_iter()
                 .map(|(i, input)| {
@@ -158,14 +158,13 @@ impl Workbench {
                 id: sequence.id().to_owned(),
                 frame_names,
                 frames,
+                not_predicted: counted.not_predicted,
             };
-            if !input.frames.is_empty() {
-                sequences.push(input);
-            }
+            sequences.push(input);
         }
         let table_threshold = default_table_threshold(gsd);
         let threshold = table_threshold.to_string();
-        if sequences.is_empty() {
+        if sequences.iter().all(|s| s.frames.is_empty()) {
             return Table {
                 key,
                 rows: Ok(Vec::new()),
@@ -178,6 +177,7 @@ impl Workbench {
             sequences,
             curve_thresholds: Vec::new(),
             table_threshold,
+            cut_off: None,
         };
         let rows = build_report(&input)
             .map_err(|e| e.to_string())
@@ -190,6 +190,7 @@ impl Workbench {
                         sequence: s.sequence.clone(),
                         n_frames: s.n_frames,
                         n_gt: s.n_gt,
+                        n_not_predicted: s.n_not_predicted,
                         ap: s.table.ap,
                         mad_px: s.table.mad_px,
                         mad_mm: s.table.mad_mm,
@@ -202,6 +203,64 @@ impl Workbench {
             threshold,
         }
     }
+}
+
+impl Workbench {
+    /// The `stemmark eval` arguments (after the program's name) that give the panel's counts
+    /// for the sequence on screen at its distance and cut-off, and its Table I's rows: the
+    /// dataset, the predictions folder (an opened one, or the model's cache in the dataset),
+    /// the sequence, the distance in pixels and the cut-off. None where the predictions are not
+    /// on disk (the model in use on a read-only dataset).
+    pub fn review_eval_args(&self) -> Option<Vec<String>> {
+        let doc = self.doc.as_ref()?;
+        let sequence = doc.dataset.sequences.get(self.current.0)?;
+        let predictions = match self.review.source {
+            SourceChoice::Model => {
+                if doc.dataset.is_read_only() {
+                    return None;
+                }
+                let key = &self.model()?.cache_key;
+                crate::predictions::cache::model_cache_dir(&doc.dataset.root, key)
+            }
+            SourceChoice::Folder(i) => self.review.folders.get(i)?.dir.clone(),
+        };
+        let mut args = vec![
+            "eval".to_owned(),
+            doc.dataset.root.display().to_string(),
+            predictions.display().to_string(),
+            "--sequence".to_owned(),
+            sequence.id().to_owned(),
+            "--table-threshold".to_owned(),
+            // Rust prints the shortest text that reads back as the same number.
+            self.review.threshold_px.to_string(),
+            "--cut-off".to_owned(),
+            self.review.min_score.to_string(),
+        ];
+        if self.review.all_frames {
+            args.push("--all-frames".to_owned());
+        }
+        Some(args)
+    }
+}
+
+/// `args` as one shell command line, each word quoted where the shell would split or expand it.
+pub(super) fn shell_line(program: &str, args: &[String]) -> String {
+    let quote = |word: &str| {
+        let plain = !word.is_empty()
+            && word
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "-_./:=+,@%".contains(c));
+        if plain {
+            word.to_owned()
+        } else {
+            format!("'{}'", word.replace('\'', r"'\''"))
+        }
+    };
+    std::iter::once(program)
+        .chain(args.iter().map(String::as_str))
+        .map(quote)
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// The outcomes of a ranked sequence at (threshold, cut-off), and its curves: the default
@@ -250,4 +309,18 @@ pub(super) fn outcomes_of(
         counts,
         curves,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::shell_line;
+
+    #[test]
+    fn a_shell_line_quotes_only_what_needs_it() {
+        let args = ["eval", "/data/my field", "it's", "--cut-off", "0.479"].map(String::from);
+        assert_eq!(
+            shell_line("stemmark", &args),
+            r"stemmark eval '/data/my field' 'it'\''s' --cut-off 0.479"
+        );
+    }
 }

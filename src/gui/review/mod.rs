@@ -136,6 +136,8 @@ pub struct TableRow {
     pub sequence: String,
     pub n_frames: usize,
     pub n_gt: usize,
+    /// Annotated frames left out for want of predictions.
+    pub n_not_predicted: usize,
     pub ap: f64,
     pub mad_px: Option<f64>,
     pub mad_mm: Option<f64>,

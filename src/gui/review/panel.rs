@@ -180,6 +180,7 @@ fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             "–".to_owned()
         };
         ui.label(format!("Precision {precision} · recall {recall}"));
+        command_line_ui(app, ui);
     }
     if let Some(counts) = app.review_counts(app.current.1) {
         ui.label(format!(
@@ -238,6 +239,26 @@ fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     if list.len() > FRAMES_LISTED {
         ui.label(format!("… and {} more", list.len() - FRAMES_LISTED));
     }
+}
+
+/// The `stemmark eval` command that gives these counts (its table's row for the sequence at the
+/// panel's distance and cut-off), with a button that copies it.
+fn command_line_ui(app: &Workbench, ui: &mut egui::Ui) {
+    let Some(args) = app.review_eval_args() else {
+        return;
+    };
+    let line = super::current::shell_line("stemmark", &args);
+    ui.horizontal(|ui| {
+        ui.label(RichText::new("Same counts on the command line:").weak());
+        if ui
+            .small_button("Copy")
+            .on_hover_text("Copy the stemmark eval command (add --out FOLDER)")
+            .clicked()
+        {
+            ui.ctx().copy_text(format!("{line} --out report"));
+        }
+    });
+    ui.add(egui::Label::new(RichText::new(line).monospace().weak().small()).wrap());
 }
 
 /// The comparison with a second set: the errors each makes alone, on the sequence and on this
@@ -492,7 +513,15 @@ fn table_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     }
                     ui.end_row();
                     for row in rows {
-                        ui.label(&row.sequence);
+                        if row.sequence == crate::report::OVERALL {
+                            ui.label(&row.sequence).on_hover_text(format!(
+                                "{}: {}, as stemmark eval's overall row",
+                                crate::report::OVERALL,
+                                crate::report::OVERALL_MEANS
+                            ));
+                        } else {
+                            ui.label(&row.sequence);
+                        }
                         ui.label(row.n_frames.to_string());
                         ui.label(row.n_gt.to_string());
                         ui.label(format!("{:.3}", row.ap));
@@ -515,6 +544,18 @@ fn table_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                         ui.end_row();
                     }
                 });
+            let left_out = rows
+                .iter()
+                .find(|r| r.sequence == crate::report::OVERALL)
+                .map_or(0, |r| r.n_not_predicted);
+            if left_out > 0 {
+                ui.label(
+                    RichText::new(format!(
+                        "{left_out} annotated frames without predictions left out"
+                    ))
+                    .weak(),
+                );
+            }
         }
     }
 }
