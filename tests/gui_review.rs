@@ -623,3 +623,89 @@ fn the_panel_s_counts_and_overall_equal_stemmark_eval_on_its_command_line() {
         assert_eq!(report["cut_off"].as_f64().unwrap(), cut);
     }
 }
+
+/// The PR plot's legend sits beside the plot (below it in a narrow panel), never over a curve:
+/// with a comparison at 1280×720 and at 1600×1100, no legend entry overlaps the plot.
+#[test]
+fn the_pr_legend_leaves_the_plot_clear() {
+    use egui_kittest::kittest::NodeT;
+    use stemmark::gui::review::PR_PLOT_LABEL;
+    let dir = tempfile::tempdir().unwrap();
+    let (root, pred) = predicted_dataset(dir.path(), 2);
+    let pred_b = dir.path().join("pred-b");
+    altered_copy(&root, &pred, &pred_b);
+    for (width, height) in [(1280.0, 720.0), (1600.0, 1100.0)] {
+        let mut h = open_with_predictions(&root, &pred);
+        h.set_size(egui::vec2(width, height));
+        h.state_mut()
+            .set_review_folder(&pred_b.display().to_string());
+        h.state_mut().queue(Command::OpenPredictions);
+        wait(&mut h, "the second folder", |a| {
+            !a.is_reading_predictions() && a.review_folders().len() == 2
+        });
+        h.state_mut().set_review_source(SourceChoice::Folder(0));
+        h.state_mut()
+            .set_review_compare(Some(SourceChoice::Folder(1)));
+        h.step();
+        h.step();
+        let plot = h.get_by_label(PR_PLOT_LABEL).rect();
+        let entries: Vec<_> = h
+            .query_all_by_label_contains(" · AP ")
+            .map(|n| (n.accesskit_node().value().unwrap_or_default(), n.rect()))
+            .collect();
+        // Four curves of A and B's at the chosen distance.
+        assert_eq!(entries.len(), 5, "{width}×{height}: {entries:?}");
+        assert!(
+            entries.iter().any(|(name, _)| name.starts_with("B: ")),
+            "{entries:?}"
+        );
+        for (name, rect) in &entries {
+            assert!(
+                !rect.intersects(plot),
+                "{width}×{height}: legend entry {name} at {rect:?} over the plot {plot:?}"
+            );
+        }
+        println!(
+            "{width}×{height}: PR plot {:.0}×{:.0}",
+            plot.width(),
+            plot.height()
+        );
+        assert!(plot.width() > 150.0 && plot.height() > 60.0, "{plot:?}");
+    }
+}
+
+/// At 1280×720 the review panel folds to its header row (Shift+F, or its button) and gives the
+/// image the room; unfolded, it has its curves and Table I one at a time beside the controls.
+#[test]
+fn the_review_panel_folds_to_give_the_canvas_room() {
+    let dir = tempfile::tempdir().unwrap();
+    let (root, pred) = predicted_dataset(dir.path(), 2);
+    let mut h = open_with_predictions(&root, &pred);
+    h.set_size(egui::vec2(1280.0, 720.0));
+    h.step();
+    h.step();
+    let open = h.state().canvas_rect().unwrap().height();
+    // Narrow: Table I is a tab beside the curves.
+    h.get_by_label("Table I").click();
+    h.step();
+    h.step();
+    assert!(h.query_by_label_contains("Table I at").is_some());
+    h.get_by_label("Fold review panel").click();
+    h.step();
+    h.step();
+    let folded = h.state().canvas_rect().unwrap().height();
+    assert!(
+        folded > open + 150.0,
+        "canvas {open:.0} px high with the panel, {folded:.0} px folded"
+    );
+    // The header row stays, with the outcomes on the image.
+    assert!(h.query_by_label("Compare with").is_some());
+    assert!(h.state().review_outcomes().is_some());
+    assert!(h.query_by_label("Unfold review panel").is_some());
+    h.key_press_modifiers(egui::Modifiers::SHIFT, egui::Key::F);
+    h.step();
+    h.step();
+    let unfolded = h.state().canvas_rect().unwrap().height();
+    assert!((unfolded - open).abs() < 1.0, "{unfolded} against {open}");
+    println!("canvas at 1280×720: {open:.0} px high, {folded:.0} px folded");
+}

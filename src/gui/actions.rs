@@ -184,6 +184,7 @@ impl Workbench {
             Command::NextUnsure => self.go_to_next_unsure(),
             Command::ToggleReview => self.toggle_review(),
             Command::ToggleGallery => self.toggle_gallery(),
+            Command::FoldReviewPanel => self.review.folded = !self.review.folded,
             Command::NextReviewMap => self.next_review_map(),
             Command::OpenPredictions => self.open_predictions(),
             Command::BestCutOff => self.best_f1_cut_off(),

@@ -334,6 +334,11 @@ impl Workbench {
         self.transform.map(|t| t.ui_from_image(p))
     }
 
+    /// The canvas's rectangle on screen in the last UI frame a frame was drawn in.
+    pub fn canvas_rect(&self) -> Option<egui::Rect> {
+        self.transform.map(|t| t.canvas_in_ui)
+    }
+
     /// Whether every edit handed to the autosave worker is confirmed on disk.
     pub fn all_saved(&self) -> bool {
         self.doc.as_ref().is_none_or(Document::all_saved)

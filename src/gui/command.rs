@@ -51,6 +51,8 @@ pub enum Command {
     TogglePredictions,
     ToggleReview,
     ToggleGallery,
+    /// Folds the review panel to its header row, or unfolds it.
+    FoldReviewPanel,
     NextReviewMap,
     OpenPredictions,
     BestCutOff,
@@ -158,6 +160,7 @@ impl Command {
             Self::TogglePredictions,
             Self::ToggleReview,
             Self::ToggleGallery,
+            Self::FoldReviewPanel,
             Self::NextReviewMap,
             Self::OpenPredictions,
             Self::BestCutOff,
@@ -224,6 +227,7 @@ impl Command {
             Self::TogglePredictions => "Show predictions".into(),
             Self::ToggleReview => "Review mode".into(),
             Self::ToggleGallery => "Error gallery".into(),
+            Self::FoldReviewPanel => "Fold review panel".into(),
             Self::NextReviewMap => "Next review map".into(),
             Self::OpenPredictions => "Open predictions…".into(),
             Self::BestCutOff => "Best F1".into(),
@@ -345,6 +349,11 @@ impl Command {
                  first; click one to open it"
                     .into()
             }
+            Self::FoldReviewPanel => {
+                "Fold the review panel to its header row to give the image the room (the \
+                 outcomes stay on the image), or unfold it"
+                    .into()
+            }
             Self::NextReviewMap => {
                 "The map under the review's outcomes: prediction, ground truth, their \
                  difference, no map"
@@ -449,6 +458,7 @@ impl Command {
             Self::TogglePredictions => shift(Key::O),
             Self::ToggleReview => key(Key::E),
             Self::ToggleGallery => shift(Key::E),
+            Self::FoldReviewPanel => shift(Key::F),
             Self::NextReviewMap => key(Key::V),
             Self::OpenPredictions => cmd_shift(Key::O),
             Self::BestCutOff => shift(Key::B),

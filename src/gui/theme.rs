@@ -142,6 +142,14 @@ pub const REVIEW_IGNORED: Color32 = Color32::from_rgb(170, 170, 170);
 pub const REVIEW_ONLY_B: Color32 = Color32::from_rgb(204, 121, 167);
 /// The compared set's PR curve (dashed): Okabe–Ito vermilion.
 pub const REVIEW_COMPARED_CURVE: Color32 = Color32::from_rgb(213, 94, 0);
+/// The review panel's PR curves, one colour per distance threshold (Okabe–Ito blue, orange,
+/// bluish green, reddish purple: told apart with any colour vision).
+pub const PR_CURVES: [Color32; 4] = [
+    Color32::from_rgb(0, 114, 178),
+    Color32::from_rgb(230, 159, 0),
+    Color32::from_rgb(0, 158, 115),
+    Color32::from_rgb(204, 121, 167),
+];
 
 // The map view: maps A and B in two Okabe–Ito colours (and two marker shapes), the lines joining
 // matched pairs, the footprint of the frame on screen, and the landmark clicked.

@@ -87,6 +87,7 @@ pub(super) fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         ui.menu_button("Review", |ui| {
             for c in [
                 Command::ToggleReview,
+                Command::FoldReviewPanel,
                 Command::ToggleGallery,
                 Command::NextReviewMap,
                 Command::OpenPredictions,

@@ -38,6 +38,7 @@ pub(super) use gallery::gallery_window;
 pub use gallery::{CROP_PX, Gallery, gallery_label, maybe_missed};
 pub use maps::{MapChoice, ReviewMap, colorize_difference, difference_colour};
 pub(super) use overlays::paint_review_map;
+pub use panel::PR_PLOT_LABEL;
 pub(super) use panel::review_panel;
 
 /// Which predictions the review shows.
@@ -48,6 +49,14 @@ pub enum SourceChoice {
     Model,
     /// A predictions folder opened in review mode (index into the opened ones).
     Folder(usize),
+}
+
+/// What a review panel too narrow for its three columns shows beside its controls.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum NarrowTab {
+    #[default]
+    Curves,
+    Table,
 }
 
 /// Which frames the frame list of the review shows.
@@ -169,6 +178,10 @@ pub struct ErrorRef {
 pub struct ReviewState {
     /// The review panel is shown (and the canvas draws outcomes instead of plain predictions).
     pub open: bool,
+    /// The review panel shows only its header row.
+    pub folded: bool,
+    /// What a narrow review panel shows beside its controls.
+    pub narrow_tab: NarrowTab,
     pub source: SourceChoice,
     /// Distance threshold, full-resolution px (inclusive).
     pub threshold_px: f64,
@@ -202,6 +215,8 @@ impl Default for ReviewState {
     fn default() -> Self {
         Self {
             open: false,
+            folded: false,
+            narrow_tab: NarrowTab::Curves,
             source: SourceChoice::Model,
             threshold_px: 40.0,
             min_score: 0.0,

@@ -3,14 +3,14 @@
 //! precision-recall curves and Table I.
 
 use egui::RichText;
-use egui_plot::{Corner, Legend, Line, LineStyle, MarkerShape, Plot, PlotPoints, Points};
+use egui_plot::{Line, LineStyle, MarkerShape, Plot, PlotPoints, Points};
 
 use super::super::actions::Action;
 use super::super::app::Workbench;
 use super::super::command::Command;
 use super::super::panels::command_button;
 use super::super::theme;
-use super::{ErrorFilter, Outcomes, SourceChoice};
+use super::{ErrorFilter, NarrowTab, Outcomes, SourceChoice};
 use crate::evaluation::PrPoint;
 
 /// Points of a curve drawn at most (a curve has one point per prediction).
@@ -19,9 +19,20 @@ const CURVE_POINTS_DRAWN: usize = 2000;
 /// Frames listed at most in the frame list of the panel.
 const FRAMES_LISTED: usize = 500;
 
-/// The review panel, when review mode is on.
+/// Below this width the review panel shows its curves or its table beside the controls, one at
+/// a time, instead of all three columns.
+const THREE_COLUMNS_WIDTH: f32 = 1100.0;
+
+/// The review panel, when review mode is on; folded, only its header row.
 pub(in crate::gui) fn review_panel(app: &mut Workbench, ui: &mut egui::Ui) {
     if !app.review.open || app.document().is_none() {
+        return;
+    }
+    if app.review.folded {
+        // A panel of its own id: the unfolded panel keeps the height the user gave it.
+        egui::Panel::bottom("review_folded")
+            .resizable(false)
+            .show(ui, |ui| header_ui(app, ui));
         return;
     }
     egui::Panel::bottom("review")
@@ -31,24 +42,43 @@ pub(in crate::gui) fn review_panel(app: &mut Workbench, ui: &mut egui::Ui) {
         .show(ui, |ui| {
             header_ui(app, ui);
             ui.separator();
+            let three_columns = ui.available_width() >= THREE_COLUMNS_WIDTH;
+            let controls_width = if three_columns { 330.0 } else { 300.0 };
             egui::Panel::left("review_controls")
                 .resizable(true)
-                .default_size(330.0)
+                .default_size(controls_width)
+                .max_size(ui.available_width() * 0.5)
                 .show(ui, |ui| {
                     egui::ScrollArea::vertical()
                         .id_salt("review_controls_scroll")
                         .show(ui, |ui| controls_ui(app, ui));
                 });
-            egui::Panel::right("review_table")
-                .resizable(true)
-                .default_size(330.0)
-                .show(ui, |ui| {
-                    egui::ScrollArea::vertical()
-                        .id_salt("review_table_scroll")
-                        .show(ui, |ui| table_ui(app, ui));
+            if three_columns {
+                egui::Panel::right("review_table")
+                    .resizable(true)
+                    .default_size(330.0)
+                    .show(ui, |ui| table_scroll(app, ui));
+                egui::CentralPanel::default().show(ui, |ui| curves_ui(app, ui));
+            } else {
+                egui::CentralPanel::default().show(ui, |ui| {
+                    ui.horizontal(|ui| {
+                        let tab = &mut app.review.narrow_tab;
+                        ui.selectable_value(tab, NarrowTab::Curves, "Curves");
+                        ui.selectable_value(tab, NarrowTab::Table, "Table I");
+                    });
+                    match app.review.narrow_tab {
+                        NarrowTab::Curves => curves_ui(app, ui),
+                        NarrowTab::Table => table_scroll(app, ui),
+                    }
                 });
-            egui::CentralPanel::default().show(ui, |ui| curves_ui(app, ui));
+            }
         });
+}
+
+fn table_scroll(app: &mut Workbench, ui: &mut egui::Ui) {
+    egui::ScrollArea::vertical()
+        .id_salt("review_table_scroll")
+        .show(ui, |ui| table_ui(app, ui));
 }
 
 fn header_ui(app: &mut Workbench, ui: &mut egui::Ui) {
@@ -96,6 +126,14 @@ fn header_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         command_button(app, ui, Command::OpenPredictions);
         if app.review.folder_job.is_some() {
             ui.spinner();
+        }
+        if app.review.folded {
+            let tip = Command::FoldReviewPanel.tooltip();
+            if ui.button("Unfold review panel").on_hover_text(tip).clicked() {
+                app.actions.push(Action::Command(Command::FoldReviewPanel));
+            }
+        } else {
+            command_button(app, ui, Command::FoldReviewPanel);
         }
         command_button(app, ui, Command::ToggleReview);
     });
@@ -330,7 +368,28 @@ fn count(ui: &mut egui::Ui, name: &str, n: usize, color: egui::Color32) {
     ui.label(RichText::new(format!("{n} {name}")).color(color).strong());
 }
 
-/// The PR curves of the sequence; a click on the chosen threshold's curve sets the cut-off.
+/// The narrowest PR plot drawn with its legend beside it; with less room the legend goes below.
+const PLOT_MIN_WIDTH: f32 = 200.0;
+/// The legend's stroke sample.
+const LEGEND_SAMPLE: egui::Vec2 = egui::vec2(28.0, 12.0);
+
+/// What the accessibility tree (and the tests) call the PR plot.
+pub const PR_PLOT_LABEL: &str = "Precision-recall curves";
+
+/// One curve of the PR plot, as the plot draws it and the legend names it.
+struct CurveStyle<'a> {
+    name: String,
+    curve: &'a [PrPoint],
+    color: egui::Color32,
+    width: f32,
+    line: LineStyle,
+    mark: MarkerShape,
+    dashed: bool,
+}
+
+/// The PR curves of the sequence, with their legend beside the plot (below it where the panel is
+/// narrow) so that no curve hides under it; a click on the chosen threshold's curve sets the
+/// cut-off.
 fn curves_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     let Some(out) = app.review_outcomes() else {
         ui.label("No curves: nothing to review in this sequence");
@@ -348,92 +407,146 @@ fn curves_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     } else {
         ""
     };
-    let palette = [
-        theme::rgb(0, 114, 178),
-        theme::rgb(230, 159, 0),
-        theme::rgb(0, 158, 115),
-        theme::rgb(204, 121, 167),
-    ];
-    let clicked_at = Plot::new("review_pr")
-        .legend(Legend::default().position(Corner::LeftBottom))
-        .x_axis_label("Recall")
-        .y_axis_label("Precision")
-        .include_x(0.0)
-        .include_x(1.0)
-        .include_y(0.0)
-        .include_y(1.0)
-        .allow_drag(false)
-        .allow_zoom(false)
-        .allow_scroll(false)
-        .allow_boxed_zoom(false)
-        .show(ui, |plot| {
-            for (i, c) in out.curves.iter().enumerate() {
-                let color = palette.get(i % palette.len()).copied().unwrap_or_default();
-                // The cut-off mark shares its curve's name: one legend entry for both.
-                let name = format!("{prefix}{} · AP {:.3}", c.label, c.evaluation.ap);
-                let width = if c.threshold_px == chosen { 3.0 } else { 1.5 };
-                let style = (LineStyle::Solid, MarkerShape::Circle);
-                draw_curve(
-                    plot,
-                    name,
-                    &c.evaluation.curve,
-                    min_score,
-                    color,
-                    width,
-                    style,
-                );
-            }
-            if let Some(c) = compared {
-                // B at the chosen distance: dashed, vermilion, square cut-off mark.
-                let name = format!("B: {} · AP {:.3}", c.label, c.evaluation.ap);
-                let style = (LineStyle::dashed_loose(), MarkerShape::Square);
-                let color = theme::REVIEW_COMPARED_CURVE;
-                draw_curve(
-                    plot,
-                    name,
-                    &c.evaluation.curve,
-                    min_score,
-                    color,
-                    3.0,
-                    style,
-                );
-            }
-            plot.pointer_coordinate()
+    let mut styles: Vec<CurveStyle<'_>> = out
+        .curves
+        .iter()
+        .enumerate()
+        .map(|(i, c)| CurveStyle {
+            name: format!("{prefix}{} · AP {:.3}", c.label, c.evaluation.ap),
+            curve: &c.evaluation.curve,
+            color: theme::PR_CURVES[i % theme::PR_CURVES.len()],
+            width: if c.threshold_px == chosen { 3.0 } else { 1.5 },
+            line: LineStyle::Solid,
+            mark: MarkerShape::Circle,
+            dashed: false,
+        })
+        .collect();
+    if let Some(c) = compared {
+        // B at the chosen distance: dashed, vermilion, square cut-off mark.
+        styles.push(CurveStyle {
+            name: format!("B: {} · AP {:.3}", c.label, c.evaluation.ap),
+            curve: &c.evaluation.curve,
+            color: theme::REVIEW_COMPARED_CURVE,
+            width: 3.0,
+            line: LineStyle::dashed_loose(),
+            mark: MarkerShape::Square,
+            dashed: true,
         });
-    if clicked_at.response.clicked()
-        && let Some(at) = clicked_at.inner
+    }
+    let legend_width = legend_width(ui, &styles);
+    let beside = ui.available_width() >= PLOT_MIN_WIDTH + legend_width;
+    let plot = |ui: &mut egui::Ui, width: f32, height: f32| {
+        let shown = Plot::new("review_pr")
+            .width(width)
+            .height(height)
+            .x_axis_label("Recall")
+            .y_axis_label("Precision")
+            .include_x(0.0)
+            .include_x(1.0)
+            .include_y(0.0)
+            .include_y(1.0)
+            .allow_drag(false)
+            .allow_zoom(false)
+            .allow_scroll(false)
+            .allow_boxed_zoom(false)
+            .show(ui, |plot| {
+                for style in &styles {
+                    draw_curve(plot, style, min_score);
+                }
+                plot.pointer_coordinate()
+            });
+        shown
+            .response
+            .widget_info(|| egui::WidgetInfo::labeled(egui::Role::Figure, true, PR_PLOT_LABEL));
+        shown
+    };
+    let shown = if beside {
+        let height = ui.available_height();
+        let width = ui.available_width() - legend_width;
+        ui.horizontal_top(|ui| {
+            let shown = plot(ui, width, height);
+            ui.vertical(|ui| legend_ui(ui, &styles));
+            shown
+        })
+        .inner
+    } else {
+        let rows = styles.len() as f32 * (ui.spacing().interact_size.y + 2.0);
+        let height = (ui.available_height() - rows).max(80.0);
+        let shown = plot(ui, ui.available_width(), height);
+        ui.horizontal_wrapped(|ui| legend_ui(ui, &styles));
+        shown
+    };
+    if shown.response.clicked()
+        && let Some(at) = shown.inner
         && let Some(score) = nearest_score(out, chosen, at.x, at.y)
     {
         app.review.min_score = score;
     }
 }
 
-/// One PR curve and the mark of where the cut-off stops on it, under one legend entry.
-fn draw_curve(
-    plot: &mut egui_plot::PlotUi<'_>,
-    name: String,
-    curve: &[PrPoint],
-    min_score: f64,
-    color: egui::Color32,
-    width: f32,
-    (line, mark): (LineStyle, MarkerShape),
-) {
+/// The width the legend takes beside the plot: its widest entry and the spacing around it.
+fn legend_width(ui: &egui::Ui, styles: &[CurveStyle<'_>]) -> f32 {
+    let spacing = ui.spacing().item_spacing.x;
+    let widest = styles
+        .iter()
+        .map(|style| {
+            egui::WidgetText::from(RichText::new(&style.name).small())
+                .into_galley(
+                    ui,
+                    Some(egui::TextWrapMode::Extend),
+                    f32::INFINITY,
+                    egui::TextStyle::Small,
+                )
+                .size()
+                .x
+        })
+        .fold(0.0, f32::max);
+    widest + LEGEND_SAMPLE.x + 3.0 * spacing
+}
+
+/// The legend of the PR plot: a stroke of each curve's colour and style, and its name.
+fn legend_ui(ui: &mut egui::Ui, styles: &[CurveStyle<'_>]) {
+    for style in styles {
+        ui.horizontal(|ui| {
+            let (rect, _) = ui.allocate_exact_size(LEGEND_SAMPLE, egui::Sense::hover());
+            let stroke = egui::Stroke::new(style.width.min(3.0), style.color);
+            let y = rect.center().y;
+            if style.dashed {
+                ui.painter().extend(egui::Shape::dashed_line(
+                    &[rect.left_center(), rect.right_center()],
+                    stroke,
+                    5.0,
+                    4.0,
+                ));
+            } else {
+                ui.painter()
+                    .line_segment([rect.left_center(), rect.right_center()], stroke);
+            }
+            ui.painter()
+                .circle_filled(egui::pos2(rect.center().x, y), 3.5, style.color);
+            ui.label(RichText::new(&style.name).small());
+        });
+    }
+}
+
+/// One PR curve and the mark of where the cut-off stops on it.
+fn draw_curve(plot: &mut egui_plot::PlotUi<'_>, style: &CurveStyle<'_>, min_score: f64) {
     plot.line(
-        Line::new(name.clone(), PlotPoints::from(decimated(curve)))
-            .color(color)
-            .width(width)
-            .style(line)
+        Line::new(style.name.clone(), PlotPoints::from(decimated(style.curve)))
+            .color(style.color)
+            .width(style.width)
+            .style(style.line)
             // A PR curve drops vertically where false positives pile up at one recall: draw it
             // as a line, never as a filled band.
             .allow_band(false),
     );
-    if let Some(p) = at_cut_off(curve, min_score) {
+    if let Some(p) = at_cut_off(style.curve, min_score) {
         plot.points(
-            Points::new(name, [p.recall, p.precision])
-                .shape(mark)
+            Points::new(style.name.clone(), [p.recall, p.precision])
+                .shape(style.mark)
                 .radius(5.0)
                 .filled(true)
-                .color(color),
+                .color(style.color),
         );
     }
 }
