@@ -709,3 +709,61 @@ fn the_review_panel_folds_to_give_the_canvas_room() {
     assert!((unfolded - open).abs() < 1.0, "{unfolded} against {open}");
     println!("canvas at 1280×720: {open:.0} px high, {folded:.0} px folded");
 }
+
+/// "Compare with" offers what can be compared before anything else is opened: the dataset's
+/// cached model predictions and the folders opened before, read as B when chosen.
+#[test]
+fn compare_with_lists_cached_models_and_recent_folders() {
+    let dir = tempfile::tempdir().unwrap();
+    let (root, pred) = predicted_dataset(dir.path(), 2);
+    let pred_b = dir.path().join("pred-b");
+    altered_copy(&root, &pred, &pred_b);
+    // What the workbench's cache keeps for a model: a predictions folder in the dataset.
+    let cached = root.join(".stemmark/predictions/0123456789abcdef01234567");
+    Cmd::cargo_bin("stemmark")
+        .unwrap()
+        .arg("predict")
+        .arg(&root)
+        .arg("--out")
+        .arg(&cached)
+        .assert()
+        .success();
+    let mut h = open_with_predictions(&root, &pred);
+    h.state_mut()
+        .set_recent_prediction_folders(vec![pred_b.clone()]);
+    wait(&mut h, "the candidates", |a| {
+        a.compare_candidates().len() == 2
+    });
+
+    h.get_by_label("Compare with").click();
+    h.run();
+    assert!(h.query_by_label("Choose a folder…").is_some());
+    h.get_by_label_contains("Recent: pred-b").click();
+    h.step();
+    wait(&mut h, "B read", |a| {
+        a.comparison().is_some() && !a.is_reading_predictions()
+    });
+    let c = h.state().comparison().unwrap();
+    assert_eq!(h.state().source_label(c.source), "Folder: pred-b");
+    assert!(c.sequence.is_some());
+    // Opening it put it first among the recent folders, kept in the view settings.
+    assert_eq!(
+        h.state().recent_prediction_folders().first(),
+        Some(&std::fs::canonicalize(&pred_b).unwrap())
+    );
+
+    h.get_by_label("Compare with").click();
+    h.run();
+    h.get_by_label("Cached: the built-in model (2 frames)")
+        .click();
+    h.step();
+    wait(&mut h, "the cached predictions read", |a| {
+        a.comparison().is_some_and(|c| {
+            a.source_label(c.source)
+                .contains("cached the built-in model")
+        })
+    });
+    // Both are open now, so the drop-down no longer offers them as candidates.
+    assert!(h.state().compare_candidates().is_empty());
+    assert_eq!(h.state().review_folders().len(), 3);
+}

@@ -68,6 +68,8 @@ pub enum Action {
     Maps(super::maps::MapAction),
     /// What the training windows ask for.
     Train(super::train::TrainAction),
+    /// What the review panel's widgets ask for.
+    Review(super::review::ReviewAction),
 }
 
 impl Workbench {
@@ -98,6 +100,7 @@ impl Workbench {
             Action::CanvasError(text) => self.canvas_error(text),
             Action::Maps(action) => self.apply_map_action(action),
             Action::Train(action) => self.apply_train_action(action),
+            Action::Review(action) => self.apply_review(action),
         }
     }
 

@@ -394,6 +394,7 @@ impl Workbench {
             self.add_sequence.job.as_ref().map(Job::summary),
             self.review.folder_job.as_ref().map(Job::summary),
             self.review.compare_job.as_ref().map(Job::summary),
+            self.review.candidates.job().map(Job::summary),
             self.train.job.as_ref().map(super::train::TrainJob::summary),
             self.review.gallery.job().map(Job::summary),
         ]

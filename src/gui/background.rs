@@ -187,6 +187,13 @@ impl Workbench {
                 self.review.folder_input = path.display().to_string();
                 self.open_predictions_folder(path);
             }
+            PickFor::ComparePredictions => {
+                let name = path.file_name().map_or_else(
+                    || path.display().to_string(),
+                    |n| n.to_string_lossy().into(),
+                );
+                self.apply_review(super::review::ReviewAction::CompareFolder { dir: path, name });
+            }
             PickFor::Map(slot) => self.read_map_file(slot, path),
             PickFor::Model => {
                 self.model.path_input = path.display().to_string();

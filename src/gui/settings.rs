@@ -24,6 +24,8 @@ pub struct ViewSettings {
     pub sigma_px: Option<f64>,
     pub marker_radius: f32,
     pub safe_palette: bool,
+    /// Predictions folders opened in review mode, most recent first: "Compare with" offers them.
+    pub recent_predictions: Vec<PathBuf>,
 }
 
 impl Default for ViewSettings {
@@ -31,7 +33,7 @@ impl Default for ViewSettings {
         let adjust = Adjust::default();
         let markers = MarkerStyle::default();
         Self {
-            view: ViewMode::default().label().to_owned(),
+            view: ViewMode::default().name().to_owned(),
             brightness: adjust.brightness,
             contrast: adjust.contrast,
             gamma: adjust.gamma,
@@ -41,6 +43,7 @@ impl Default for ViewSettings {
             sigma_px: None,
             marker_radius: markers.radius_ui,
             safe_palette: markers.safe_palette,
+            recent_predictions: Vec::new(),
         }
     }
 }
@@ -76,7 +79,7 @@ impl ViewSettings {
     /// The settings the app shows now.
     pub fn of(app: &Workbench) -> Self {
         Self {
-            view: app.mode.label().to_owned(),
+            view: app.mode.name().to_owned(),
             brightness: app.adjust.brightness,
             contrast: app.adjust.contrast,
             gamma: app.adjust.gamma,
@@ -86,14 +89,16 @@ impl ViewSettings {
             sigma_px: Some(app.overlay.sigma_px),
             marker_radius: app.markers.radius_ui,
             safe_palette: app.markers.safe_palette,
+            recent_predictions: app.recent_prediction_folders().to_vec(),
         }
     }
 
     /// Gives the app these settings (values out of range are brought into it).
     pub fn apply_to(&self, app: &mut Workbench) {
-        if let Some(mode) = ViewMode::ALL.into_iter().find(|m| m.label() == self.view) {
+        if let Some(mode) = ViewMode::from_setting(&self.view) {
             app.mode = mode;
         }
+        app.set_recent_prediction_folders(self.recent_predictions.clone());
         let finite = |v: f32, default: f32| if v.is_finite() { v } else { default };
         let defaults = Adjust::default();
         app.adjust = Adjust {

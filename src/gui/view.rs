@@ -28,6 +28,23 @@ impl ViewMode {
             Self::Blend => "RGB/NIR blend",
         }
     }
+
+    /// Its name in the settings file, which a change of label leaves alone.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Rgb => "rgb",
+            Self::Nir => "nir",
+            Self::Ndvi => "ndvi",
+            Self::Blend => "blend",
+        }
+    }
+
+    /// The mode a settings file names: by [`Self::name`], or by the label older files kept.
+    pub fn from_setting(text: &str) -> Option<Self> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == text || m.label() == text)
+    }
 }
 
 /// How plants are drawn over the frame.

@@ -29,6 +29,7 @@ impl Workbench {
         if !self.review.open {
             return;
         }
+        self.update_compare_candidates();
         let key = self.input_key(self.review.source);
         if self.review.sequence.as_ref().is_none_or(|s| s.key != key) {
             self.review.sequence = self.rank_sequence(key.clone());

@@ -144,6 +144,7 @@ impl Workbench {
                     set.name,
                     set.seps.len()
                 );
+                self.review.candidates.remember(&set.dir);
                 self.review.folders.push(set);
                 self.review.compare = Some(SourceChoice::Folder(self.review.folders.len() - 1));
                 self.message(Level::Info, text);
@@ -158,6 +159,7 @@ impl Workbench {
                     set.seps.len(),
                     set.dir.display()
                 );
+                self.review.candidates.remember(&set.dir);
                 self.review.folders.push(set);
                 self.review.source = SourceChoice::Folder(self.review.folders.len() - 1);
                 self.review.open = true;

@@ -19,6 +19,7 @@ mod gallery;
 mod maps;
 mod overlays;
 mod panel;
+mod sources;
 
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -40,6 +41,7 @@ pub use maps::{MapChoice, ReviewMap, colorize_difference, difference_colour};
 pub(super) use overlays::paint_review_map;
 pub use panel::PR_PLOT_LABEL;
 pub(super) use panel::review_panel;
+pub use sources::{CompareCandidate, RECENT_KEPT, ReviewAction, list_candidates};
 
 /// Which predictions the review shows.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -198,6 +200,8 @@ pub struct ReviewState {
     pub compare_job: Option<Job<Result<PredictionSet, String>>>,
     /// The predictions compared with the reviewed ones, when a comparison is chosen.
     pub compare: Option<SourceChoice>,
+    /// What "Compare with" offers that is not open yet.
+    pub candidates: sources::Candidates,
     comparison: Option<Comparison>,
     /// The error the walk is at (index into [`Workbench::review_errors`]).
     pub walk: Option<usize>,
@@ -227,6 +231,7 @@ impl Default for ReviewState {
             folder_job: None,
             compare_job: None,
             compare: None,
+            candidates: sources::Candidates::default(),
             comparison: None,
             walk: None,
             gallery: Gallery::default(),
@@ -314,7 +319,7 @@ impl Workbench {
 
     /// Whether a predictions folder is being read.
     pub fn is_reading_predictions(&self) -> bool {
-        self.review.folder_job.is_some()
+        self.review.folder_job.is_some() || self.review.compare_job.is_some()
     }
 
     /// How the review names a predictions source.

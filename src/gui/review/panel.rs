@@ -10,7 +10,7 @@ use super::super::app::Workbench;
 use super::super::command::Command;
 use super::super::panels::command_button;
 use super::super::theme;
-use super::{ErrorFilter, NarrowTab, Outcomes, SourceChoice};
+use super::{ErrorFilter, NarrowTab, Outcomes, ReviewAction, SourceChoice};
 use crate::evaluation::PrPoint;
 
 /// Points of a curve drawn at most (a curve has one point per prediction).
@@ -100,22 +100,11 @@ fn header_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             })
             .response
             .labelled_by(text.id);
-        app.review.source = source;
-        let mut compare = app.review.compare.filter(|&b| b != source);
-        let text = ui.label("Compare with");
-        egui::ComboBox::from_id_salt("review_compare")
-            .selected_text(compare.map_or_else(|| "Nothing".to_owned(), |b| app.source_label(b)))
-            .width(220.0)
-            .show_ui(ui, |ui| {
-                ui.selectable_value(&mut compare, None, "Nothing");
-                for (c, name) in choices.iter().zip(&names).filter(|(c, _)| **c != source) {
-                    ui.selectable_value(&mut compare, Some(*c), name);
-                }
-            })
-            .response
-            .labelled_by(text.id)
-            .on_hover_text("A second predictions set (another model, or an older run): its curve, its Table I rows and the errors only one of the two makes");
-        app.review.compare = compare;
+        if source != app.review.source {
+            app.actions
+                .push(Action::Review(ReviewAction::Source(source)));
+        }
+        compare_ui(app, ui, &choices, &names);
         let label = ui.label("Predictions folder");
         ui.add(
             egui::TextEdit::singleline(&mut app.review.folder_input)
@@ -129,7 +118,11 @@ fn header_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         }
         if app.review.folded {
             let tip = Command::FoldReviewPanel.tooltip();
-            if ui.button("Unfold review panel").on_hover_text(tip).clicked() {
+            if ui
+                .button("Unfold review panel")
+                .on_hover_text(tip)
+                .clicked()
+            {
                 app.actions.push(Action::Command(Command::FoldReviewPanel));
             }
         } else {
@@ -137,6 +130,56 @@ fn header_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         }
         command_button(app, ui, Command::ToggleReview);
     });
+}
+
+/// "Compare with": nothing, the predictions open, then what can be opened (the dataset's cached
+/// models, recent folders) and a folder picker, so that B is one choice away.
+fn compare_ui(app: &mut Workbench, ui: &mut egui::Ui, choices: &[SourceChoice], names: &[String]) {
+    let source = app.review.source;
+    let current = app.review.compare.filter(|&b| b != source);
+    let mut chosen: Option<ReviewAction> = None;
+    let text = ui.label("Compare with");
+    egui::ComboBox::from_id_salt("review_compare")
+        .selected_text(current.map_or_else(|| "Nothing".to_owned(), |b| app.source_label(b)))
+        .width(220.0)
+        .show_ui(ui, |ui| {
+            if ui.selectable_label(current.is_none(), "Nothing").clicked() {
+                chosen = Some(ReviewAction::Compare(None));
+            }
+            for (c, name) in choices.iter().zip(names).filter(|(c, _)| **c != source) {
+                if ui.selectable_label(current == Some(*c), name).clicked() {
+                    chosen = Some(ReviewAction::Compare(Some(*c)));
+                }
+            }
+            let candidates = app.compare_candidates();
+            if !candidates.is_empty() {
+                ui.separator();
+            }
+            for c in candidates {
+                let entry = ui
+                    .selectable_label(false, &c.label)
+                    .on_hover_text(c.dir.display().to_string());
+                if entry.clicked() {
+                    chosen = Some(ReviewAction::CompareFolder {
+                        dir: c.dir.clone(),
+                        name: c.name.clone(),
+                    });
+                }
+            }
+            ui.separator();
+            if ui.selectable_label(false, "Choose a folder…").clicked() {
+                chosen = Some(ReviewAction::PickCompareFolder);
+            }
+        })
+        .response
+        .labelled_by(text.id)
+        .on_hover_text("A second predictions set (another model, or an older run): its curve, its Table I rows and the errors only one of the two makes");
+    if app.review.compare_job.is_some() {
+        ui.spinner();
+    }
+    if let Some(action) = chosen {
+        app.actions.push(Action::Review(action));
+    }
 }
 
 fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {

@@ -32,6 +32,8 @@ pub enum PickFor {
     Interchange,
     Model,
     Predictions,
+    /// A predictions folder to compare the reviewed ones with.
+    ComparePredictions,
     /// A map file for the map view.
     Map(super::maps::MapSlot),
     /// A path field of the new dataset or add sequence dialog.
