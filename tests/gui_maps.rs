@@ -258,15 +258,27 @@ fn two_maps_compared_in_the_view_agree_with_compare_maps_and_a_click_opens_the_b
     let pos = h.state().landmark_in_ui(MapSlot::B, landmark.id).unwrap();
     click_at(&mut h, pos);
     h.step();
+    h.step();
+    // The SEP the click opened is on the canvas, not behind the map window.
+    let sep = h
+        .state()
+        .ui_from_image(stemmark::geometry::Point::new(best.u_px, best.v_px))
+        .unwrap();
+    let window = h.state().maps_window_rect().unwrap();
+    assert!(h.state().canvas_rect().unwrap().contains(sep));
+    assert!(
+        !window.contains(sep),
+        "SEP at {sep:?} under the map window {window:?}"
+    );
     let key = h.state().current_key().unwrap();
     assert_eq!(
         (key.sequence.as_str(), key.frame.as_str()),
         ("E-W5", best.frame.as_str())
     );
+    // Zoomed on the SEP; centred on it unless the window covers the centre, when the canvas
+    // pans it into the part the window leaves free (checked above).
     let view = h.state().canvas_view();
     assert!(!view.fit && view.zoom >= 2.0);
-    assert!((f64::from(view.center_in_image.x) - best.u_px).abs() < 1e-3);
-    assert!((f64::from(view.center_in_image.y) - best.v_px).abs() < 1e-3);
     let highlight = h.state().map_highlight().unwrap();
     assert_eq!(
         (highlight.slot, highlight.landmark_id),

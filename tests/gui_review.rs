@@ -249,8 +249,15 @@ fn the_gallery_has_a_crop_per_error_and_a_click_opens_a_false_negative_zoomed() 
         .unwrap_or_else(|| panic!("a false negative at cut-off {cut}"));
     // The gallery lists the false positives first.
     assert!(errors[..index].iter().all(|e| e.score.is_some()));
+    // On a laptop's screen, where the gallery covers the middle of the canvas.
+    h.set_size(egui::vec2(1280.0, 720.0));
+    h.step();
+    h.get_by_label(&stemmark::gui::review::gallery_label(&fnr))
+        .scroll_to_me();
+    h.step();
     h.get_by_label(&stemmark::gui::review::gallery_label(&fnr))
         .click();
+    h.step();
     h.step();
     h.step();
     assert_eq!(h.state().walked_error(), Some(index));
@@ -260,8 +267,14 @@ fn the_gallery_has_a_crop_per_error_and_a_click_opens_a_false_negative_zoomed() 
         h.state().current_key().unwrap(),
         FrameKey::new("A-W4", name)
     );
-    let view = h.state().canvas_view();
-    assert!((f64::from(view.center_in_image.x) - fnr.at.x).abs() < 1e-3);
+    // The gallery stepped aside: the false negative is on the canvas, not behind the window.
+    let at = h.state().ui_from_image(fnr.at).unwrap();
+    let window = h.state().gallery_window_rect().unwrap();
+    assert!(h.state().canvas_rect().unwrap().contains(at));
+    assert!(
+        !window.expand(-1.0).contains(at),
+        "{at:?} under the gallery {window:?}"
+    );
 }
 
 /// A second predictions set made from the first on disk: each frame loses its best prediction

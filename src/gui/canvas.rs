@@ -18,6 +18,9 @@ pub struct CanvasView {
     pub center_in_image: Pos2,
     /// Zoom to fit whenever the canvas or the image changes size.
     pub fit: bool,
+    /// The image point the view was just sent to (an error, a landmark's SEP): floating windows
+    /// move aside from it once it is on screen ([`super::floating`]).
+    pub reveal: Option<Pos2>,
 }
 
 impl Default for CanvasView {
@@ -26,6 +29,7 @@ impl Default for CanvasView {
             zoom: 1.0,
             center_in_image: Pos2::ZERO,
             fit: true,
+            reveal: None,
         }
     }
 }
@@ -70,6 +74,15 @@ impl Transform {
 }
 
 impl CanvasView {
+    /// Centres `at` (an image point) at a zoom of at least `min_zoom`, and asks the floating
+    /// windows to leave it clear.
+    pub fn zoom_on(&mut self, at: Pos2, min_zoom: f32) {
+        self.fit = false;
+        self.zoom = self.zoom.max(min_zoom);
+        self.center_in_image = at;
+        self.reveal = Some(at);
+    }
+
     /// The zoom at which the image fits the canvas.
     pub fn fit_zoom(canvas: Vec2, width: u32, height: u32) -> f32 {
         let (w, h) = (width.max(1) as f32, height.max(1) as f32);

@@ -20,6 +20,7 @@ pub mod canvas;
 pub mod command;
 pub mod convert;
 pub mod editing;
+mod floating;
 pub mod frames;
 pub mod jobs;
 pub mod loader;

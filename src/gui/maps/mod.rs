@@ -121,6 +121,8 @@ pub struct Highlight {
 /// State of the map view.
 pub struct MapsState {
     pub open: bool,
+    /// Where the window was last drawn.
+    pub window: Option<egui::Rect>,
     /// The map files typed for A and B.
     pub path_input: [String; 2],
     maps: [Option<ShownMap>; 2],
@@ -155,6 +157,7 @@ impl Default for MapsState {
     fn default() -> Self {
         Self {
             open: false,
+            window: None,
             path_input: [String::new(), String::new()],
             maps: [None, None],
             match_radius_mm: DEFAULT_MATCH_RADIUS_MM,
@@ -173,6 +176,13 @@ impl Default for MapsState {
             next_revision: 1,
             plot_transform: None,
         }
+    }
+}
+
+impl Workbench {
+    /// Where the map view's window was last drawn.
+    pub fn maps_window_rect(&self) -> Option<egui::Rect> {
+        self.maps.open.then_some(self.maps.window?)
     }
 }
 

@@ -89,9 +89,8 @@ impl Workbench {
         if self.current != (seq, frame) {
             self.go_to(seq, frame);
         }
-        self.view.fit = false;
-        self.view.zoom = self.view.zoom.max(LANDMARK_ZOOM);
-        self.view.center_in_image = egui::pos2(u as f32, v as f32);
+        self.view
+            .zoom_on(egui::pos2(u as f32, v as f32), LANDMARK_ZOOM);
         self.maps.highlight = Some(Highlight {
             key,
             at: Point::new(u, v),

@@ -22,29 +22,34 @@ pub(in crate::gui) fn maps_window(app: &mut Workbench, ui: &mut egui::Ui) {
         return;
     }
     let mut open = true;
-    egui::Window::new("Landmark maps")
+    let mut window = egui::Window::new("Landmark maps")
         .id(egui::Id::unique("landmark_maps_window"))
         .open(&mut open)
         .default_pos(dialog_origin(ui))
         .default_size([1000.0, 640.0])
-        .vscroll(false)
-        .show(ui.ctx(), |ui| {
-            for slot in MapSlot::BOTH {
-                source_ui(app, ui, slot);
-            }
-            settings_ui(app, ui);
-            ui.separator();
-            ui.horizontal_top(|ui| {
-                ui.vertical(|ui| {
-                    ui.set_width(FIGURES_WIDTH);
-                    egui::ScrollArea::vertical()
-                        .id_salt("map_figures_scroll")
-                        .show(ui, |ui| figures_ui(app, ui));
-                });
-                ui.separator();
-                ui.vertical(|ui| super::plot::plot_ui(app, ui));
+        .vscroll(false);
+    let last = app.maps.window;
+    if let Some(pos) = app.step_aside(ui.ctx(), last) {
+        window = window.current_pos(pos);
+    }
+    let shown = window.show(ui.ctx(), |ui| {
+        for slot in MapSlot::BOTH {
+            source_ui(app, ui, slot);
+        }
+        settings_ui(app, ui);
+        ui.separator();
+        ui.horizontal_top(|ui| {
+            ui.vertical(|ui| {
+                ui.set_width(FIGURES_WIDTH);
+                egui::ScrollArea::vertical()
+                    .id_salt("map_figures_scroll")
+                    .show(ui, |ui| figures_ui(app, ui));
             });
+            ui.separator();
+            ui.vertical(|ui| super::plot::plot_ui(app, ui));
         });
+    });
+    app.maps.window = shown.map(|s| s.response.rect);
     if !open {
         app.maps.open = false;
     }

@@ -40,6 +40,7 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     super::transfer::ui(app, ui);
     super::train::train_window(app, ui);
     super::train::models_window(app, ui);
+    app.revealed();
 }
 
 /// A button for a command, with its tooltip and shortcut.

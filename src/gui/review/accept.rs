@@ -207,8 +207,7 @@ impl Workbench {
         if self.current.1 != error.frame {
             self.go_to(seq, error.frame);
         }
-        self.view.fit = false;
-        self.view.zoom = self.view.zoom.max(2.0);
-        self.view.center_in_image = egui::pos2(error.at.x as f32, error.at.y as f32);
+        self.view
+            .zoom_on(egui::pos2(error.at.x as f32, error.at.y as f32), 2.0);
     }
 }

@@ -45,6 +45,8 @@ fn crop_key(e: &ErrorRef) -> CropKey {
 #[derive(Default)]
 pub struct Gallery {
     pub open: bool,
+    /// Where the window was last drawn.
+    pub window: Option<egui::Rect>,
     /// Crops of the sequence `sequence`, by where they were cut.
     crops: HashMap<CropKey, ColorImage>,
     textures: HashMap<CropKey, TextureHandle>,
@@ -208,55 +210,60 @@ pub(in crate::gui) fn gallery_window(app: &mut Workbench, ui: &mut egui::Ui) {
     let threshold = app.review.threshold_px;
     let mut open = true;
     let mut clicked = None;
-    egui::Window::new("Error gallery")
+    let mut window = egui::Window::new("Error gallery")
         .open(&mut open)
         .default_size([760.0, 560.0])
-        .vscroll(false)
-        .show(ui.ctx(), |ui| {
-            let fp = errors.iter().filter(|e| e.score.is_some()).count();
-            ui.horizontal_wrapped(|ui| {
-                ui.label(format!(
-                    "{fp} false positives (best scored first), then {} false negatives",
-                    errors.len() - fp
-                ));
-                if let Some(job) = app.review.gallery.job() {
-                    ui.spinner();
-                    let (done, total) = job.progress().done_total();
-                    ui.label(format!("cutting crops: frame {done} of {total}"));
+        .vscroll(false);
+    let last = app.review.gallery.window;
+    if let Some(pos) = app.step_aside(ui.ctx(), last) {
+        window = window.current_pos(pos);
+    }
+    let shown = window.show(ui.ctx(), |ui| {
+        let fp = errors.iter().filter(|e| e.score.is_some()).count();
+        ui.horizontal_wrapped(|ui| {
+            ui.label(format!(
+                "{fp} false positives (best scored first), then {} false negatives",
+                errors.len() - fp
+            ));
+            if let Some(job) = app.review.gallery.job() {
+                ui.spinner();
+                let (done, total) = job.progress().done_total();
+                ui.label(format!("cutting crops: frame {done} of {total}"));
+            }
+        });
+        ui.label(
+            RichText::new(
+                "Click a crop to open it; [ and ] walk through them; A accepts a flagged one",
+            )
+            .weak(),
+        );
+        let per_row = ((ui.available_width() / (CELL + 8.0)).floor() as usize).max(1);
+        let rows = errors.len().div_ceil(per_row);
+        let names: Vec<String> = app
+            .document()
+            .and_then(|d| d.dataset.sequences.get(app.current.0))
+            .map(|s| s.frames.iter().map(|f| f.name.clone()).collect())
+            .unwrap_or_default();
+        let ctx = ui.ctx().clone();
+        egui::ScrollArea::vertical()
+            .id_salt("gallery_rows")
+            .auto_shrink([false, false])
+            .show_rows(ui, ROW, rows, |ui, range| {
+                for row in range {
+                    ui.horizontal(|ui| {
+                        for i in row * per_row..((row + 1) * per_row).min(errors.len()) {
+                            let Some(e) = errors.get(i) else { continue };
+                            let selected = app.review.walk == Some(i);
+                            let name = names.get(e.frame).map_or("", String::as_str);
+                            if cell(app, ui, &ctx, e, name, selected, threshold) {
+                                clicked = Some(i);
+                            }
+                        }
+                    });
                 }
             });
-            ui.label(
-                RichText::new(
-                    "Click a crop to open it; [ and ] walk through them; A accepts a flagged one",
-                )
-                .weak(),
-            );
-            let per_row = ((ui.available_width() / (CELL + 8.0)).floor() as usize).max(1);
-            let rows = errors.len().div_ceil(per_row);
-            let names: Vec<String> = app
-                .document()
-                .and_then(|d| d.dataset.sequences.get(app.current.0))
-                .map(|s| s.frames.iter().map(|f| f.name.clone()).collect())
-                .unwrap_or_default();
-            let ctx = ui.ctx().clone();
-            egui::ScrollArea::vertical()
-                .id_salt("gallery_rows")
-                .auto_shrink([false, false])
-                .show_rows(ui, ROW, rows, |ui, range| {
-                    for row in range {
-                        ui.horizontal(|ui| {
-                            for i in row * per_row..((row + 1) * per_row).min(errors.len()) {
-                                let Some(e) = errors.get(i) else { continue };
-                                let selected = app.review.walk == Some(i);
-                                let name = names.get(e.frame).map_or("", String::as_str);
-                                if cell(app, ui, &ctx, e, name, selected, threshold) {
-                                    clicked = Some(i);
-                                }
-                            }
-                        });
-                    }
-                });
-        });
+    });
+    app.review.gallery.window = shown.map(|s| s.response.rect);
     if !open {
         app.review.gallery.open = false;
     }

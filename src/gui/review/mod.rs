@@ -437,6 +437,14 @@ impl Workbench {
         (g.open, g.crop_count(), g.is_complete())
     }
 
+    /// Where the error gallery's window was last drawn.
+    pub fn gallery_window_rect(&self) -> Option<egui::Rect> {
+        self.review
+            .gallery
+            .open
+            .then_some(self.review.gallery.window?)
+    }
+
     /// The error the walk (or the gallery) is at.
     pub fn walked_error(&self) -> Option<usize> {
         self.review.walk
