@@ -400,6 +400,11 @@ fn frame_images_8_and_16_bit() {
     assert_eq!(&c.rgb[3 * k..3 * k + 3], [3 * 257, 2 * 257, 200 * 257]);
     assert_eq!(c.nir[k], 103);
     assert_eq!(c.channel_f32(Channel::Red)[k], 3.0 / 255.0);
+    // The pixel readout gives each file's own units: the RGB file's 3, the NIR file's 103.
+    assert_eq!(c.source_depth, [8, 16]);
+    assert_eq!(c.in_file_units(0, c.rgb[3 * k]), 3);
+    assert_eq!(c.in_file_units(1, c.nir[k]), 103);
+    assert_eq!(b.in_file_units(0, b.rgb[3 * k]), 3000);
 }
 
 #[test]

@@ -822,6 +822,7 @@ proptest! {
             width, height, bit_depth: 8,
             rgb: (0..3 * n).map(|v| (v % 256) as u16).collect(),
             nir: (0..n).map(|v| (v * 3 % 256) as u16).collect(),
+            source_depth: [8; 2],
         };
         let stacked = downsample_stack(&image, downsample);
         let planes: Vec<Vec<Vec<f64>>> = (0..4)

@@ -1362,13 +1362,21 @@ fn small_things_quit_key_symbols_plurals_and_the_view_settings_kept() {
     h.get_by_label("NDVI").click();
     h.step();
     let settings = stemmark::gui::settings::ViewSettings::of(h.state());
-    assert_eq!(settings.view, "NDVI");
+    // Kept by a stable name, not the button's label.
+    assert_eq!(settings.view, "ndvi");
     let path = dir.path().join("config/view.json");
     settings.save(&path).unwrap();
     drop(h);
     let mut app = Workbench::new(Source::Path(root)).unwrap();
     stemmark::gui::settings::ViewSettings::load(&path).apply_to(&mut app);
     assert_eq!(stemmark::gui::settings::ViewSettings::of(&app), settings);
+    // A file written before, which kept the label, still gives its view.
+    let old = stemmark::gui::settings::ViewSettings {
+        view: "RGB/NIR blend".to_owned(),
+        ..settings
+    };
+    old.apply_to(&mut app);
+    assert_eq!(stemmark::gui::settings::ViewSettings::of(&app).view, "blend");
 }
 
 #[test]
@@ -1463,4 +1471,72 @@ fn marker_colours_read_on_leaves_and_for_colour_blind_users() {
     let (_root, h) = open_generated(dir.path());
     assert!(h.query_all_by_label("Marker size").next().is_some());
     assert!(h.query_by_label("Colour-blind-safe colours").is_some());
+}
+
+/// Digits typed into a field of a floating window (the map view's Min score, Match radius) go
+/// into the field: no class shortcut fires, no frame is edited, no message appears.
+#[test]
+fn digits_typed_into_a_window_field_fire_no_shortcut() {
+    let dir = tempfile::tempdir().unwrap();
+    let (root, mut h) = open_generated(dir.path());
+    let key = h.state().current_key().unwrap();
+    let before = std::fs::read(root.join(format!(
+        "sequences/{}/annotations/{}.json",
+        key.sequence, key.frame
+    )))
+    .ok();
+    h.state_mut().queue(stemmark::gui::Command::ToggleMaps);
+    wait(&mut h, "the map view", |a| a.maps_window_rect().is_some());
+    h.get_by_label_contains("Model's cut-off").click();
+    h.step();
+    h.step();
+    let messages = h.state().messages().len();
+    let class = h.state().current_class_name();
+    // The map window's number boxes: the match radius slider's, then Min score.
+    let window = h.state().maps_window_rect().unwrap();
+    let boxes: Vec<egui::Rect> = h
+        .query_all(egui_kittest::kittest::By::new().role(egui::accesskit::Role::SpinButton))
+        .map(|n| n.rect())
+        .filter(|r| window.contains_rect(*r))
+        .collect();
+    assert_eq!(boxes.len(), 2, "{boxes:?}");
+    for rect in boxes {
+        h.event(egui::Event::PointerButton {
+            pos: rect.center(),
+            button: egui::PointerButton::Primary,
+            pressed: true,
+            modifiers: egui::Modifiers::NONE,
+        });
+        h.event(egui::Event::PointerButton {
+            pos: rect.center(),
+            button: egui::PointerButton::Primary,
+            pressed: false,
+            modifiers: egui::Modifiers::NONE,
+        });
+        h.step();
+        h.step();
+        for digit in [egui::Key::Num5, egui::Key::Num2] {
+            h.key_press(digit);
+            h.event(egui::Event::Text(digit.symbol_or_name().to_owned()));
+            h.step();
+        }
+        h.key_press(egui::Key::Enter);
+        h.step();
+    }
+    assert_eq!(
+        h.state().current_class_name(),
+        class,
+        "a class shortcut fired"
+    );
+    let new: Vec<_> = h.state().messages()[messages..]
+        .iter()
+        .map(|m| m.text.clone())
+        .collect();
+    assert!(new.is_empty(), "{new:?}");
+    let after = std::fs::read(root.join(format!(
+        "sequences/{}/annotations/{}.json",
+        key.sequence, key.frame
+    )))
+    .ok();
+    assert_eq!(before, after);
 }

@@ -117,6 +117,14 @@ fn a_new_dataset_and_a_sequence_from_two_folders_through_the_dialogs() {
     });
     assert!(h.state().document().is_some(), "{:?}", messages(&h));
     assert!(!h.state().new_dataset_dialog().open);
+    // The canvas says what the new, empty dataset needs, not "No dataset open".
+    assert!(
+        h.state()
+            .canvas_placeholder()
+            .starts_with("This dataset has no frames yet"),
+        "{}",
+        h.state().canvas_placeholder()
+    );
     let dataset = Dataset::open(&root).unwrap();
     assert_eq!(dataset.meta.name, "my field");
     assert_eq!(dataset.meta.gsd_mm_per_px, Some(0.3));

@@ -86,6 +86,7 @@ fn gradient_frame(width: u32, height: u32) -> FrameImage {
         bit_depth: 8,
         rgb,
         nir,
+        source_depth: [8; 2],
     }
 }
 

@@ -27,5 +27,6 @@ pub fn demo_frame() -> Option<FrameImage> {
         bit_depth: frame.bit_depth,
         rgb: frame.rgb,
         nir: frame.nir,
+        source_depth: [frame.bit_depth; 2],
     })
 }

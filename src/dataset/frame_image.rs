@@ -20,6 +20,9 @@ pub struct FrameImage {
     pub rgb: Vec<u16>,
     /// `width * height` values.
     pub nir: Vec<u16>,
+    /// The bit depths of the RGB and the NIR file as read: a file shallower than `bit_depth` was
+    /// widened to it (v × 257), and a pixel readout gives its values in the file's own units.
+    pub source_depth: [u8; 2],
 }
 
 /// One of the four input channels of a frame.
@@ -37,6 +40,21 @@ impl Channel {
 }
 
 impl FrameImage {
+    /// A value of channel group `which` (0: RGB, 1: NIR) in the units of the file it came from:
+    /// a value widened from an 8-bit file back to 0–255.
+    pub fn in_file_units(&self, which: usize, value: u16) -> u16 {
+        let depth = self
+            .source_depth
+            .get(which)
+            .copied()
+            .unwrap_or(self.bit_depth);
+        if depth < self.bit_depth {
+            value / 257
+        } else {
+            value
+        }
+    }
+
     pub fn size(&self) -> ImageSize {
         ImageSize {
             width: self.width,
@@ -107,6 +125,7 @@ pub fn load_frame_image(frame: &Frame) -> Result<FrameImage, DatasetError> {
         bit_depth,
         rgb: widen(rgb, rgb_depth),
         nir: widen(nir, nir_depth),
+        source_depth: [rgb_depth, nir_depth],
     })
 }
 

@@ -479,6 +479,7 @@ mod tests {
             bit_depth: 8,
             rgb: (0..3 * n).map(|v| (v * 7 % 256) as u16).collect(),
             nir: (0..n).map(|v| (v * 13 % 256) as u16).collect(),
+            source_depth: [8; 2],
         }
     }
 

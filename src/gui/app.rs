@@ -419,6 +419,11 @@ impl Workbench {
             .map_or(&[][..], |d| d.dataset.meta.classes.as_slice())
     }
 
+    /// The name of the class new plants get.
+    pub fn current_class_name(&self) -> Option<String> {
+        self.current_class().map(|c| c.name.clone())
+    }
+
     pub(super) fn current_class(&self) -> Option<&ClassDef> {
         self.classes().get(self.class_index)
     }

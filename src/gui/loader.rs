@@ -352,6 +352,7 @@ mod tests {
             bit_depth: 8,
             rgb: vec![0; pixels * 3],
             nir: vec![0; pixels],
+            source_depth: [8; 2],
         }))
     }
 

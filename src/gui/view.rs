@@ -256,6 +256,7 @@ mod tests {
             bit_depth,
             rgb: [rgb, rgb].concat(),
             nir: vec![nir, nir],
+            source_depth: [bit_depth; 2],
         }
     }
 

@@ -127,8 +127,9 @@ fn source_ui(app: &mut Workbench, ui: &mut egui::Ui, slot: MapSlot) {
 
 fn settings_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     ui.horizontal_wrapped(|ui| {
-        ui.label("Match radius (mm)");
+        let label = ui.label("Match radius (mm)");
         ui.add(egui::Slider::new(&mut app.maps.match_radius_mm, 1.0..=200.0).step_by(0.5))
+            .labelled_by(label.id)
             .on_hover_text(
                 "Landmarks of A and B at most this far apart may match (the paper's 70 mm)",
             );
@@ -148,12 +149,13 @@ fn settings_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             .response
             .on_hover_text("For maps built here: how SEPs of different frames become one plant");
         if app.maps.merge == MergeMethod::Paper {
-            ui.label("Merge radius (mm)");
+            let label = ui.label("Merge radius (mm)");
             ui.add(
                 egui::DragValue::new(&mut app.maps.merge_radius_mm)
                     .range(0.0..=100.0)
                     .speed(0.1),
             )
+            .labelled_by(label.id)
             .on_hover_text(
                 "For maps built here: SEPs of different frames closer than this are one plant",
             );
@@ -175,12 +177,13 @@ fn settings_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     .to_owned(),
             });
         if !app.maps.use_model_cut_off {
-            ui.label("Min score");
+            let label = ui.label("Min score");
             ui.add(
                 egui::DragValue::new(&mut app.maps.min_score)
                     .range(0.0..=1.0)
                     .speed(0.01),
             )
+            .labelled_by(label.id)
             .on_hover_text(
                 "For maps built from predictions: detections scored below this are left out",
             );

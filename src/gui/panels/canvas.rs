@@ -19,11 +19,7 @@ pub(super) fn canvas_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     let painter = ui.painter_at(rect);
     let Some(size) = app.current_annotation().map(|a| a.image) else {
         app.transform = None;
-        let text = if app.is_opening() {
-            "Opening…"
-        } else {
-            "No dataset open"
-        };
+        let text = app.canvas_placeholder();
         painter.text(
             rect.center(),
             Align2::CENTER_CENTER,
@@ -484,4 +480,29 @@ fn ndvi_legend(painter: &egui::Painter, rect: Rect) {
         &[(0.0, "-1"), (0.5, "0"), (1.0, "1")],
         "NDVI",
     );
+}
+
+impl Workbench {
+    /// What the canvas says while it has no frame to show.
+    pub fn canvas_placeholder(&self) -> &'static str {
+        let frames = self.document().map(|d| {
+            d.dataset
+                .sequences
+                .iter()
+                .map(|s| s.frames.len())
+                .sum::<usize>()
+        });
+        if self.is_opening() {
+            "Opening…"
+        } else {
+            match frames {
+                None => "No dataset open",
+                Some(0) => {
+                    "This dataset has no frames yet: add a sequence of its images (File › Add \
+                     sequence…)"
+                }
+                Some(_) => "Loading the frame…",
+            }
+        }
+    }
 }

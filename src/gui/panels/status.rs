@@ -28,8 +28,16 @@ pub(super) fn status_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     let i = (row * t.image.width + col) as usize;
                     let rgb = t.image.rgb.get(i * 3..i * 3 + 3);
                     let nir = t.image.nir.get(i);
-                    if let (Some([r, g, b]), Some(n)) = (rgb.map(|c| [c[0], c[1], c[2]]), nir) {
-                        ui.label(format!("R {r} G {g} B {b} NIR {n}"));
+                    if let (Some([r, g, b]), Some(&n)) = (rgb.map(|c| [c[0], c[1], c[2]]), nir) {
+                        // Each file's own units: an 8-bit RGB beside a 16-bit NIR reads 0–255.
+                        let image = &t.image;
+                        let [r, g, b] = [r, g, b].map(|v| image.in_file_units(0, v));
+                        let n = image.in_file_units(1, n);
+                        ui.label(format!("R {r} G {g} B {b} NIR {n}"))
+                            .on_hover_text(format!(
+                                "Pixel values as stored: RGB {}-bit, NIR {}-bit",
+                                image.source_depth[0], image.source_depth[1]
+                            ));
                     }
                 }
                 if app.predictions_shown()

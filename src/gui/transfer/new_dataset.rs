@@ -286,11 +286,45 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 .on_hover_text("A camera looking straight down; landmark maps need it");
             if d.camera {
                 ui.indent("camera", |ui| {
-                    field_ui(ui, "Height (m)", &mut d.camera_height_m, "0.9", 80.0);
-                    field_ui(ui, "Focal length x (px)", &mut d.fx_px, "3000", 80.0);
-                    field_ui(ui, "Focal length y (px)", &mut d.fy_px, "as x", 80.0);
-                    field_ui(ui, "Principal point x (px)", &mut d.cx_px, "648", 80.0);
-                    field_ui(ui, "Principal point y (px)", &mut d.cy_px, "483", 80.0);
+                    // Examples, never defaults: every camera differs, so the hints say "e.g."
+                    // and which fields must be filled.
+                    ui.label(
+                        egui::RichText::new(
+                            "Required: height, focal length x and principal point (from the \
+                             camera's calibration)",
+                        )
+                        .weak(),
+                    );
+                    let w = 110.0;
+                    field_ui(
+                        ui,
+                        "Height (m)",
+                        &mut d.camera_height_m,
+                        "required, e.g. 0.9",
+                        w,
+                    );
+                    field_ui(
+                        ui,
+                        "Focal length x (px)",
+                        &mut d.fx_px,
+                        "required, e.g. 3000",
+                        w,
+                    );
+                    field_ui(ui, "Focal length y (px)", &mut d.fy_px, "empty: as x", w);
+                    field_ui(
+                        ui,
+                        "Principal point x (px)",
+                        &mut d.cx_px,
+                        "required, e.g. 648",
+                        w,
+                    );
+                    field_ui(
+                        ui,
+                        "Principal point y (px)",
+                        &mut d.cy_px,
+                        "required, e.g. 483",
+                        w,
+                    );
                 });
             }
             ui.horizontal(|ui| {
