@@ -1376,7 +1376,10 @@ fn small_things_quit_key_symbols_plurals_and_the_view_settings_kept() {
         ..settings
     };
     old.apply_to(&mut app);
-    assert_eq!(stemmark::gui::settings::ViewSettings::of(&app).view, "blend");
+    assert_eq!(
+        stemmark::gui::settings::ViewSettings::of(&app).view,
+        "blend"
+    );
 }
 
 #[test]

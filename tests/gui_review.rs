@@ -322,6 +322,17 @@ fn altered_copy(root: &Path, pred: &Path, out: &Path) {
     }
 }
 
+/// Opens `pred_b` as a second folder through the panel's typed path, and reviews the first.
+fn open_second_folder(h: &mut Harness<'static, Workbench>, pred_b: &Path) {
+    h.state_mut()
+        .set_review_folder(&pred_b.display().to_string());
+    h.state_mut().queue(Command::OpenPredictions);
+    wait(h, "the second folder", |a| {
+        !a.is_reading_predictions() && a.review_folders().len() == 2
+    });
+    h.state_mut().set_review_source(SourceChoice::Folder(0));
+}
+
 #[test]
 fn two_predictions_sets_compared_curve_table_and_the_errors_only_one_makes() {
     use egui_kittest::kittest::Queryable;
@@ -331,13 +342,7 @@ fn two_predictions_sets_compared_curve_table_and_the_errors_only_one_makes() {
     let pred_b = dir.path().join("pred-b");
     altered_copy(&root, &pred, &pred_b);
     let mut h = open_with_predictions(&root, &pred);
-    h.state_mut()
-        .set_review_folder(&pred_b.display().to_string());
-    h.state_mut().queue(Command::OpenPredictions);
-    wait(&mut h, "the second folder", |a| {
-        !a.is_reading_predictions() && a.review_folders().len() == 2
-    });
-    h.state_mut().set_review_source(SourceChoice::Folder(0));
+    open_second_folder(&mut h, &pred_b);
     let (t, cut) = (12.0, 0.1);
     h.state_mut().set_review_cut(t, cut);
     h.step();
@@ -650,13 +655,7 @@ fn the_pr_legend_leaves_the_plot_clear() {
     for (width, height) in [(1280.0, 720.0), (1600.0, 1100.0)] {
         let mut h = open_with_predictions(&root, &pred);
         h.set_size(egui::vec2(width, height));
-        h.state_mut()
-            .set_review_folder(&pred_b.display().to_string());
-        h.state_mut().queue(Command::OpenPredictions);
-        wait(&mut h, "the second folder", |a| {
-            !a.is_reading_predictions() && a.review_folders().len() == 2
-        });
-        h.state_mut().set_review_source(SourceChoice::Folder(0));
+        open_second_folder(&mut h, &pred_b);
         h.state_mut()
             .set_review_compare(Some(SourceChoice::Folder(1)));
         h.step();
