@@ -150,6 +150,19 @@ fn round_trip_gt_detect_eval_on_a_synthetic_dataset() {
         .arg(tmp.path().join("r3"))
         .assert()
         .code(2);
+    // A cut-off that is not a number is refused before anything is written.
+    stemmark()
+        .arg("eval")
+        .arg(&data)
+        .arg(&pred)
+        .args(["--cut-off", "NaN", "--out"])
+        .arg(tmp.path().join("r4"))
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains(
+            "--cut-off: the score cut-off NaN is not a finite",
+        ));
+    assert!(!tmp.path().join("r4").exists());
 }
 
 #[test]

@@ -435,11 +435,6 @@ pub fn eval(args: &EvalArgs, ui: &Ui) -> Result<crate::report::Report> {
     }
     let annotations = load_annotations(&dataset, &sequences, ui)?;
 
-    if let Some(cut) = args.cut_off
-        && !cut.is_finite()
-    {
-        bail!("--cut-off {cut}: give a finite score");
-    }
     let mut inputs: Vec<SequenceInput> = Vec::new();
     let mut skipped = 0usize;
     let mut unpredicted_sequences = 0usize;
@@ -523,7 +518,10 @@ pub fn eval(args: &EvalArgs, ui: &Ui) -> Result<crate::report::Report> {
         table_threshold,
         cut_off: args.cut_off,
     };
-    let report = crate::report::build_report(&input)?;
+    let report = crate::report::build_report(&input).map_err(|e| match e {
+        crate::report::ReportError::CutOff(_) => anyhow::anyhow!("--cut-off: {e}"),
+        e => e.into(),
+    })?;
     prepare_output_dir(&args.out, REPORT_MARKER, "eval")?;
     let written = crate::report::write_report(&report, &args.out)?;
     finish_output_dir(&args.out, "eval")?;

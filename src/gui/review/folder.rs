@@ -53,7 +53,10 @@ fn map_path(dir: &Path, source: Option<&str>) -> Option<PathBuf> {
 /// Reads every predictions file of `dir` (the layout `stemmark predict` and `detect` write) for
 /// the frames of `dataset`. Files naming frames the dataset does not have are left out and
 /// counted in the log; a folder with none of the dataset's frames is an error.
+/// The set's `dir` is canonical, so that the UI can tell folders apart by equality.
 pub fn read(dataset: &Dataset, dir: &Path) -> Result<PredictionSet, String> {
+    let canonical = std::fs::canonicalize(dir);
+    let dir = canonical.as_deref().unwrap_or(dir);
     let (index, unknown_sequences) =
         crate::predictions::load_index(dataset, dir).map_err(|e| e.to_string())?;
     let mut seps = HashMap::new();

@@ -22,7 +22,10 @@ pub struct CompareCandidate {
     pub label: String,
     /// The name the review's lists give it once opened.
     pub name: String,
+    /// Canonical, as an opened set's folder is.
     pub dir: PathBuf,
+    /// The model cache key, for a cached model's predictions.
+    pub cache_key: Option<String>,
 }
 
 /// What a review panel widget asks for; applied by [`Workbench::apply_review`].
@@ -57,16 +60,17 @@ impl Candidates {
     }
 
     /// Puts `dir` first in the recent folders.
+    /// `dir` is an opened set's folder, canonical already ([`super::folder::read`]).
     pub fn remember(&mut self, dir: &Path) {
-        let dir = std::fs::canonicalize(dir).unwrap_or_else(|_| dir.to_owned());
-        self.recent.retain(|d| *d != dir);
-        self.recent.insert(0, dir);
+        self.recent.retain(|d| d != dir);
+        self.recent.insert(0, dir.to_owned());
         self.recent.truncate(RECENT_KEPT);
     }
 }
 
 /// The cached models' predictions in the dataset at `root`, then the `recent` folders that
-/// still exist and are not among them, each labelled with where it comes from.
+/// still exist and are not among them, each labelled with where it comes from. Every folder is
+/// made canonical here, in the job, so that the UI compares them by equality.
 pub fn list_candidates(root: &Path, recent: &[PathBuf]) -> Vec<CompareCandidate> {
     let cache = root
         .join(crate::annotate::changes::STATE_DIR)
@@ -77,6 +81,7 @@ pub fn list_candidates(root: &Path, recent: &[PathBuf]) -> Vec<CompareCandidate>
         .flatten()
         .map(|entry| entry.path())
         .filter(|dir| dir.join(PREDICT_MARKER).is_file())
+        .filter_map(|dir| std::fs::canonicalize(dir).ok())
         .map(|dir| (cached_model_name(&dir), dir))
         .collect();
     cached.sort();
@@ -87,13 +92,16 @@ pub fn list_candidates(root: &Path, recent: &[PathBuf]) -> Vec<CompareCandidate>
             CompareCandidate {
                 label: format!("Cached: {model} ({frames} frames)"),
                 name: format!("cached {model}"),
+                cache_key: dir.file_name().map(|n| n.to_string_lossy().into_owned()),
                 dir,
             }
         })
         .collect();
     for dir in recent {
-        let known = out.iter().any(|c| same_dir(&c.dir, dir));
-        if known || !dir.is_dir() {
+        let Ok(dir) = std::fs::canonicalize(dir) else {
+            continue; // Gone.
+        };
+        if out.iter().any(|c| c.dir == dir) || !dir.is_dir() {
             continue;
         }
         let name = dir
@@ -102,7 +110,8 @@ pub fn list_candidates(root: &Path, recent: &[PathBuf]) -> Vec<CompareCandidate>
         out.push(CompareCandidate {
             label: format!("Recent: {name} ({})", dir.display()),
             name,
-            dir: dir.clone(),
+            dir,
+            cache_key: None,
         });
     }
     out
@@ -137,10 +146,6 @@ fn predicted_frames(dir: &Path) -> usize {
         .count()
 }
 
-fn same_dir(a: &Path, b: &Path) -> bool {
-    a == b || std::fs::canonicalize(a).ok() == std::fs::canonicalize(b).ok()
-}
-
 impl Workbench {
     /// Applies what a review panel widget asked for.
     pub(in crate::gui) fn apply_review(&mut self, action: ReviewAction) {
@@ -148,11 +153,7 @@ impl Workbench {
             ReviewAction::Source(source) => self.review.source = source,
             ReviewAction::Compare(source) => self.review.compare = source,
             ReviewAction::CompareFolder { dir, name } => {
-                let open = self
-                    .review
-                    .folders
-                    .iter()
-                    .position(|f| same_dir(&f.dir, &dir));
+                let open = self.review.folders.iter().position(|f| f.dir == dir);
                 match open {
                     Some(i) => self.review.compare = Some(SourceChoice::Folder(i)),
                     None => self.open_predictions_to_compare(dir, name),
@@ -198,15 +199,13 @@ impl Workbench {
     /// What "Compare with" offers beyond the open predictions: the candidates not open yet
     /// (and not the cache of the model in use, which is "Model in use").
     pub fn compare_candidates(&self) -> Vec<&CompareCandidate> {
-        let in_use = self.model().zip(self.doc.as_ref()).map(|(m, d)| {
-            crate::predictions::cache::model_cache_dir(&d.dataset.root, &m.cache_key)
-        });
+        let in_use = self.model().map(|m| m.cache_key.as_str());
         self.review
             .candidates
             .listed
             .iter()
-            .filter(|c| in_use.as_ref().is_none_or(|dir| !same_dir(dir, &c.dir)))
-            .filter(|c| !self.review.folders.iter().any(|f| same_dir(&f.dir, &c.dir)))
+            .filter(|c| in_use.is_none() || c.cache_key.as_deref() != in_use)
+            .filter(|c| !self.review.folders.iter().any(|f| f.dir == c.dir))
             .collect()
     }
 
@@ -255,7 +254,9 @@ mod tests {
                 format!("Recent: pred-old ({})", recent.display())
             ]
         );
-        assert_eq!(listed[0].dir, cache);
+        assert_eq!(listed[0].dir, std::fs::canonicalize(&cache).unwrap());
+        assert_eq!(listed[0].cache_key.as_deref(), Some("0123abcd"));
+        assert_eq!(listed[1].dir, std::fs::canonicalize(&recent).unwrap());
     }
 
     #[test]
