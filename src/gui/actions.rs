@@ -64,6 +64,8 @@ pub enum Action {
     GoToError(usize),
     /// An error to show over the canvas.
     CanvasError(String),
+    /// Pan the canvas so that this image point is at its centre.
+    CenterView(egui::Pos2),
     /// What the map view's widgets ask for.
     Maps(super::maps::MapAction),
     /// What the training windows ask for.
@@ -98,6 +100,7 @@ impl Workbench {
             Action::CancelModelRun => self.cancel_model_run(),
             Action::GoToError(index) => self.go_to_error(index),
             Action::CanvasError(text) => self.canvas_error(text),
+            Action::CenterView(at) => self.view.center_in_image = at,
             Action::Maps(action) => self.apply_map_action(action),
             Action::Train(action) => self.apply_train_action(action),
             Action::Review(action) => self.apply_review(action),

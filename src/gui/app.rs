@@ -481,7 +481,7 @@ impl Workbench {
         self.update_texture(&ctx);
         self.update_overlay(&ctx);
         self.update_prediction_overlay(&ctx);
-        self.update_review();
+        self.update_review(&ctx);
         self.update_review_map(&ctx);
         self.update_maps();
         self.update_title(&ctx);

@@ -6,6 +6,7 @@
 
 use egui::{Pos2, Rect, Vec2};
 
+use super::actions::Action;
 use super::app::Workbench;
 
 /// Half the side of the square kept clear around the point, in UI points: a gallery crop's
@@ -77,8 +78,14 @@ impl Workbench {
     /// Keeps the point the view was just sent to clear of a floating window last drawn at
     /// `last`, once that point is on screen: the window's new position where it can move off the
     /// point; where it cannot (too large for the room beside the point), the canvas pans the
-    /// point into the largest part the window leaves uncovered, and the window stays.
-    pub(super) fn step_aside(&mut self, ctx: &egui::Context, last: Option<Rect>) -> Option<Pos2> {
+    /// point into the largest part the window leaves uncovered (an action pushed into `out`),
+    /// and the window stays.
+    pub(super) fn step_aside(
+        &self,
+        ctx: &egui::Context,
+        last: Option<Rect>,
+        out: &mut Vec<Action>,
+    ) -> Option<Pos2> {
         let at = self.view.reveal?;
         let t = self.transform?;
         let window = last?;
@@ -93,7 +100,9 @@ impl Workbench {
         }
         match free_spot(t.canvas_in_ui, window) {
             Some(spot) => {
-                self.view.center_in_image = at - (spot - t.canvas_in_ui.center()) / t.zoom;
+                out.push(Action::CenterView(
+                    at - (spot - t.canvas_in_ui.center()) / t.zoom,
+                ));
                 None
             }
             None => Some(moved),

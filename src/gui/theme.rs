@@ -150,6 +150,8 @@ pub const PR_CURVES: [Color32; 4] = [
     Color32::from_rgb(0, 158, 115),
     Color32::from_rgb(204, 121, 167),
 ];
+/// The error gallery's crop pixels outside the frame, and a crop not cut yet: dark grey.
+pub const GALLERY_OUTSIDE: Color32 = Color32::from_gray(40);
 
 // The map view: maps A and B in two Okabe–Ito colours (and two marker shapes), the lines joining
 // matched pairs, the footprint of the frame on screen, and the landmark clicked.

@@ -29,9 +29,11 @@ pub(in crate::gui) fn maps_window(app: &mut Workbench, ui: &mut egui::Ui) {
         .default_size([1000.0, 640.0])
         .vscroll(false);
     let last = app.maps.window;
-    if let Some(pos) = app.step_aside(ui.ctx(), last) {
+    let mut pan = Vec::new();
+    if let Some(pos) = app.step_aside(ui.ctx(), last, &mut pan) {
         window = window.current_pos(pos);
     }
+    app.actions.extend(pan);
     let shown = window.show(ui.ctx(), |ui| {
         for slot in MapSlot::BOTH {
             source_ui(app, ui, slot);

@@ -30,12 +30,17 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     egui::Panel::right("inspector")
         .default_size(260.0)
         .show(ui, |ui| side::side_ui(app, ui));
-    super::review::review_panel(app, ui);
+    // Review mode's panels read the state and push their actions; nothing else.
+    let mut out = std::mem::take(&mut app.actions);
+    super::review::review_panel(app, ui, &mut out);
+    app.actions = out;
     egui::CentralPanel::default()
         .frame(egui::Frame::NONE.fill(theme::CANVAS_BACKGROUND))
         .show(ui, |ui| canvas::canvas_ui(app, ui));
     status::help_ui(app, ui);
-    super::review::gallery_window(app, ui);
+    let mut out = std::mem::take(&mut app.actions);
+    super::review::gallery_window(app, ui, &mut out);
+    app.actions = out;
     super::maps::maps_window(app, ui);
     super::transfer::ui(app, ui);
     super::train::train_window(app, ui);
@@ -45,12 +50,18 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
 
 /// A button for a command, with its tooltip and shortcut.
 pub(crate) fn command_button(app: &mut Workbench, ui: &mut egui::Ui, command: Command) {
+    push_command_button(&mut app.actions, ui, command);
+}
+
+/// A button for a command, with its tooltip and shortcut, for a panel drawn from read-only
+/// state: a click pushes the command into `out`.
+pub(crate) fn push_command_button(out: &mut Vec<Action>, ui: &mut egui::Ui, command: Command) {
     let mut tip = command.tooltip();
     if let Some(keys) = command.shortcut_text(ui.ctx()) {
         tip = format!("{tip} ({keys})");
     }
     if ui.button(command.label()).on_hover_text(tip).clicked() {
-        app.actions.push(Action::Command(command));
+        out.push(Action::Command(command));
     }
 }
 

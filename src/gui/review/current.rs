@@ -16,7 +16,7 @@ use super::{
 impl Workbench {
     /// Sets the thresholds of a newly opened dataset, and recomputes what is stale. Called once
     /// per UI frame, after the actions.
-    pub(in crate::gui) fn update_review(&mut self) {
+    pub(in crate::gui) fn update_review(&mut self, ctx: &egui::Context) {
         self.poll_review_folder();
         let Some(doc) = &self.doc else {
             return;
@@ -62,7 +62,7 @@ impl Workbench {
             self.review.table = Some(self.table(table_key));
         }
         self.update_model_comparison();
-        self.update_gallery();
+        self.update_gallery(ctx);
     }
 
     /// What identifies the inputs of `source`'s ranking of the sequence on screen.

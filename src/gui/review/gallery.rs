@@ -6,7 +6,8 @@
 //!
 //! Crops are cut in a job (one decode per frame) and kept by (frame, position) while the
 //! sequence stays on screen, so moving a slider only cuts the crops of errors not seen before;
-//! textures are made for the rows on screen only.
+//! each crop becomes a texture when it comes in, after the panels are drawn, so that drawing the
+//! window only reads the state.
 
 use std::collections::{HashMap, HashSet};
 use std::sync::mpsc;
@@ -19,7 +20,7 @@ use super::super::jobs::{Job, take_finished};
 use super::super::messages::Level;
 use super::super::theme;
 use super::super::view::Adjust;
-use super::ErrorRef;
+use super::{ErrorRef, ReviewAction};
 use crate::dataset::{Frame, load_frame_image};
 use crate::geometry::Point;
 
@@ -47,9 +48,9 @@ pub struct Gallery {
     pub open: bool,
     /// Where the window was last drawn.
     pub window: Option<egui::Rect>,
-    /// Crops of the sequence `sequence`, by where they were cut.
-    crops: HashMap<CropKey, ColorImage>,
-    textures: HashMap<CropKey, TextureHandle>,
+    /// Crops of the sequence `sequence`, by where they were cut, as textures (uploaded when
+    /// they come in, after the panels are drawn).
+    crops: HashMap<CropKey, TextureHandle>,
     sequence: Option<(usize, u64)>,
     /// Crops asked for and not answered yet.
     pending: HashSet<CropKey>,
@@ -90,7 +91,7 @@ pub fn maybe_missed(e: &ErrorRef, threshold_px: f64) -> bool {
 }
 
 /// Cuts a crop of `CROP_PX` around `at` from an image, RGB scaled by the image's range; pixels
-/// outside the image are dark grey.
+/// outside the image are [`theme::GALLERY_OUTSIDE`].
 fn cut(image: &crate::dataset::FrameImage, at: Point) -> ColorImage {
     let lut = Adjust::default().lut(image.max_value());
     let look = |v: u16| lut.get(usize::from(v)).copied().unwrap_or(255);
@@ -109,7 +110,7 @@ fn cut(image: &crate::dataset::FrameImage, at: Point) -> ColorImage {
                 .flatten();
             pixels.push(match rgb {
                 Some(c) => egui::Color32::from_rgb(look(c[0]), look(c[1]), look(c[2])),
-                None => egui::Color32::from_gray(40),
+                None => theme::GALLERY_OUTSIDE,
             });
         }
     }
@@ -117,12 +118,18 @@ fn cut(image: &crate::dataset::FrameImage, at: Point) -> ColorImage {
 }
 
 impl Workbench {
-    /// Asks for the crops of the errors that have none, in a job, and collects finished ones.
-    pub(super) fn update_gallery(&mut self) {
+    /// Asks for the crops of the errors that have none, in a job, and collects finished ones
+    /// as textures.
+    pub(super) fn update_gallery(&mut self, ctx: &egui::Context) {
         if let Some(rx) = &self.review.gallery.results {
             while let Ok((key, image)) = rx.try_recv() {
                 self.review.gallery.pending.remove(&key);
-                self.review.gallery.crops.insert(key, image);
+                let texture = ctx.load_texture(
+                    format!("gallery-{}-{}-{}", key.0, key.1, key.2),
+                    image,
+                    TextureOptions::NEAREST,
+                );
+                self.review.gallery.crops.insert(key, texture);
             }
         }
         match take_finished(&mut self.review.gallery.job) {
@@ -201,8 +208,8 @@ impl Workbench {
     }
 }
 
-/// The gallery window.
-pub(in crate::gui) fn gallery_window(app: &mut Workbench, ui: &mut egui::Ui) {
+/// The gallery window: it reads the state and pushes what a click asks for into `out`.
+pub(in crate::gui) fn gallery_window(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     if !(app.review.open && app.review.gallery.open) {
         return;
     }
@@ -215,7 +222,7 @@ pub(in crate::gui) fn gallery_window(app: &mut Workbench, ui: &mut egui::Ui) {
         .default_size([760.0, 560.0])
         .vscroll(false);
     let last = app.review.gallery.window;
-    if let Some(pos) = app.step_aside(ui.ctx(), last) {
+    if let Some(pos) = app.step_aside(ui.ctx(), last, out) {
         window = window.current_pos(pos);
     }
     let shown = window.show(ui.ctx(), |ui| {
@@ -244,7 +251,6 @@ pub(in crate::gui) fn gallery_window(app: &mut Workbench, ui: &mut egui::Ui) {
             .and_then(|d| d.dataset.sequences.get(app.current.0))
             .map(|s| s.frames.iter().map(|f| f.name.clone()).collect())
             .unwrap_or_default();
-        let ctx = ui.ctx().clone();
         egui::ScrollArea::vertical()
             .id_salt("gallery_rows")
             .auto_shrink([false, false])
@@ -255,7 +261,7 @@ pub(in crate::gui) fn gallery_window(app: &mut Workbench, ui: &mut egui::Ui) {
                             let Some(e) = errors.get(i) else { continue };
                             let selected = app.review.walk == Some(i);
                             let name = names.get(e.frame).map_or("", String::as_str);
-                            if cell(app, ui, &ctx, e, name, selected, threshold) {
+                            if cell(&app.review.gallery, ui, e, name, selected, threshold) {
                                 clicked = Some(i);
                             }
                         }
@@ -263,12 +269,15 @@ pub(in crate::gui) fn gallery_window(app: &mut Workbench, ui: &mut egui::Ui) {
                 }
             });
     });
-    app.review.gallery.window = shown.map(|s| s.response.rect);
+    let rect = shown.map(|s| s.response.rect);
+    if rect != app.review.gallery.window {
+        out.push(Action::Review(ReviewAction::GalleryShown(rect)));
+    }
     if !open {
-        app.review.gallery.open = false;
+        out.push(Action::Review(ReviewAction::CloseGallery));
     }
     if let Some(i) = clicked {
-        app.actions.push(Action::GoToError(i));
+        out.push(Action::GoToError(i));
     }
 }
 
@@ -289,27 +298,14 @@ pub fn gallery_label(e: &ErrorRef) -> String {
 
 /// One crop with its caption; true when clicked.
 fn cell(
-    app: &mut Workbench,
+    gallery: &Gallery,
     ui: &mut egui::Ui,
-    ctx: &egui::Context,
     e: &ErrorRef,
     frame_name: &str,
     selected: bool,
     threshold: f64,
 ) -> bool {
-    let key = crop_key(e);
-    let gallery = &mut app.review.gallery;
-    if !gallery.textures.contains_key(&key)
-        && let Some(image) = gallery.crops.get(&key)
-    {
-        let texture = ctx.load_texture(
-            format!("gallery-{}-{}-{}", key.0, key.1, key.2),
-            image.clone(),
-            TextureOptions::NEAREST,
-        );
-        gallery.textures.insert(key, texture);
-    }
-    let texture = gallery.textures.get(&key).map(TextureHandle::id);
+    let texture = gallery.crops.get(&crop_key(e)).map(TextureHandle::id);
     let (color, kind) = match e.score {
         Some(_) => (theme::REVIEW_FP, "FP"),
         None => (theme::REVIEW_FN, "FN"),
@@ -332,8 +328,7 @@ fn cell(
                     );
                 }
                 None => {
-                    ui.painter()
-                        .rect_filled(rect, 0.0, egui::Color32::from_gray(40));
+                    ui.painter().rect_filled(rect, 0.0, theme::GALLERY_OUTSIDE);
                 }
             }
             let stroke_width = if selected { 4.0 } else { 2.0 };

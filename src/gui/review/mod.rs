@@ -14,6 +14,7 @@ mod accept;
 mod canvas;
 mod compare;
 mod current;
+mod curves;
 mod folder;
 mod gallery;
 mod maps;
@@ -34,12 +35,12 @@ use super::jobs::Job;
 
 pub(super) use canvas::paint_review;
 pub use compare::Comparison;
+pub use curves::PR_PLOT_LABEL;
 pub(super) use folder::PredictionSet;
 pub(super) use gallery::gallery_window;
 pub use gallery::{CROP_PX, Gallery, gallery_label, maybe_missed};
 pub use maps::{MapChoice, ReviewMap, colorize_difference, difference_colour};
 pub(super) use overlays::paint_review_map;
-pub use panel::PR_PLOT_LABEL;
 pub(super) use panel::review_panel;
 pub use sources::{CompareCandidate, RECENT_KEPT, ReviewAction, list_candidates};
 

@@ -9,13 +9,14 @@ use egui::{ColorImage, Pos2, Rect, RichText, TextureHandle, TextureOptions};
 use crate::annotate::FrameKey;
 use crate::geometry::Point;
 
+use super::super::actions::Action;
 use super::super::app::Workbench;
 use super::super::canvas::Transform;
 use super::super::messages::Level;
 use super::super::theme;
 use super::super::view::ViewMode;
-use super::SourceChoice;
 use super::maps::{MapChoice, MapRequest, MapWorker, PredictedMap, ReviewMap, difference_colour};
+use super::{ReviewAction, SourceChoice};
 
 /// What a map is of: when any of it changes, the map is asked for again.
 #[derive(Clone, Debug, PartialEq)]
@@ -317,7 +318,7 @@ fn legend(painter: &egui::Painter, rect: Rect, raise: f32, choice: MapChoice, ap
 }
 
 /// The map controls of the review panel: the choice, the opacity and what the map is.
-pub(super) fn maps_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+pub(super) fn maps_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     let sigma_px = app
         .document()
         .map_or(0.0, |d| d.dataset.meta.default_sigma_px);
@@ -339,8 +340,16 @@ pub(super) fn maps_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                  frame's annotations at the dataset's σ and the map's size, or their difference",
             );
     });
-    app.review.maps.choice = choice;
-    ui.add(egui::Slider::new(&mut app.model.opacity, 0.0..=1.0).text("Map opacity"));
+    if choice != app.review.maps.choice {
+        out.push(Action::Review(ReviewAction::Map(choice)));
+    }
+    let mut opacity = app.model.opacity;
+    if ui
+        .add(egui::Slider::new(&mut opacity, 0.0..=1.0).text("Map opacity"))
+        .changed()
+    {
+        out.push(Action::Review(ReviewAction::MapOpacity(opacity)));
+    }
     if choice == MapChoice::Off {
         return;
     }

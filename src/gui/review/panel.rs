@@ -3,18 +3,14 @@
 //! precision-recall curves and Table I.
 
 use egui::RichText;
-use egui_plot::{Line, LineStyle, MarkerShape, Plot, PlotPoints, Points};
 
 use super::super::actions::Action;
 use super::super::app::Workbench;
 use super::super::command::Command;
-use super::super::panels::command_button;
+use super::super::panels::push_command_button as command_button;
 use super::super::theme;
-use super::{ErrorFilter, NarrowTab, Outcomes, ReviewAction, SourceChoice};
-use crate::evaluation::PrPoint;
-
-/// Points of a curve drawn at most (a curve has one point per prediction).
-const CURVE_POINTS_DRAWN: usize = 2000;
+use super::curves::curves_ui;
+use super::{ErrorFilter, NarrowTab, ReviewAction, SourceChoice};
 
 /// Frames listed at most in the frame list of the panel.
 const FRAMES_LISTED: usize = 500;
@@ -23,8 +19,9 @@ const FRAMES_LISTED: usize = 500;
 /// a time, instead of all three columns.
 const THREE_COLUMNS_WIDTH: f32 = 1100.0;
 
-/// The review panel, when review mode is on; folded, only its header row.
-pub(in crate::gui) fn review_panel(app: &mut Workbench, ui: &mut egui::Ui) {
+/// The review panel, when review mode is on; folded, only its header row. It reads the state and
+/// pushes what its widgets ask for into `out`.
+pub(in crate::gui) fn review_panel(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     if !app.review.open || app.document().is_none() {
         return;
     }
@@ -32,7 +29,7 @@ pub(in crate::gui) fn review_panel(app: &mut Workbench, ui: &mut egui::Ui) {
         // A panel of its own id: the unfolded panel keeps the height the user gave it.
         egui::Panel::bottom("review_folded")
             .resizable(false)
-            .show(ui, |ui| header_ui(app, ui));
+            .show(ui, |ui| header_ui(app, ui, out));
         return;
     }
     egui::Panel::bottom("review")
@@ -40,7 +37,7 @@ pub(in crate::gui) fn review_panel(app: &mut Workbench, ui: &mut egui::Ui) {
         .default_size(290.0)
         .min_size(180.0)
         .show(ui, |ui| {
-            header_ui(app, ui);
+            header_ui(app, ui, out);
             ui.separator();
             let three_columns = ui.available_width() >= THREE_COLUMNS_WIDTH;
             let controls_width = if three_columns { 330.0 } else { 300.0 };
@@ -51,23 +48,26 @@ pub(in crate::gui) fn review_panel(app: &mut Workbench, ui: &mut egui::Ui) {
                 .show(ui, |ui| {
                     egui::ScrollArea::vertical()
                         .id_salt("review_controls_scroll")
-                        .show(ui, |ui| controls_ui(app, ui));
+                        .show(ui, |ui| controls_ui(app, ui, out));
                 });
             if three_columns {
                 egui::Panel::right("review_table")
                     .resizable(true)
                     .default_size(330.0)
                     .show(ui, |ui| table_scroll(app, ui));
-                egui::CentralPanel::default().show(ui, |ui| curves_ui(app, ui));
+                egui::CentralPanel::default().show(ui, |ui| curves_ui(app, ui, out));
             } else {
                 egui::CentralPanel::default().show(ui, |ui| {
+                    let mut tab = app.review.narrow_tab;
                     ui.horizontal(|ui| {
-                        let tab = &mut app.review.narrow_tab;
-                        ui.selectable_value(tab, NarrowTab::Curves, "Curves");
-                        ui.selectable_value(tab, NarrowTab::Table, "Table I");
+                        ui.selectable_value(&mut tab, NarrowTab::Curves, "Curves");
+                        ui.selectable_value(&mut tab, NarrowTab::Table, "Table I");
                     });
-                    match app.review.narrow_tab {
-                        NarrowTab::Curves => curves_ui(app, ui),
+                    if tab != app.review.narrow_tab {
+                        out.push(Action::Review(ReviewAction::Tab(tab)));
+                    }
+                    match tab {
+                        NarrowTab::Curves => curves_ui(app, ui, out),
                         NarrowTab::Table => table_scroll(app, ui),
                     }
                 });
@@ -75,13 +75,13 @@ pub(in crate::gui) fn review_panel(app: &mut Workbench, ui: &mut egui::Ui) {
         });
 }
 
-fn table_scroll(app: &mut Workbench, ui: &mut egui::Ui) {
+fn table_scroll(app: &Workbench, ui: &mut egui::Ui) {
     egui::ScrollArea::vertical()
         .id_salt("review_table_scroll")
         .show(ui, |ui| table_ui(app, ui));
 }
 
-fn header_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+fn header_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     ui.horizontal_wrapped(|ui| {
         ui.heading("Review");
         let choices: Vec<SourceChoice> = std::iter::once(SourceChoice::Model)
@@ -101,18 +101,23 @@ fn header_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             .response
             .labelled_by(text.id);
         if source != app.review.source {
-            app.actions
-                .push(Action::Review(ReviewAction::Source(source)));
+            out.push(Action::Review(ReviewAction::Source(source)));
         }
-        compare_ui(app, ui, &choices, &names);
+        compare_ui(app, ui, &choices, &names, out);
         let label = ui.label("Predictions folder");
-        ui.add(
-            egui::TextEdit::singleline(&mut app.review.folder_input)
-                .hint_text("written by stemmark predict or detect")
-                .desired_width(220.0),
-        )
-        .labelled_by(label.id);
-        command_button(app, ui, Command::OpenPredictions);
+        let mut folder = app.review.folder_input.clone();
+        let typed = ui
+            .add(
+                egui::TextEdit::singleline(&mut folder)
+                    .hint_text("written by stemmark predict or detect")
+                    .desired_width(220.0),
+            )
+            .labelled_by(label.id)
+            .changed();
+        if typed {
+            out.push(Action::Review(ReviewAction::FolderInput(folder)));
+        }
+        command_button(out, ui, Command::OpenPredictions);
         if app.review.folder_job.is_some() {
             ui.spinner();
         }
@@ -123,18 +128,24 @@ fn header_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 .on_hover_text(tip)
                 .clicked()
             {
-                app.actions.push(Action::Command(Command::FoldReviewPanel));
+                out.push(Action::Command(Command::FoldReviewPanel));
             }
         } else {
-            command_button(app, ui, Command::FoldReviewPanel);
+            command_button(out, ui, Command::FoldReviewPanel);
         }
-        command_button(app, ui, Command::ToggleReview);
+        command_button(out, ui, Command::ToggleReview);
     });
 }
 
 /// "Compare with": nothing, the predictions open, then what can be opened (the dataset's cached
 /// models, recent folders) and a folder picker, so that B is one choice away.
-fn compare_ui(app: &mut Workbench, ui: &mut egui::Ui, choices: &[SourceChoice], names: &[String]) {
+fn compare_ui(
+    app: &Workbench,
+    ui: &mut egui::Ui,
+    choices: &[SourceChoice],
+    names: &[String],
+    out: &mut Vec<Action>,
+) {
     let source = app.review.source;
     let current = app.review.compare.filter(|&b| b != source);
     let mut chosen: Option<ReviewAction> = None;
@@ -178,12 +189,12 @@ fn compare_ui(app: &mut Workbench, ui: &mut egui::Ui, choices: &[SourceChoice], 
         ui.spinner();
     }
     if let Some(action) = chosen {
-        app.actions.push(Action::Review(action));
+        out.push(Action::Review(action));
     }
 }
 
-fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    super::overlays::maps_ui(app, ui);
+fn controls_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
+    super::overlays::maps_ui(app, ui, out);
     ui.separator();
     let gsd = app
         .document()
@@ -204,10 +215,10 @@ fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .on_hover_text("A prediction within this distance of its nearest annotated SEP finds it")
         .changed()
     {
-        app.review.threshold_px = t;
+        out.push(Action::Review(ReviewAction::Threshold(t)));
     }
     if let Some(g) = gsd {
-        let mm = app.review.threshold_px * g;
+        let mm = t * g;
         ui.label(RichText::new(format!("= {mm:.1} mm on the ground")).weak());
     }
     ui.horizontal(|ui| {
@@ -221,12 +232,18 @@ fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             .on_hover_text("Predictions scored below this are left out")
             .changed()
         {
-            app.review.min_score = cut;
+            out.push(Action::Review(ReviewAction::CutOff(cut)));
         }
-        command_button(app, ui, Command::BestCutOff);
+        command_button(out, ui, Command::BestCutOff);
     });
-    ui.checkbox(&mut app.review.all_frames, "All frames")
-        .on_hover_text("Also frames not marked done or reviewed (stemmark eval --all-frames)");
+    let mut all_frames = app.review.all_frames;
+    if ui
+        .checkbox(&mut all_frames, "All frames")
+        .on_hover_text("Also frames not marked done or reviewed (stemmark eval --all-frames)")
+        .changed()
+    {
+        out.push(Action::Review(ReviewAction::AllFrames(all_frames)));
+    }
 
     let Some(seq) = app.sequence_review() else {
         ui.label("No predictions for this sequence yet: run the model on it (Shift+R) or open a predictions folder");
@@ -272,16 +289,16 @@ fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         ui.label(RichText::new("This frame is not in the review").weak());
     }
     ui.horizontal_wrapped(|ui| {
-        command_button(app, ui, Command::PreviousError);
-        command_button(app, ui, Command::NextError);
-        command_button(app, ui, Command::ToggleGallery);
+        command_button(out, ui, Command::PreviousError);
+        command_button(out, ui, Command::NextError);
+        command_button(out, ui, Command::ToggleGallery);
     });
     ui.horizontal_wrapped(|ui| {
-        command_button(app, ui, Command::AcceptPrediction);
-        command_button(app, ui, Command::AcceptPredictionsOnFrame);
-        command_button(app, ui, Command::PredictionsAsProposals);
+        command_button(out, ui, Command::AcceptPrediction);
+        command_button(out, ui, Command::AcceptPredictionsOnFrame);
+        command_button(out, ui, Command::PredictionsAsProposals);
     });
-    comparison_ui(app, ui);
+    comparison_ui(app, ui, out);
     ui.separator();
     let mut filter = app.review.filter;
     ui.horizontal(|ui| {
@@ -300,7 +317,9 @@ fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             .response
             .labelled_by(text.id);
     });
-    app.review.filter = filter;
+    if filter != app.review.filter {
+        out.push(Action::Review(ReviewAction::Filter(filter)));
+    }
     let list = app.review_frame_list();
     let names = frame_names(app);
     let seq = app.current.0;
@@ -314,7 +333,7 @@ fn controls_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             c.tp
         );
         if ui.selectable_label(app.current.1 == *f, text).clicked() {
-            app.actions.push(Action::GoTo { seq, frame: *f });
+            out.push(Action::GoTo { seq, frame: *f });
         }
     }
     if list.len() > FRAMES_LISTED {
@@ -344,7 +363,7 @@ fn command_line_ui(app: &Workbench, ui: &mut egui::Ui) {
 
 /// The comparison with a second set: the errors each makes alone, on the sequence and on this
 /// frame, and the frames where they differ most.
-fn comparison_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+fn comparison_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     let Some(c) = app.comparison() else {
         return;
     };
@@ -390,7 +409,7 @@ fn comparison_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     b.1
                 );
                 if ui.selectable_label(app.current.1 == *f, text).clicked() {
-                    app.actions.push(Action::GoTo { seq, frame: *f });
+                    out.push(Action::GoTo { seq, frame: *f });
                 }
             }
             if list.len() > FRAMES_LISTED {
@@ -411,227 +430,8 @@ fn count(ui: &mut egui::Ui, name: &str, n: usize, color: egui::Color32) {
     ui.label(RichText::new(format!("{n} {name}")).color(color).strong());
 }
 
-/// The narrowest PR plot drawn with its legend beside it; with less room the legend goes below.
-const PLOT_MIN_WIDTH: f32 = 200.0;
-/// The legend's stroke sample.
-const LEGEND_SAMPLE: egui::Vec2 = egui::vec2(28.0, 12.0);
-
-/// What the accessibility tree (and the tests) call the PR plot.
-pub const PR_PLOT_LABEL: &str = "Precision-recall curves";
-
-/// One curve of the PR plot, as the plot draws it and the legend names it.
-struct CurveStyle<'a> {
-    name: String,
-    curve: &'a [PrPoint],
-    color: egui::Color32,
-    width: f32,
-    line: LineStyle,
-    mark: MarkerShape,
-    dashed: bool,
-}
-
-/// The PR curves of the sequence, with their legend beside the plot (below it where the panel is
-/// narrow) so that no curve hides under it; a click on the chosen threshold's curve sets the
-/// cut-off.
-fn curves_ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    let Some(out) = app.review_outcomes() else {
-        ui.label("No curves: nothing to review in this sequence");
-        return;
-    };
-    let chosen = app.review.threshold_px;
-    let min_score = app.review.min_score;
-    // With a comparison, A's curves are named A and B's curve at the chosen distance is added.
-    let compared = app
-        .comparison()
-        .and_then(|c| c.outcomes.as_ref())
-        .and_then(|o| o.curves.iter().find(|c| c.threshold_px == chosen));
-    let prefix = if app.comparison().is_some() {
-        "A: "
-    } else {
-        ""
-    };
-    let mut styles: Vec<CurveStyle<'_>> = out
-        .curves
-        .iter()
-        .enumerate()
-        .map(|(i, c)| CurveStyle {
-            name: format!("{prefix}{} · AP {:.3}", c.label, c.evaluation.ap),
-            curve: &c.evaluation.curve,
-            color: theme::PR_CURVES[i % theme::PR_CURVES.len()],
-            width: if c.threshold_px == chosen { 3.0 } else { 1.5 },
-            line: LineStyle::Solid,
-            mark: MarkerShape::Circle,
-            dashed: false,
-        })
-        .collect();
-    if let Some(c) = compared {
-        // B at the chosen distance: dashed, vermilion, square cut-off mark.
-        styles.push(CurveStyle {
-            name: format!("B: {} · AP {:.3}", c.label, c.evaluation.ap),
-            curve: &c.evaluation.curve,
-            color: theme::REVIEW_COMPARED_CURVE,
-            width: 3.0,
-            line: LineStyle::dashed_loose(),
-            mark: MarkerShape::Square,
-            dashed: true,
-        });
-    }
-    let legend_width = legend_width(ui, &styles);
-    let beside = ui.available_width() >= PLOT_MIN_WIDTH + legend_width;
-    let plot = |ui: &mut egui::Ui, width: f32, height: f32| {
-        let shown = Plot::new("review_pr")
-            .width(width)
-            .height(height)
-            .x_axis_label("Recall")
-            .y_axis_label("Precision")
-            .include_x(0.0)
-            .include_x(1.0)
-            .include_y(0.0)
-            .include_y(1.0)
-            .allow_drag(false)
-            .allow_zoom(false)
-            .allow_scroll(false)
-            .allow_boxed_zoom(false)
-            .show(ui, |plot| {
-                for style in &styles {
-                    draw_curve(plot, style, min_score);
-                }
-                plot.pointer_coordinate()
-            });
-        shown
-            .response
-            .widget_info(|| egui::WidgetInfo::labeled(egui::Role::Figure, true, PR_PLOT_LABEL));
-        shown
-    };
-    let shown = if beside {
-        let height = ui.available_height();
-        let width = ui.available_width() - legend_width;
-        ui.horizontal_top(|ui| {
-            let shown = plot(ui, width, height);
-            ui.vertical(|ui| legend_ui(ui, &styles));
-            shown
-        })
-        .inner
-    } else {
-        let rows = styles.len() as f32 * (ui.spacing().interact_size.y + 2.0);
-        let height = (ui.available_height() - rows).max(80.0);
-        let shown = plot(ui, ui.available_width(), height);
-        ui.horizontal_wrapped(|ui| legend_ui(ui, &styles));
-        shown
-    };
-    if shown.response.clicked()
-        && let Some(at) = shown.inner
-        && let Some(score) = nearest_score(out, chosen, at.x, at.y)
-    {
-        app.review.min_score = score;
-    }
-}
-
-/// The width the legend takes beside the plot: its widest entry and the spacing around it.
-fn legend_width(ui: &egui::Ui, styles: &[CurveStyle<'_>]) -> f32 {
-    let spacing = ui.spacing().item_spacing.x;
-    let widest = styles
-        .iter()
-        .map(|style| {
-            egui::WidgetText::from(RichText::new(&style.name).small())
-                .into_galley(
-                    ui,
-                    Some(egui::TextWrapMode::Extend),
-                    f32::INFINITY,
-                    egui::TextStyle::Small,
-                )
-                .size()
-                .x
-        })
-        .fold(0.0, f32::max);
-    widest + LEGEND_SAMPLE.x + 3.0 * spacing
-}
-
-/// The legend of the PR plot: a stroke of each curve's colour and style, and its name.
-fn legend_ui(ui: &mut egui::Ui, styles: &[CurveStyle<'_>]) {
-    for style in styles {
-        ui.horizontal(|ui| {
-            let (rect, _) = ui.allocate_exact_size(LEGEND_SAMPLE, egui::Sense::hover());
-            let stroke = egui::Stroke::new(style.width.min(3.0), style.color);
-            let y = rect.center().y;
-            if style.dashed {
-                ui.painter().extend(egui::Shape::dashed_line(
-                    &[rect.left_center(), rect.right_center()],
-                    stroke,
-                    5.0,
-                    4.0,
-                ));
-            } else {
-                ui.painter()
-                    .line_segment([rect.left_center(), rect.right_center()], stroke);
-            }
-            ui.painter()
-                .circle_filled(egui::pos2(rect.center().x, y), 3.5, style.color);
-            ui.label(RichText::new(&style.name).small());
-        });
-    }
-}
-
-/// One PR curve and the mark of where the cut-off stops on it.
-fn draw_curve(plot: &mut egui_plot::PlotUi<'_>, style: &CurveStyle<'_>, min_score: f64) {
-    plot.line(
-        Line::new(style.name.clone(), PlotPoints::from(decimated(style.curve)))
-            .color(style.color)
-            .width(style.width)
-            .style(style.line)
-            // A PR curve drops vertically where false positives pile up at one recall: draw it
-            // as a line, never as a filled band.
-            .allow_band(false),
-    );
-    if let Some(p) = at_cut_off(style.curve, min_score) {
-        plot.points(
-            Points::new(style.name.clone(), [p.recall, p.precision])
-                .shape(style.mark)
-                .radius(5.0)
-                .filled(true)
-                .color(style.color),
-        );
-    }
-}
-
-/// At most [`CURVE_POINTS_DRAWN`] points of a curve, its first and last included.
-fn decimated(curve: &[PrPoint]) -> Vec<[f64; 2]> {
-    let step = curve.len().div_ceil(CURVE_POINTS_DRAWN).max(1);
-    let mut points: Vec<[f64; 2]> = curve
-        .iter()
-        .step_by(step)
-        .map(|p| [p.recall, p.precision])
-        .collect();
-    if let Some(last) = curve.last()
-        && !(curve.len() - 1).is_multiple_of(step)
-    {
-        points.push([last.recall, last.precision]);
-    }
-    points
-}
-
-/// The point of a curve where the cut-off stops: the last one scored at or above it.
-fn at_cut_off(curve: &[PrPoint], min_score: f64) -> Option<&PrPoint> {
-    curve.iter().take_while(|p| p.score >= min_score).last()
-}
-
-/// The score of the point of the chosen curve nearest (recall, precision).
-fn nearest_score(out: &Outcomes, chosen: f64, recall: f64, precision: f64) -> Option<f64> {
-    let curve = out.curves.iter().find(|c| c.threshold_px == chosen)?;
-    curve
-        .evaluation
-        .curve
-        .iter()
-        .min_by(|a, b| {
-            let da = (a.recall - recall).powi(2) + (a.precision - precision).powi(2);
-            let db = (b.recall - recall).powi(2) + (b.precision - precision).powi(2);
-            da.total_cmp(&db)
-        })
-        .map(|p| p.score)
-}
-
 /// Table I: AP and MAD per sequence at the table threshold, as `stemmark eval` reports them.
-fn table_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+fn table_ui(app: &Workbench, ui: &mut egui::Ui) {
     let threshold = app
         .review
         .table

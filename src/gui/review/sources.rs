@@ -39,6 +39,26 @@ pub enum ReviewAction {
     CompareFolder { dir: PathBuf, name: String },
     /// Pick a predictions folder to compare with.
     PickCompareFolder,
+    /// The distance within which a prediction finds an annotated SEP, in pixels.
+    Threshold(f64),
+    /// The score cut-off.
+    CutOff(f64),
+    /// Count the frames not done or reviewed too.
+    AllFrames(bool),
+    /// Which frames the frame list shows.
+    Filter(super::ErrorFilter),
+    /// What a narrow panel shows beside its controls.
+    Tab(super::NarrowTab),
+    /// The predictions folder typed in the panel.
+    FolderInput(String),
+    /// The map under the outcomes.
+    Map(super::MapChoice),
+    /// The opacity of the map under the outcomes (the model's overlay opacity).
+    MapOpacity(f32),
+    /// Where the error gallery was drawn.
+    GalleryShown(Option<egui::Rect>),
+    /// The error gallery's window was closed.
+    CloseGallery,
 }
 
 /// What the candidates were listed for: the dataset, the model's revision and the recent list.
@@ -164,6 +184,16 @@ impl Workbench {
                 true,
                 "Predictions to compare with",
             ),
+            ReviewAction::Threshold(px) => self.review.threshold_px = px,
+            ReviewAction::CutOff(score) => self.review.min_score = score,
+            ReviewAction::AllFrames(all) => self.review.all_frames = all,
+            ReviewAction::Filter(filter) => self.review.filter = filter,
+            ReviewAction::Tab(tab) => self.review.narrow_tab = tab,
+            ReviewAction::FolderInput(text) => self.review.folder_input = text,
+            ReviewAction::Map(choice) => self.set_review_map(choice),
+            ReviewAction::MapOpacity(opacity) => self.model.opacity = opacity,
+            ReviewAction::GalleryShown(rect) => self.review.gallery.window = rect,
+            ReviewAction::CloseGallery => self.review.gallery.open = false,
         }
     }
 
