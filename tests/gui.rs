@@ -466,14 +466,24 @@ fn open_app(dir: &Path) -> (std::path::PathBuf, Harness<'static, Workbench>) {
     (root, h)
 }
 
-/// The split dialog's plan preview, which must be a plan.
-fn plan_preview(h: &Harness<'_, Workbench>) -> stemmark::gui::transfer::PlanPreview {
+/// The split dialog's plan preview of its current settings (planned in a job), which must be a
+/// plan.
+fn plan_preview(h: &mut Harness<'_, Workbench>) -> stemmark::gui::transfer::PlanPreview {
+    wait_preview(h);
     h.state()
         .split_dialog()
         .preview()
         .cloned()
         .unwrap()
         .unwrap()
+}
+
+/// Waits until the split dialog's preview is of its current settings.
+fn wait_preview(h: &mut Harness<'_, Workbench>) {
+    h.step();
+    wait(h, "the export's preview", |a| {
+        !a.split_dialog().is_previewing()
+    });
 }
 
 /// Opens a File menu entry as a user would.
@@ -545,7 +555,7 @@ fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
         d.options.augment.crops = 3;
     }
     h.step();
-    let preview = plan_preview(&h);
+    let preview = plan_preview(&mut h);
     assert_eq!(preview.splits.len(), 2);
     assert_eq!((preview.splits[0].frames, preview.splits[1].frames), (1, 1));
     assert_eq!(preview.samples, 24);
@@ -555,7 +565,7 @@ fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
     h.key_press(egui::Key::M);
     h.step();
     h.step();
-    let preview = plan_preview(&h);
+    let preview = plan_preview(&mut h);
     assert_eq!(preview.splits[0].frames, 2, "{preview:?}");
     assert_eq!(preview.samples, 36);
     assert!(h.query_by_label("36 samples").is_some());
@@ -638,7 +648,7 @@ fn the_split_dialog_reads_the_datasets_splits_json() {
     assert!(text.contains("Z-W9"), "{text}");
     // The preview follows the splits read.
     h.step();
-    let preview = plan_preview(&h);
+    let preview = plan_preview(&mut h);
     assert_eq!(preview.splits.len(), 2, "{preview:?}");
 }
 
@@ -660,7 +670,7 @@ fn a_cancelled_export_resumes_when_run_again() {
         d.options.include_unfinished = true;
         d.out = out.display().to_string();
     }
-    h.step();
+    wait_preview(&mut h);
     let total = h
         .state()
         .split_dialog()

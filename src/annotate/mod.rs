@@ -39,8 +39,8 @@ pub use changes::{
 };
 pub use copy::{proposals_from_previous, without_duplicates};
 pub use document::{
-    DiskVersion, Document, DocumentError, KEEP_BOTH_MERGE_PX, Resolution, Snapshot, kept_versions,
-    union_of_plants,
+    DiskVersion, Document, DocumentError, KEEP_BOTH_MERGE_PX, Rescan, Resolution, Snapshot,
+    kept_versions, union_of_plants,
 };
 pub use edit::{Applied, Edit, EditError, PROPOSAL_KEY, apply, is_proposal, plant_geometry};
 pub use history::{DEFAULT_UNDO_LIMIT, History, Session};

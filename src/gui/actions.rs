@@ -17,7 +17,6 @@ use super::messages::Level;
 use super::opening::Source;
 use super::tools::{ToolEffect, ToolInput, ToolKind};
 use super::transfer::{OwnImagesStep, PickFor};
-use super::view::ViewMode;
 
 /// One thing a panel asks for.
 #[must_use]
@@ -176,10 +175,7 @@ impl Workbench {
             Command::CopyFromPrevious => self.copy_from_previous(),
             Command::AcceptProposals => self.accept_proposals(None),
             Command::DropProposals => self.proposals = None,
-            Command::ViewRgb => self.mode = ViewMode::Rgb,
-            Command::ViewNir => self.mode = ViewMode::Nir,
-            Command::ViewNdvi => self.mode = ViewMode::Ndvi,
-            Command::ViewBlend => self.mode = ViewMode::Blend,
+            Command::View(mode) => self.mode = mode,
             Command::ToggleOverlay => self.overlay.enabled = !self.overlay.enabled,
             Command::RunModelOnFrame => self.run_model_on_frame(),
             Command::RunModelOnSequence => self.run_model_on_sequence(),

@@ -163,8 +163,11 @@ pub struct Workbench {
     pub(super) add_sequence: AddSequenceDialog,
     pub(super) title: String,
     pub(super) pan_grab: bool,
+    /// Datasets replaced by another one, closing in jobs: each waits for its autosave writer
+    /// and removes its lock. The window's close waits for them.
+    pub(super) closing: Vec<Job<()>>,
     /// The rest of the demo dataset being generated after its first frames are on screen.
-    pub(super) demo_job: Option<Job<Result<(PathBuf, usize), String>>>,
+    pub(super) demo_job: Option<Job<Result<crate::annotate::Rescan, String>>>,
 }
 
 impl Workbench {
@@ -223,6 +226,7 @@ impl Workbench {
             add_sequence: AddSequenceDialog::default(),
             title: "stemmark".to_owned(),
             pan_grab: false,
+            closing: Vec::new(),
             demo_job: None,
         };
         app.open(source);
@@ -400,6 +404,7 @@ impl Workbench {
         ]
         .into_iter()
         .flatten()
+        .chain(self.closing.iter().map(Job::summary))
         .chain(self.split_dialog.jobs())
         .chain(self.maps.jobs())
         .collect();
@@ -439,6 +444,11 @@ impl Workbench {
     /// Writes every edit handed to autosave before the process ends (window closed, or a
     /// termination signal); what could not be written is logged, naming the frames.
     pub fn flush_before_exit(&mut self) {
+        for job in self.closing.drain(..) {
+            if let Err(e) = job.wait() {
+                tracing::error!("{e}");
+            }
+        }
         let Some(doc) = &self.doc else {
             return;
         };
@@ -494,8 +504,14 @@ impl Workbench {
     }
 
     pub(super) fn install(&mut self, doc: Document) {
-        // Dropping the old document flushes its autosave and releases its lock.
-        self.doc = None;
+        // Dropping the old document flushes its autosave and releases its lock: in a job.
+        if let Some(old) = self.doc.take() {
+            let name = format!("Closing {}", old.name());
+            match Job::spawn(&name, &self.repaint, move |_| drop(old)) {
+                Ok(job) => self.closing.push(job),
+                Err(e) => self.message(Level::Warning, e),
+            }
+        }
         let notices = doc.notices().to_vec();
         let read_only = doc.read_only.clone();
         self.overlay.sigma_px = self

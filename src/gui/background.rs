@@ -4,7 +4,7 @@
 
 use std::path::PathBuf;
 
-use crate::annotate::{Document, SaveEvent};
+use crate::annotate::{Document, Rescan, SaveEvent};
 
 use super::app::Workbench;
 use super::jobs::{Job, take_finished};
@@ -80,6 +80,17 @@ impl Workbench {
             Some(Ok(Err(e)) | Err(e)) => self.message(Level::Error, e),
             None => {}
         }
+        let mut closed = Vec::new();
+        self.closing.retain_mut(|job| match job.finished() {
+            None => true,
+            Some(outcome) => {
+                closed.extend(outcome.err());
+                false
+            }
+        });
+        for e in closed {
+            self.message(Level::Error, e);
+        }
         self.poll_demo();
         self.poll_interchange();
         self.poll_new_dataset();
@@ -97,12 +108,16 @@ impl Workbench {
         if !super::opening::demo_incomplete(dir) || self.demo_job.is_some() {
             return;
         }
+        let Some(doc) = &self.doc else {
+            return;
+        };
         let dir = dir.clone();
+        let root = doc.dataset.root.clone();
+        let known = doc.frame_keys();
         let job = Job::spawn("Generating the demo", &self.repaint, move |progress| {
-            super::opening::complete_demo(&dir, &|done, total| progress.set(done, total)).map(
-                // Resolved here, off the UI thread, for comparing with the open dataset's root.
-                |added| (std::fs::canonicalize(&dir).unwrap_or(dir), added),
-            )
+            super::opening::complete_demo(&dir, &|done, total| progress.set(done, total))?;
+            // The new frames are read here too, off the UI thread.
+            Rescan::read(&root, &known).map_err(|e| e.to_string())
         });
         match job {
             Ok(job) => {
@@ -126,9 +141,9 @@ impl Workbench {
             None => return,
         };
         // Only into the demo: the user may have opened another dataset meanwhile.
-        let rescanned = outcome.and_then(|(dir, _)| match self.doc.as_mut() {
-            Some(doc) if doc.dataset.root == dir => doc.rescan().map_err(|e| e.to_string()),
-            _ => Ok(0),
+        let rescanned = outcome.map(|rescan| match self.doc.as_mut() {
+            Some(doc) if doc.dataset.root == rescan.root() => doc.take_rescan(rescan),
+            _ => 0,
         });
         match rescanned {
             Ok(added) => {

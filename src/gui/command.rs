@@ -4,6 +4,8 @@
 
 use egui::{Key, KeyboardShortcut, Modifiers};
 
+use super::view::ViewMode;
+
 /// One user action.
 #[must_use]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -37,10 +39,8 @@ pub enum Command {
     CopyFromPrevious,
     AcceptProposals,
     DropProposals,
-    ViewRgb,
-    ViewNir,
-    ViewNdvi,
-    ViewBlend,
+    /// Show this picture of the frame.
+    View(ViewMode),
     ToggleOverlay,
     RunModelOnFrame,
     RunModelOnSequence,
@@ -146,10 +146,9 @@ impl Command {
             Self::CopyFromPrevious,
             Self::AcceptProposals,
             Self::DropProposals,
-            Self::ViewRgb,
-            Self::ViewNir,
-            Self::ViewNdvi,
-            Self::ViewBlend,
+        ]);
+        all.extend(ViewMode::ALL.map(Self::View));
+        all.extend([
             Self::ToggleOverlay,
             Self::RunModelOnFrame,
             Self::RunModelOnSequence,
@@ -213,10 +212,7 @@ impl Command {
             Self::CopyFromPrevious => "Copy from previous frame".into(),
             Self::AcceptProposals => "Accept all proposals".into(),
             Self::DropProposals => "Drop proposals".into(),
-            Self::ViewRgb => "RGB".into(),
-            Self::ViewNir => "NIR".into(),
-            Self::ViewNdvi => "NDVI".into(),
-            Self::ViewBlend => "RGB/NIR blend".into(),
+            Self::View(mode) => mode.label().into(),
             Self::ToggleOverlay => "Ground-truth overlay".into(),
             Self::RunModelOnFrame => "Run model on frame".into(),
             Self::RunModelOnSequence => "Run model on sequence".into(),
@@ -306,10 +302,7 @@ impl Command {
             }
             Self::AcceptProposals => "Add every proposal to the frame".into(),
             Self::DropProposals => "Forget the proposals".into(),
-            Self::ViewRgb => "Show the colour image".into(),
-            Self::ViewNir => "Show the near-infrared image".into(),
-            Self::ViewNdvi => "Show NDVI = (NIR - R) / (NIR + R) in false colour".into(),
-            Self::ViewBlend => "Blend the colour and near-infrared images".into(),
+            Self::View(mode) => mode.tooltip().into(),
             Self::ToggleOverlay => "Show the ground-truth likelihood of this frame".into(),
             Self::RunModelOnFrame => {
                 "Predict this frame's likelihood map and SEPs with the model, in the background"
@@ -444,10 +437,10 @@ impl Command {
             Self::CopyFromPrevious => key(Key::C),
             Self::AcceptProposals => shift(Key::A),
             Self::DropProposals => shift(Key::X),
-            Self::ViewRgb => key(Key::F5),
-            Self::ViewNir => key(Key::F6),
-            Self::ViewNdvi => key(Key::F7),
-            Self::ViewBlend => key(Key::F8),
+            Self::View(ViewMode::Rgb) => key(Key::F5),
+            Self::View(ViewMode::Nir) => key(Key::F6),
+            Self::View(ViewMode::Ndvi) => key(Key::F7),
+            Self::View(ViewMode::Blend) => key(Key::F8),
             Self::ToggleOverlay => key(Key::O),
             Self::RunModelOnFrame => key(Key::R),
             Self::RunModelOnSequence => shift(Key::R),

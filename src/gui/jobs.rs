@@ -147,6 +147,24 @@ impl<T> Job<T> {
         }
     }
 
+    /// Blocks until the job ends: its result, or how its thread died (for the close of the
+    /// window, which must not leave work half done).
+    pub fn wait(mut self) -> Result<T, String> {
+        match self.result.recv() {
+            Ok(result) => {
+                if let Some(thread) = self.thread.take() {
+                    let _ = thread.join();
+                }
+                Ok(result)
+            }
+            Err(_) => match self.poll() {
+                Poll::Done(result) => Ok(result),
+                Poll::Died(message) => Err(message),
+                Poll::Running => Err(format!("{} ended without a result", self.name)),
+            },
+        }
+    }
+
     /// The result once the job is done, or how its thread died.
     pub fn poll(&mut self) -> Poll<T> {
         match self.result.try_recv() {

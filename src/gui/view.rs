@@ -29,6 +29,16 @@ impl ViewMode {
         }
     }
 
+    /// What its button and menu entry say on hover.
+    pub fn tooltip(self) -> &'static str {
+        match self {
+            Self::Rgb => "Show the colour image",
+            Self::Nir => "Show the near-infrared image",
+            Self::Ndvi => "Show NDVI = (NIR - R) / (NIR + R) in false colour",
+            Self::Blend => "Blend the colour and near-infrared images",
+        }
+    }
+
     /// Its name in the settings file, which a change of label leaves alone.
     pub fn name(self) -> &'static str {
         match self {

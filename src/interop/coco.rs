@@ -21,7 +21,7 @@ use crate::interop::{
     polygon_plant, status_from_name, status_name,
 };
 
-const FORMAT: &str = "COCO JSON";
+pub(super) const FORMAT: &str = "COCO JSON";
 
 /// One sequence as a COCO document. Image ids are 1, 2, … in frame order; category ids 1, 2, …
 /// in the dataset's class order; annotation ids 1, 2, … over the sequence.

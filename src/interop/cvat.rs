@@ -27,7 +27,7 @@ use crate::interop::{
     polygon_plant, status_from_name, status_name,
 };
 
-const FORMAT: &str = "CVAT 1.1 XML";
+pub(super) const FORMAT: &str = "CVAT 1.1 XML";
 const UNSUPPORTED: [&str; 7] = [
     "box", "polyline", "ellipse", "mask", "skeleton", "cuboid", "tag",
 ];

@@ -13,7 +13,7 @@ use crate::interop::{
     status_from_name, status_name,
 };
 
-const FORMAT: &str = "LabelMe JSON";
+pub(super) const FORMAT: &str = "LabelMe JSON";
 /// The LabelMe version we write (the format of 5.x).
 pub const LABELME_VERSION: &str = "5.4.1";
 const STATUSES: [&str; 3] = ["in_progress", "done", "reviewed"];

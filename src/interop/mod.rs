@@ -46,12 +46,61 @@ pub use read::{
 };
 pub use write::{collect, collect_with, export_dataset, write_sequences};
 
-/// The formats we speak.
+/// The formats we speak. What a new format must say is here, in one table ([`Self::ALL`] and
+/// the methods below); the readers and writers match on it exhaustively.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum InteropFormat {
     Labelme,
     Coco,
     Cvat,
+}
+
+impl InteropFormat {
+    /// Every format, in the order the dialog offers them.
+    pub const ALL: [Self; 3] = [Self::Labelme, Self::Coco, Self::Cvat];
+
+    /// The format's name in the workbench's dialog.
+    pub fn label(self) -> &'static str {
+        match self {
+            Self::Labelme => "LabelMe JSON",
+            Self::Coco => "COCO JSON",
+            Self::Cvat => "CVAT for images 1.1 XML",
+        }
+    }
+
+    /// What a file of the format is called in the messages about one.
+    pub fn file_kind(self) -> &'static str {
+        match self {
+            Self::Labelme => labelme::FORMAT,
+            Self::Coco => coco::FORMAT,
+            Self::Cvat => cvat::FORMAT,
+        }
+    }
+
+    /// The extension of the format's files, without the dot.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Self::Labelme | Self::Coco => "json",
+            Self::Cvat => "xml",
+        }
+    }
+
+    /// One file per frame (LabelMe), in a folder per sequence; else one file per sequence.
+    pub fn file_per_frame(self) -> bool {
+        match self {
+            Self::Labelme => true,
+            Self::Coco | Self::Cvat => false,
+        }
+    }
+
+    /// What an import of the format reads: the dialog's hint for its From field.
+    pub fn import_hint(self) -> &'static str {
+        match self {
+            Self::Labelme => "a .json file or a folder of them (one per sequence)",
+            Self::Coco => "a COCO .json file (one per sequence) or a folder of them",
+            Self::Cvat => "a CVAT .xml file (one per sequence) or a folder of them",
+        }
+    }
 }
 
 /// One frame's annotation and the image file name the other tool knows it by.

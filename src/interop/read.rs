@@ -224,11 +224,7 @@ pub fn read_annotations_with(
     meta: &DatasetMeta,
     options: &ImportOptions,
 ) -> Result<ReadResult, InteropError> {
-    let ext = match format {
-        InteropFormat::Cvat => "xml",
-        _ => "json",
-    };
-    let files = list_files(input, ext, format == InteropFormat::Labelme)?;
+    let files = list_files(input, format.extension(), format.file_per_frame())?;
     let mut ctx = ReadContext::new(options, meta);
     let mut out: Vec<SequenceAnnotations> = Vec::new();
     for path in files {
@@ -278,11 +274,7 @@ fn read_one(
     let bytes = std::fs::read(path).map_err(read_error)?;
     let read = String::from_utf8(bytes).map_err(|e| {
         parse_error(
-            match format {
-                InteropFormat::Labelme => "LabelMe JSON",
-                InteropFormat::Coco => "COCO JSON",
-                InteropFormat::Cvat => "CVAT 1.1 XML",
-            },
+            format.file_kind(),
             path,
             format!("the file is not UTF-8 text ({e})"),
         )

@@ -467,31 +467,30 @@ impl Document {
         self.revision
     }
 
-    /// Reads the dataset's folder again and takes in the sequences and frames that appeared since
-    /// it was opened (the demo's frames generated in the background); the frames held already
-    /// stay as they are, edits and histories included. Returns how many frames were added.
-    pub fn rescan(&mut self) -> Result<usize, DocumentError> {
-        let dataset = Dataset::open(&self.dataset.root)?;
+    /// The frames the document holds.
+    pub fn frame_keys(&self) -> BTreeSet<FrameKey> {
+        self.annotations.keys().cloned().collect()
+    }
+
+    /// Takes in the sequences and frames that appeared since the dataset was opened (the demo's
+    /// frames generated in the background, a sequence added), as [`Rescan::read`] found them in
+    /// a job: the dataset as it is now on disk, and the frames the document did not hold. The
+    /// frames held already stay as they are, edits and histories included. Returns how many
+    /// frames were added.
+    pub fn take_rescan(&mut self, rescan: Rescan) -> usize {
         let mut added = 0;
-        for sequence in &dataset.sequences {
-            for frame in &sequence.frames {
-                let key = FrameKey::new(sequence.id(), &frame.name);
-                if self.annotations.contains_key(&key) {
-                    continue;
-                }
-                let fingerprint = Fingerprint::of_file(&frame.annotation).ok().flatten();
-                let ann = dataset
-                    .load_annotation(sequence, frame)
-                    .map_err(|e| e.to_string());
-                if let Some(autosave) = &self.autosave {
-                    autosave.loaded(&key, fingerprint);
-                }
-                self.annotations.insert(key, ann);
-                added += 1;
+        for (key, fingerprint, ann) in rescan.frames {
+            if self.annotations.contains_key(&key) {
+                continue;
             }
+            if let Some(autosave) = &self.autosave {
+                autosave.loaded(&key, fingerprint);
+            }
+            self.annotations.insert(key, ann);
+            added += 1;
         }
-        self.dataset = dataset;
-        Ok(added)
+        self.dataset = rescan.dataset;
+        added
     }
 
     /// Checks whether the file of `key` was changed on disk by another program since this session
@@ -506,6 +505,45 @@ impl Document {
     /// Waits until every edit handed over is written (or failed); `None` when read-only.
     pub fn flush(&self) -> Option<FlushReport> {
         self.autosave.as_ref().map(Autosave::flush)
+    }
+}
+
+/// A dataset's folder read again, with the frames a document did not hold
+/// ([`Document::take_rescan`]).
+pub struct Rescan {
+    dataset: Dataset,
+    frames: Vec<(
+        FrameKey,
+        Option<Fingerprint>,
+        Result<FrameAnnotation, String>,
+    )>,
+}
+
+impl Rescan {
+    /// Opens the dataset at `root` and loads the annotations of the frames not in `known`: file
+    /// work, for a job.
+    pub fn read(root: &Path, known: &BTreeSet<FrameKey>) -> Result<Self, DocumentError> {
+        let dataset = Dataset::open(root)?;
+        let mut frames = Vec::new();
+        for sequence in &dataset.sequences {
+            for frame in &sequence.frames {
+                let key = FrameKey::new(sequence.id(), &frame.name);
+                if known.contains(&key) {
+                    continue;
+                }
+                let fingerprint = Fingerprint::of_file(&frame.annotation).ok().flatten();
+                let ann = dataset
+                    .load_annotation(sequence, frame)
+                    .map_err(|e| e.to_string());
+                frames.push((key, fingerprint, ann));
+            }
+        }
+        Ok(Self { dataset, frames })
+    }
+
+    /// The dataset's root, as read.
+    pub fn root(&self) -> &Path {
+        &self.dataset.root
     }
 }
 

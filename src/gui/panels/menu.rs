@@ -4,6 +4,7 @@ use super::super::actions::Action;
 use super::super::app::Workbench;
 use super::super::command::Command;
 use super::super::tools::ToolKind;
+use super::super::view::ViewMode;
 use super::command_button;
 
 fn menu_item(app: &mut Workbench, ui: &mut egui::Ui, command: Command) {
@@ -58,11 +59,10 @@ pub(super) fn menu_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             }
         });
         ui.menu_button("View", |ui| {
+            for mode in ViewMode::ALL {
+                menu_item(app, ui, Command::View(mode));
+            }
             for c in [
-                Command::ViewRgb,
-                Command::ViewNir,
-                Command::ViewNdvi,
-                Command::ViewBlend,
                 Command::ToggleOverlay,
                 Command::ZoomFit,
                 Command::ZoomOneToOne,

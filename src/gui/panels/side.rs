@@ -54,7 +54,13 @@ pub(super) fn side_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         ui.heading("View");
         ui.horizontal_wrapped(|ui| {
             for mode in ViewMode::ALL {
-                ui.selectable_value(&mut app.mode, mode, mode.label());
+                let command = Command::View(mode);
+                let button = ui
+                    .selectable_label(app.mode == mode, mode.label())
+                    .on_hover_text(command.tooltip());
+                if button.clicked() {
+                    app.actions.push(Action::Command(command));
+                }
             }
         });
         ui.add(egui::Slider::new(&mut app.adjust.brightness, -1.0..=1.0).text("Brightness"));

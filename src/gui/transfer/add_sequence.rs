@@ -6,6 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crate::annotate::Rescan;
 use crate::ingest::{
     AddedSequence, FrameSource, SequencePlan, SequenceRequest, Transfer, add_sequence,
     parse_channel_map, plan_sequence,
@@ -30,7 +31,8 @@ pub enum SourceKind {
 /// What the dialog's job gives back.
 pub enum SequenceJob {
     Planned(Result<SequencePlan, String>),
-    Added(Result<AddedSequence, String>),
+    /// The sequence written, and the dataset read again with its frames.
+    Added(Result<(AddedSequence, Rescan), String>),
 }
 
 /// State of the "Add sequence…" dialog; the fields hold what the user typed.
@@ -223,8 +225,10 @@ impl Workbench {
             self.add_sequence_outcome(Err(text));
             return;
         };
-        match &self.doc {
-            Some(doc) if doc.dataset.root == plan.dataset && doc.read_only.is_none() => {}
+        let known = match &self.doc {
+            Some(doc) if doc.dataset.root == plan.dataset && doc.read_only.is_none() => {
+                doc.frame_keys()
+            }
             _ => {
                 self.add_sequence.plan = None;
                 let text = "Not added: the open dataset is not the one previewed (or is \
@@ -233,9 +237,15 @@ impl Workbench {
                 self.add_sequence_outcome(Err(text));
                 return;
             }
-        }
+        };
         let job = Job::spawn("Add sequence", &self.repaint, move |_| {
-            SequenceJob::Added(add_sequence(&plan).map_err(|e| format!("Not added: {e}")))
+            let added = add_sequence(&plan).map_err(|e| format!("Not added: {e}"));
+            // The document's new frames are read here too, off the UI thread.
+            SequenceJob::Added(added.and_then(|added| {
+                Rescan::read(&plan.dataset, &known)
+                    .map(|rescan| (added, rescan))
+                    .map_err(|e| format!("Added, but the dataset did not open again: {e}"))
+            }))
         });
         self.start_sequence_job(job);
     }
@@ -265,13 +275,19 @@ impl Workbench {
                 self.add_sequence.plan = Some(plan);
                 Ok(text)
             }
-            Some(Ok(SequenceJob::Added(Ok(added)))) => self.show_added_sequence(&added),
+            Some(Ok(SequenceJob::Added(Ok((added, rescan))))) => {
+                self.show_added_sequence(&added, rescan)
+            }
         };
         self.add_sequence_outcome(outcome);
     }
 
     /// The document takes in the new sequence, and its first frame goes on screen.
-    fn show_added_sequence(&mut self, added: &AddedSequence) -> Result<String, String> {
+    fn show_added_sequence(
+        &mut self,
+        added: &AddedSequence,
+        rescan: Rescan,
+    ) -> Result<String, String> {
         let id = self
             .add_sequence
             .plan
@@ -282,8 +298,13 @@ impl Workbench {
             .doc
             .as_mut()
             .ok_or_else(|| format!("Added, but no dataset is open: {}", added.dir.display()))?;
-        doc.rescan()
-            .map_err(|e| format!("Added, but the dataset did not open again: {e}"))?;
+        if doc.dataset.root != rescan.root() {
+            return Err(format!(
+                "Added to {}, which is no longer open",
+                rescan.root().display()
+            ));
+        }
+        doc.take_rescan(rescan);
         let index = doc.dataset.sequences.iter().position(|s| s.id() == id);
         if let Some(index) = index {
             self.go_to(index, 0);

@@ -17,7 +17,7 @@ use super::super::actions::Action;
 use super::super::app::Workbench;
 use super::super::jobs::{Job, take_finished};
 use super::super::messages::{Level, count};
-use super::{PickFor, dialog_origin, format_label, outcome_ui};
+use super::{PickFor, dialog_origin, outcome_ui};
 
 /// Import or export of annotations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -285,7 +285,7 @@ fn export_annotations(
     Ok(format!(
         "Exported {} as {} into {} ({})",
         count(frames, "frame", "frames"),
-        format_label(format),
+        format.label(),
         out.display(),
         count(files.len(), "file", "files")
     ))
@@ -320,7 +320,7 @@ fn prepare(snapshot: &Snapshot, how: &Read<'_>, input: &Path) -> Result<Prepared
     if prepared.frames.is_empty() && prepared.left_out.is_empty() {
         return Err(format!(
             "Not imported: no {} annotations found in {}",
-            format_label(format),
+            format.label(),
             input.display()
         ));
     }
@@ -376,28 +376,13 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
             });
             ui.horizontal(|ui| {
                 ui.label("Format");
-                for f in [
-                    InteropFormat::Labelme,
-                    InteropFormat::Coco,
-                    InteropFormat::Cvat,
-                ] {
-                    ui.radio_value(&mut d.format, f, format_label(f));
+                for f in InteropFormat::ALL {
+                    ui.radio_value(&mut d.format, f, f.label());
                 }
             });
-            let (what, hint) = match (d.mode, d.format) {
-                (InterchangeMode::Export, _) => ("Output folder", "a new or empty folder"),
-                (InterchangeMode::Import, InteropFormat::Labelme) => (
-                    "From",
-                    "a .json file or a folder of them (one per sequence)",
-                ),
-                (InterchangeMode::Import, InteropFormat::Coco) => (
-                    "From",
-                    "a COCO .json file (one per sequence) or a folder of them",
-                ),
-                (InterchangeMode::Import, InteropFormat::Cvat) => (
-                    "From",
-                    "a CVAT .xml file (one per sequence) or a folder of them",
-                ),
+            let (what, hint) = match d.mode {
+                InterchangeMode::Export => ("Output folder", "a new or empty folder"),
+                InterchangeMode::Import => ("From", d.format.import_hint()),
             };
             ui.horizontal(|ui| {
                 let label = ui.label(what);

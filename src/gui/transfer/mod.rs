@@ -22,7 +22,6 @@ pub use split_export::{PlanPreview, SplitDialog, SplitPreview};
 
 use super::app::Workbench;
 use super::messages::Level;
-use crate::interop::InteropFormat;
 
 /// What a picked path is for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -59,15 +58,6 @@ pub enum OwnImagesStep {
     PlanSequence,
     /// Write the planned sequence into the open dataset.
     AddSequence,
-}
-
-/// The name of a format in the dialog.
-pub fn format_label(format: InteropFormat) -> &'static str {
-    match format {
-        InteropFormat::Labelme => "LabelMe JSON",
-        InteropFormat::Coco => "COCO JSON",
-        InteropFormat::Cvat => "CVAT for images 1.1 XML",
-    }
 }
 
 /// Bytes for people: 3.6 GB, 512 MB, 20 kB.

@@ -7,7 +7,7 @@ mod splits_file;
 
 use std::path::PathBuf;
 
-use crate::annotate::FrameKey;
+use crate::annotate::{FrameKey, Snapshot};
 use crate::dataset::{Dataset, Frame, FrameStatus, Sequence};
 use crate::export::{
     AugmentParams, ExportError, ExportOptions, ExportPlan, ExportSummary, Format, InputDtype,
@@ -117,6 +117,8 @@ pub struct SplitDialog {
     pub options: ExportOptions,
     pub out: String,
     preview: Option<(PreviewKey, Result<PlanPreview, String>)>,
+    /// The preview being planned (in a job: the plantcentroids sizes read the image files).
+    preview_job: Option<(PreviewKey, Job<Result<PlanPreview, String>>)>,
     pub job: Option<ExportJob>,
     /// `splits.json` being read for the dataset (`None` in the result: the dataset has none).
     splits_read: Option<Job<Result<Option<SplitSpec>, String>>>,
@@ -141,9 +143,14 @@ impl SplitDialog {
         SplitSpec::new(list(Split::Train), list(Split::Val), list(Split::Test))
     }
 
-    /// The preview of the current settings, once computed.
+    /// The last preview computed (of the current settings unless [`Self::is_previewing`]).
     pub fn preview(&self) -> Option<&Result<PlanPreview, String>> {
         self.preview.as_ref().map(|(_, p)| p)
+    }
+
+    /// Whether a preview of newer settings is being planned.
+    pub fn is_previewing(&self) -> bool {
+        self.preview_job.is_some()
     }
 
     pub fn is_running(&self) -> bool {
@@ -166,6 +173,7 @@ impl SplitDialog {
             self.job.as_ref().map(ExportJob::summary),
             self.splits_read.as_ref().map(Job::summary),
             self.splits_save.as_ref().map(Job::summary),
+            self.preview_job.as_ref().map(|(_, job)| job.summary()),
         ]
         .into_iter()
         .flatten()
@@ -180,6 +188,7 @@ impl SplitDialog {
         }
         self.root = Some(dataset.root.clone());
         self.preview = None;
+        self.preview_job = None;
         self.outcome = None;
         self.assignment = assignment_of(dataset, None);
         self.options = ExportOptions {
@@ -195,6 +204,20 @@ impl SplitDialog {
         self.start_reading_splits(dataset.root.clone(), repaint);
     }
 }
+/// Plans an export of `spec` from the annotations of `snapshot`.
+fn plan_from(
+    snapshot: &Snapshot,
+    spec: &SplitSpec,
+    options: &ExportOptions,
+) -> Result<ExportPlan, String> {
+    let load = |seq: &Sequence, frame: &Frame| {
+        snapshot
+            .held_annotation(seq, frame)
+            .map_err(ExportError::InvalidParams)
+    };
+    plan_with(&snapshot.dataset, spec, options, &load).map_err(|e| e.to_string())
+}
+
 impl Workbench {
     /// Opens the "Export split…" dialog for the open dataset.
     pub(in crate::gui) fn open_split_dialog(&mut self) {
@@ -218,23 +241,23 @@ impl Workbench {
     /// Plans the dialog's export from the annotations in memory.
     pub(in crate::gui) fn plan_split_export(&self) -> Result<ExportPlan, String> {
         let doc = self.doc.as_ref().ok_or("no dataset is open")?;
-        let snapshot = doc.snapshot();
-        let load = |seq: &Sequence, frame: &Frame| {
-            snapshot
-                .held_annotation(seq, frame)
-                .map_err(ExportError::InvalidParams)
-        };
-        plan_with(
-            &snapshot.dataset,
+        plan_from(
+            &doc.snapshot(),
             &self.split_dialog.spec(),
             &self.split_dialog.options,
-            &load,
         )
-        .map_err(|e| e.to_string())
     }
 
-    /// Recomputes the preview when the splits, the options or a frame's status changed.
+    /// Plans the preview again, in a job, when the splits, the options or a frame's status
+    /// changed; takes the preview of the settings still current when the job is done.
     pub(in crate::gui) fn refresh_split_preview(&mut self) {
+        if let Some((key, job)) = &mut self.split_dialog.preview_job
+            && let Some(outcome) = job.finished()
+        {
+            let key = key.clone();
+            self.split_dialog.preview = Some((key, outcome.and_then(|p| p)));
+            self.split_dialog.preview_job = None;
+        }
         let Some(doc) = &self.doc else { return };
         if self.split_dialog.is_reading_splits() {
             // The assignment is not the dataset's yet.
@@ -252,20 +275,29 @@ impl Workbench {
             options: self.split_dialog.options.clone(),
             statuses,
         };
-        if self
-            .split_dialog
-            .preview
-            .as_ref()
-            .is_some_and(|(k, _)| *k == key)
+        let dialog = &self.split_dialog;
+        let planned = |k: Option<&PreviewKey>| k == Some(&key);
+        if planned(dialog.preview.as_ref().map(|(k, _)| k))
+            || planned(dialog.preview_job.as_ref().map(|(k, _)| k))
         {
             return;
         }
-        let preview = if key.spec.splits.is_empty() {
-            Err("Put at least one sequence into Train, Val or Test".to_owned())
-        } else {
-            self.plan_split_export().map(|p| PlanPreview::of(&p))
-        };
-        self.split_dialog.preview = Some((key, preview));
+        if key.spec.splits.is_empty() {
+            let text = "Put at least one sequence into Train, Val or Test".to_owned();
+            self.split_dialog.preview = Some((key, Err(text)));
+            self.split_dialog.preview_job = None;
+            return;
+        }
+        // A job of older settings is left to end on its own; its preview is not taken.
+        let snapshot = doc.snapshot();
+        let (spec, options) = (key.spec.clone(), key.options.clone());
+        let job = Job::spawn("Planning the export", &self.repaint, move |_| {
+            plan_from(&snapshot, &spec, &options).map(|p| PlanPreview::of(&p))
+        });
+        match job {
+            Ok(job) => self.split_dialog.preview_job = Some((key, job)),
+            Err(e) => self.split_dialog.preview = Some((key, Err(e))),
+        }
     }
 
     /// Starts the export on a background thread.
@@ -453,6 +485,12 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 });
             });
             ui.separator();
+            if d.is_previewing() {
+                ui.horizontal(|ui| {
+                    ui.spinner();
+                    ui.label("Planning the export of these settings…");
+                });
+            }
             match d.preview() {
                 Some(Ok(p)) => {
                     egui::Grid::new("split_plan").show(ui, |ui| {
