@@ -17,6 +17,7 @@ use super::messages::Level;
 use super::opening::Source;
 use super::tools::{ToolEffect, ToolInput, ToolKind};
 use super::transfer::{OwnImagesStep, PickFor};
+use super::view::{Adjust, MarkerStyle};
 
 /// One thing a panel asks for.
 #[must_use]
@@ -71,6 +72,37 @@ pub enum Action {
     Train(super::train::TrainAction),
     /// What the review panel's widgets ask for.
     Review(super::review::ReviewAction),
+    /// A setting a panel's widget changed.
+    Set(Setting),
+}
+
+/// A setting of the view, the overlays or a text field that a panel's widget changed: the panel
+/// draws its widget on a copy and pushes the copy when the user changed it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Setting {
+    Adjust(Adjust),
+    Markers(MarkerStyle),
+    /// The ground-truth overlay's σ and opacity, and whether its σ slider is being dragged.
+    Overlay {
+        sigma_px: f64,
+        opacity: f32,
+        dragging: bool,
+    },
+    /// The model's likelihood overlay: its opacity and whether its colours fit the map.
+    ModelOverlay {
+        opacity: f32,
+        fit_colours: bool,
+    },
+    /// The model file typed in the side panel.
+    ModelPath(String),
+    /// The dataset folder typed in the menu bar.
+    DatasetPath(String),
+    /// The folder typed for Save as….
+    SaveAsPath(String),
+    /// The frame number typed into Go to frame.
+    GoToText(String),
+    /// The help window was closed by its button.
+    HelpClosed,
 }
 
 impl Workbench {
@@ -103,6 +135,35 @@ impl Workbench {
             Action::Maps(action) => self.apply_map_action(action),
             Action::Train(action) => self.apply_train_action(action),
             Action::Review(action) => self.apply_review(action),
+            Action::Set(setting) => self.apply_setting(setting),
+        }
+    }
+
+    fn apply_setting(&mut self, setting: Setting) {
+        match setting {
+            Setting::Adjust(adjust) => self.adjust = adjust,
+            Setting::Markers(markers) => self.markers = markers,
+            Setting::Overlay {
+                sigma_px,
+                opacity,
+                dragging,
+            } => {
+                self.overlay.sigma_px = sigma_px;
+                self.overlay.opacity = opacity;
+                self.overlay.dragging = dragging;
+            }
+            Setting::ModelOverlay {
+                opacity,
+                fit_colours,
+            } => {
+                self.model.opacity = opacity;
+                self.model.fit_colours = fit_colours;
+            }
+            Setting::ModelPath(path) => self.model.path_input = path,
+            Setting::DatasetPath(text) => self.inputs.path = text,
+            Setting::SaveAsPath(text) => self.inputs.save_as = text,
+            Setting::GoToText(text) => self.inputs.goto = text,
+            Setting::HelpClosed => self.help_open = false,
         }
     }
 

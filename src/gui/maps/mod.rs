@@ -80,6 +80,38 @@ pub enum MapAction {
     Close(MapSlot),
     /// Open the frame that saw landmark `id` of the slot's map best, zoomed on its SEP.
     OpenLandmark { slot: MapSlot, id: u64 },
+    /// The map file typed for the slot.
+    PathInput(MapSlot, String),
+    /// The match radius and the settings of maps built here.
+    Settings(MapSettings),
+    /// Where the window was drawn, and how its plot mapped metres to the screen.
+    Shown {
+        window: Option<egui::Rect>,
+        plot: Option<PlotLayout>,
+    },
+    /// The window was closed.
+    CloseWindow,
+}
+
+/// How the plot mapped metres to the screen in a frame.
+#[derive(Clone, Copy, Debug)]
+pub struct PlotLayout(pub egui_plot::PlotTransform);
+
+impl PartialEq for PlotLayout {
+    /// The same rectangle on screen showing the same bounds.
+    fn eq(&self, other: &Self) -> bool {
+        self.0.frame() == other.0.frame() && self.0.bounds() == other.0.bounds()
+    }
+}
+
+/// What the map view's settings row sets.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MapSettings {
+    pub match_radius_mm: f64,
+    pub merge: MergeMethod,
+    pub merge_radius_mm: f64,
+    pub use_model_cut_off: bool,
+    pub min_score: f64,
 }
 
 /// A map on show.
@@ -150,7 +182,25 @@ pub struct MapsState {
     highlight: Option<Highlight>,
     next_revision: u64,
     /// How the plot mapped metres to the screen in the last frame.
-    plot_transform: Option<egui_plot::PlotTransform>,
+    plot_transform: Option<PlotLayout>,
+}
+
+impl MapsState {
+    /// How the plot mapped metres to the screen in the last frame.
+    pub fn plot_layout(&self) -> Option<PlotLayout> {
+        self.plot_transform
+    }
+
+    /// The settings row's values.
+    pub fn settings(&self) -> MapSettings {
+        MapSettings {
+            match_radius_mm: self.match_radius_mm,
+            merge: self.merge,
+            merge_radius_mm: self.merge_radius_mm,
+            use_model_cut_off: self.use_model_cut_off,
+            min_score: self.min_score,
+        }
+    }
 }
 
 impl Default for MapsState {
@@ -278,7 +328,7 @@ impl Workbench {
 
     /// Where landmark `id` of the map in `slot` was drawn in the last frame, in UI points.
     pub fn landmark_in_ui(&self, slot: MapSlot, id: u64) -> Option<egui::Pos2> {
-        let t = self.maps.plot_transform.as_ref()?;
+        let t = &self.maps.plot_transform.as_ref()?.0;
         let l = self.map_in(slot)?.landmarks.iter().find(|l| l.id == id)?;
         Some(t.position_from_point(&egui_plot::PlotPoint::new(l.x_m, l.y_m)))
     }
@@ -333,6 +383,24 @@ impl Workbench {
                 }
             }
             MapAction::OpenLandmark { slot, id } => self.open_landmark(slot, id),
+            MapAction::PathInput(slot, text) => {
+                if let Some(input) = self.maps.path_input.get_mut(slot.index()) {
+                    *input = text;
+                }
+            }
+            MapAction::Settings(s) => {
+                let maps = &mut self.maps;
+                maps.match_radius_mm = s.match_radius_mm;
+                maps.merge = s.merge;
+                maps.merge_radius_mm = s.merge_radius_mm;
+                maps.use_model_cut_off = s.use_model_cut_off;
+                maps.min_score = s.min_score;
+            }
+            MapAction::Shown { window, plot } => {
+                self.maps.window = window;
+                self.maps.plot_transform = plot;
+            }
+            MapAction::CloseWindow => self.maps.open = false,
         }
     }
 

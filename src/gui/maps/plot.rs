@@ -81,8 +81,12 @@ fn pick(app: &Workbench, t: &PlotTransform, pos_in_ui: egui::Pos2) -> Option<(Ma
     best.map(|(_, slot, id)| (slot, id))
 }
 
-/// Draws the plot into the rest of `ui`.
-pub(super) fn plot_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+/// Draws the plot into the rest of `ui`; returns how it mapped metres to the screen.
+pub(super) fn plot_ui(
+    app: &Workbench,
+    ui: &mut egui::Ui,
+    out: &mut Vec<Action>,
+) -> Option<egui_plot::PlotTransform> {
     let comparison = app.maps.current_comparison().and_then(|c| c.as_ref().ok());
     let mut layers: Vec<(MapSlot, String, Split)> = Vec::new();
     for slot in MapSlot::BOTH {
@@ -179,12 +183,11 @@ pub(super) fn plot_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             }
         });
     let t = response.transform;
-    app.maps.plot_transform = Some(t);
     if response.response.clicked()
         && let Some(pos) = response.response.interact_pointer_pos()
         && let Some((slot, id)) = pick(app, &t, pos)
     {
-        app.actions
-            .push(Action::Maps(MapAction::OpenLandmark { slot, id }));
+        out.push(Action::Maps(MapAction::OpenLandmark { slot, id }));
     }
+    Some(t)
 }

@@ -11,13 +11,14 @@ use super::super::app::Workbench;
 use super::super::command::Command;
 use super::super::theme;
 use super::super::transfer::dialog_origin;
-use super::{BuildFrom, MapAction, MapSlot};
+use super::{BuildFrom, MapAction, MapSlot, PlotLayout};
 
 /// Width of the figures column, in points.
 const FIGURES_WIDTH: f32 = 270.0;
 
 /// The map view, when it is open.
-pub(in crate::gui) fn maps_window(app: &mut Workbench, ui: &mut egui::Ui) {
+/// The map view's window: it reads the state and pushes what its widgets ask for into `out`.
+pub(in crate::gui) fn maps_window(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     if !app.maps.open {
         return;
     }
@@ -29,36 +30,39 @@ pub(in crate::gui) fn maps_window(app: &mut Workbench, ui: &mut egui::Ui) {
         .default_size([1000.0, 640.0])
         .vscroll(false);
     let last = app.maps.window;
-    let mut pan = Vec::new();
-    if let Some(pos) = app.step_aside(ui.ctx(), last, &mut pan) {
+    if let Some(pos) = app.step_aside(ui.ctx(), last, out) {
         window = window.current_pos(pos);
     }
-    app.actions.extend(pan);
+    let mut plot = None;
     let shown = window.show(ui.ctx(), |ui| {
         for slot in MapSlot::BOTH {
-            source_ui(app, ui, slot);
+            source_ui(app, ui, slot, out);
         }
-        settings_ui(app, ui);
+        settings_ui(app, ui, out);
         ui.separator();
         ui.horizontal_top(|ui| {
             ui.vertical(|ui| {
                 ui.set_width(FIGURES_WIDTH);
                 egui::ScrollArea::vertical()
                     .id_salt("map_figures_scroll")
-                    .show(ui, |ui| figures_ui(app, ui));
+                    .show(ui, |ui| figures_ui(app, ui, out));
             });
             ui.separator();
-            ui.vertical(|ui| super::plot::plot_ui(app, ui));
+            plot = ui.vertical(|ui| super::plot::plot_ui(app, ui, out)).inner;
         });
     });
-    app.maps.window = shown.map(|s| s.response.rect);
+    let window = shown.map(|s| s.response.rect);
+    let plot = plot.map(PlotLayout);
+    if window != app.maps.window || plot != app.maps.plot_layout() {
+        out.push(Action::Maps(MapAction::Shown { window, plot }));
+    }
     if !open {
-        app.maps.open = false;
+        out.push(Action::Maps(MapAction::CloseWindow));
     }
 }
 
 /// Where the map of `slot` comes from: a typed or picked file, or the sequence on screen.
-fn source_ui(app: &mut Workbench, ui: &mut egui::Ui, slot: MapSlot) {
+fn source_ui(app: &Workbench, ui: &mut egui::Ui, slot: MapSlot, out: &mut Vec<Action>) {
     let (open, role) = match slot {
         MapSlot::A => (Command::OpenMapA, "reference"),
         MapSlot::B => (Command::OpenMapB, "scored against A"),
@@ -66,13 +70,21 @@ fn source_ui(app: &mut Workbench, ui: &mut egui::Ui, slot: MapSlot) {
     ui.horizontal_wrapped(|ui| {
         ui.label(RichText::new(format!("Map {}", slot.name())).strong())
             .on_hover_text(format!("Map {} ({role})", slot.name()));
-        if let Some(input) = app.maps.path_input.get_mut(slot.index()) {
-            ui.add(
-                egui::TextEdit::singleline(input)
-                    .hint_text("map.json, its folder, or a CSV")
-                    .desired_width(260.0),
-            )
-            .on_hover_text("Type a map file and press Open, or leave it empty for a file dialog");
+        if let Some(input) = app.maps.path_input.get(slot.index()) {
+            let mut text = input.clone();
+            let typed = ui
+                .add(
+                    egui::TextEdit::singleline(&mut text)
+                        .hint_text("map.json, its folder, or a CSV")
+                        .desired_width(260.0),
+                )
+                .on_hover_text(
+                    "Type a map file and press Open, or leave it empty for a file dialog",
+                )
+                .changed();
+            if typed {
+                out.push(Action::Maps(MapAction::PathInput(slot, text)));
+            }
         }
         let tip = format!(
             "{} ({})",
@@ -80,7 +92,7 @@ fn source_ui(app: &mut Workbench, ui: &mut egui::Ui, slot: MapSlot) {
             open.shortcut_text(ui.ctx()).unwrap_or_default()
         );
         if ui.button(open.label()).on_hover_text(tip).clicked() {
-            app.actions.push(Action::Maps(MapAction::Open(slot)));
+            out.push(Action::Maps(MapAction::Open(slot)));
         }
         for (from, what) in [
             (BuildFrom::Annotations, "annotations"),
@@ -98,7 +110,7 @@ fn source_ui(app: &mut Workbench, ui: &mut egui::Ui, slot: MapSlot) {
                 }
             };
             if ui.button(label).on_hover_text(tip).clicked() {
-                app.actions.push(Action::Maps(MapAction::Build(slot, from)));
+                out.push(Action::Maps(MapAction::Build(slot, from)));
             }
         }
         if app.is_loading_map(slot) {
@@ -117,7 +129,7 @@ fn source_ui(app: &mut Workbench, ui: &mut egui::Ui, slot: MapSlot) {
                     .on_hover_text("Forget this map")
                     .clicked()
                 {
-                    app.actions.push(Action::Maps(MapAction::Close(slot)));
+                    out.push(Action::Maps(MapAction::Close(slot)));
                 }
             }
             None => {
@@ -127,10 +139,11 @@ fn source_ui(app: &mut Workbench, ui: &mut egui::Ui, slot: MapSlot) {
     });
 }
 
-fn settings_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+fn settings_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
+    let mut s = app.maps.settings();
     ui.horizontal_wrapped(|ui| {
         let label = ui.label("Match radius (mm)");
-        ui.add(egui::Slider::new(&mut app.maps.match_radius_mm, 1.0..=200.0).step_by(0.5))
+        ui.add(egui::Slider::new(&mut s.match_radius_mm, 1.0..=200.0).step_by(0.5))
             .labelled_by(label.id)
             .on_hover_text(
                 "Landmarks of A and B at most this far apart may match (the paper's 70 mm)",
@@ -138,22 +151,22 @@ fn settings_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         ui.separator();
         ui.label("Merge");
         egui::ComboBox::from_id_salt("map merge")
-            .selected_text(app.maps.merge.name())
+            .selected_text(s.merge.name())
             .show_ui(ui, |ui| {
-                ui.selectable_value(&mut app.maps.merge, MergeMethod::Gated, "gated")
+                ui.selectable_value(&mut s.merge, MergeMethod::Gated, "gated")
                     .on_hover_text(
                         "A Mahalanobis gate on the poses' covariances (or the 7.9 mm GNSS error \
                          where poses.csv has none); at most one SEP of a frame per plant",
                     );
-                ui.selectable_value(&mut app.maps.merge, MergeMethod::Paper, "paper")
+                ui.selectable_value(&mut s.merge, MergeMethod::Paper, "paper")
                     .on_hover_text("The paper's: SEPs within the merge radius, chained");
             })
             .response
             .on_hover_text("For maps built here: how SEPs of different frames become one plant");
-        if app.maps.merge == MergeMethod::Paper {
+        if s.merge == MergeMethod::Paper {
             let label = ui.label("Merge radius (mm)");
             ui.add(
-                egui::DragValue::new(&mut app.maps.merge_radius_mm)
+                egui::DragValue::new(&mut s.merge_radius_mm)
                     .range(0.0..=100.0)
                     .speed(0.1),
             )
@@ -167,7 +180,7 @@ fn settings_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             Some(c) => format!("Model's cut-off ({:.3})", c.score),
             None => "Model's cut-off (none)".to_owned(),
         };
-        ui.checkbox(&mut app.maps.use_model_cut_off, label)
+        ui.checkbox(&mut s.use_model_cut_off, label)
             .on_hover_text(match &model_cut_off {
                 Some(c) => format!(
                     "For maps built from predictions: leave out detections scored below the \
@@ -178,10 +191,10 @@ fn settings_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                          with a cut-off, so every detection is mapped; untick to set one"
                     .to_owned(),
             });
-        if !app.maps.use_model_cut_off {
+        if !s.use_model_cut_off {
             let label = ui.label("Min score");
             ui.add(
-                egui::DragValue::new(&mut app.maps.min_score)
+                egui::DragValue::new(&mut s.min_score)
                     .range(0.0..=1.0)
                     .speed(0.01),
             )
@@ -191,6 +204,9 @@ fn settings_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             );
         }
     });
+    if s != app.maps.settings() {
+        out.push(Action::Maps(MapAction::Settings(s)));
+    }
 }
 
 /// One row of the figures grid.
@@ -200,7 +216,7 @@ fn row(ui: &mut egui::Ui, name: &str, value: String) {
     ui.end_row();
 }
 
-fn figures_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+fn figures_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     ui.heading("Comparison");
     match app.map_comparison() {
         Some(Ok(c)) => {
@@ -227,7 +243,7 @@ fn figures_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         ui.separator();
         ui.colored_label(theme::WARNING_TEXT, problem);
     }
-    selected_ui(app, ui);
+    selected_ui(app, ui, out);
 }
 
 /// The figures of `compare-maps`' report: counts, recall, precision, errors in mm.
@@ -266,7 +282,7 @@ fn figures_grid(ui: &mut egui::Ui, c: &Comparison) {
 }
 
 /// The landmark last clicked, with a button that opens it again.
-fn selected_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+fn selected_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     let Some((slot, id)) = app.maps.selected else {
         ui.separator();
         ui.weak("Click a landmark to open the frame that saw it best");
@@ -299,7 +315,6 @@ fn selected_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .on_hover_text("The frame whose SEP of it is nearest to the image centre, zoomed on it")
         .clicked()
     {
-        app.actions
-            .push(Action::Maps(MapAction::OpenLandmark { slot, id }));
+        out.push(Action::Maps(MapAction::OpenLandmark { slot, id }));
     }
 }

@@ -3,14 +3,14 @@
 
 use crate::annotate::FrameKey;
 
-use super::super::actions::Action;
+use super::super::actions::{Action, Setting};
 use super::super::app::Workbench;
 use super::super::opening::Source;
 use super::super::theme;
 use super::super::train::MARKED;
 use super::{color_dot, status_name};
 
-pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+pub(super) fn browser_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     if let Some(opening) = &app.opening {
         ui.heading("Opening");
         match (&opening.source, opening.progress.fraction()) {
@@ -44,19 +44,23 @@ pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     ui.heading(doc.name());
     ui.horizontal(|ui| {
         let label = ui.label("Go to frame");
+        let mut goto = app.inputs.goto.clone();
         let response = ui
-            .add(egui::TextEdit::singleline(&mut app.inputs.goto).desired_width(50.0))
+            .add(egui::TextEdit::singleline(&mut goto).desired_width(50.0))
             .labelled_by(label.id);
         if response.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter)) {
-            if let Ok(n) = app.inputs.goto.trim().parse::<usize>()
+            if let Ok(n) = goto.trim().parse::<usize>()
                 && n >= 1
             {
                 let seq = app.current.0;
-                app.actions.push(Action::GoTo { seq, frame: n - 1 });
+                out.push(Action::GoTo { seq, frame: n - 1 });
             } else {
-                let text = format!("\"{}\" is not a frame number", app.inputs.goto.trim());
-                app.actions.push(Action::CanvasError(text));
+                let text = format!("\"{}\" is not a frame number", goto.trim());
+                out.push(Action::CanvasError(text));
             }
+        }
+        if goto != app.inputs.goto {
+            out.push(Action::Set(Setting::GoToText(goto)));
         }
     });
     ui.separator();
@@ -152,6 +156,6 @@ pub(super) fn browser_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         }
     });
     if let Some((seq, frame)) = target {
-        app.actions.push(Action::GoTo { seq, frame });
+        out.push(Action::GoTo { seq, frame });
     }
 }

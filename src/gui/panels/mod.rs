@@ -19,48 +19,67 @@ use super::command::Command;
 use super::theme;
 use crate::dataset::FrameStatus;
 
-/// Draws every panel.
+/// Draws every panel. The panels and the review's windows read the state and push what their
+/// widgets ask for: they get `&Workbench` and the action sink, nothing they could change. The
+/// canvas (its view and tools) and the dialogs with their forms still change their own state
+/// while drawn.
 pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    egui::Panel::top("menu").show(ui, |ui| menu::menu_ui(app, ui));
-    egui::Panel::top("toolbar").show(ui, |ui| menu::toolbar_ui(app, ui));
-    egui::Panel::bottom("status").show(ui, |ui| status::status_ui(app, ui));
-    egui::Panel::left("browser")
-        .default_size(230.0)
-        .show(ui, |ui| browser::browser_ui(app, ui));
-    egui::Panel::right("inspector")
-        .default_size(260.0)
-        .show(ui, |ui| side::side_ui(app, ui));
-    // Review mode's panels read the state and push their actions; nothing else.
     let mut out = std::mem::take(&mut app.actions);
-    super::review::review_panel(app, ui, &mut out);
+    read_only_panels(app, ui, &mut out);
     app.actions = out;
     egui::CentralPanel::default()
         .frame(egui::Frame::NONE.fill(theme::CANVAS_BACKGROUND))
         .show(ui, |ui| canvas::canvas_ui(app, ui));
-    status::help_ui(app, ui);
     let mut out = std::mem::take(&mut app.actions);
+    status::help_ui(app, ui, &mut out);
     super::review::gallery_window(app, ui, &mut out);
+    super::maps::maps_window(app, ui, &mut out);
     app.actions = out;
-    super::maps::maps_window(app, ui);
     super::transfer::ui(app, ui);
     super::train::train_window(app, ui);
     super::train::models_window(app, ui);
     app.revealed();
 }
 
-/// A button for a command, with its tooltip and shortcut.
-pub(crate) fn command_button(app: &mut Workbench, ui: &mut egui::Ui, command: Command) {
-    push_command_button(&mut app.actions, ui, command);
+/// The panels around the canvas, in the order egui lays them out.
+fn read_only_panels(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
+    egui::Panel::top("menu").show(ui, |ui| menu::menu_ui(app, ui, out));
+    egui::Panel::top("toolbar").show(ui, |ui| menu::toolbar_ui(app, ui, out));
+    egui::Panel::bottom("status").show(ui, |ui| status::status_ui(app, ui));
+    egui::Panel::left("browser")
+        .default_size(230.0)
+        .show(ui, |ui| browser::browser_ui(app, ui, out));
+    egui::Panel::right("inspector")
+        .default_size(260.0)
+        .show(ui, |ui| side::side_ui(app, ui, out));
+    super::review::review_panel(app, ui, out);
 }
 
-/// A button for a command, with its tooltip and shortcut, for a panel drawn from read-only
-/// state: a click pushes the command into `out`.
-pub(crate) fn push_command_button(out: &mut Vec<Action>, ui: &mut egui::Ui, command: Command) {
+/// A button for a command, with its tooltip and shortcut: a click pushes the command into `out`.
+pub(crate) fn command_button(out: &mut Vec<Action>, ui: &mut egui::Ui, command: Command) {
     let mut tip = command.tooltip();
     if let Some(keys) = command.shortcut_text(ui.ctx()) {
         tip = format!("{tip} ({keys})");
     }
     if ui.button(command.label()).on_hover_text(tip).clicked() {
+        out.push(Action::Command(command));
+    }
+}
+
+/// A checkbox for a toggling command: a click pushes the command.
+pub(crate) fn toggle(
+    ui: &mut egui::Ui,
+    out: &mut Vec<Action>,
+    on: bool,
+    text: &str,
+    command: Command,
+) {
+    let mut checked = on;
+    if ui
+        .checkbox(&mut checked, text)
+        .on_hover_text(command.tooltip())
+        .changed()
+    {
         out.push(Action::Command(command));
     }
 }

@@ -6,7 +6,7 @@ use egui::{Color32, RichText};
 use crate::annotate::{Edit, Resolution};
 use crate::dataset::GeometryKind;
 
-use super::super::actions::Action;
+use super::super::actions::{Action, Setting};
 use super::super::app::Workbench;
 use super::super::command::Command;
 use super::super::messages::count;
@@ -14,9 +14,10 @@ use super::super::overlay::SIGMA_RANGE_PX;
 use super::super::theme;
 use super::super::tools::ToolEffect;
 use super::super::view::ViewMode;
-use super::{color_dot, command_button};
+use super::command_button;
+use super::{color_dot, toggle};
 
-pub(super) fn side_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+pub(super) fn side_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     egui::ScrollArea::vertical().show(ui, |ui| {
         ui.heading("Classes");
         let classes: Vec<(usize, String, GeometryKind, Color32)> = app
@@ -43,12 +44,17 @@ pub(super) fn side_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 if ui.selectable_label(app.class_index == i, label).clicked()
                     && let Ok(n) = u8::try_from(i + 1)
                 {
-                    app.actions.push(Action::Command(Command::Class(n)));
+                    out.push(Action::Command(Command::Class(n)));
                 }
             });
         }
-        ui.checkbox(&mut app.tools.drag_lock, "Lock against drags")
-            .on_hover_text(Command::ToggleDragLock.tooltip());
+        toggle(
+            ui,
+            out,
+            app.tools.drag_lock,
+            "Lock against drags",
+            Command::ToggleDragLock,
+        );
         ui.separator();
 
         ui.heading("View");
@@ -59,59 +65,81 @@ pub(super) fn side_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     .selectable_label(app.mode == mode, mode.label())
                     .on_hover_text(command.tooltip());
                 if button.clicked() {
-                    app.actions.push(Action::Command(command));
+                    out.push(Action::Command(command));
                 }
             }
         });
-        ui.add(egui::Slider::new(&mut app.adjust.brightness, -1.0..=1.0).text("Brightness"));
-        ui.add(egui::Slider::new(&mut app.adjust.contrast, 0.1..=5.0).text("Contrast"));
-        ui.add(egui::Slider::new(&mut app.adjust.gamma, 0.2..=5.0).text("Gamma"));
+        let mut adjust = app.adjust;
+        ui.add(egui::Slider::new(&mut adjust.brightness, -1.0..=1.0).text("Brightness"));
+        ui.add(egui::Slider::new(&mut adjust.contrast, 0.1..=5.0).text("Contrast"));
+        ui.add(egui::Slider::new(&mut adjust.gamma, 0.2..=5.0).text("Gamma"));
         if app.mode == ViewMode::Blend {
-            ui.add(egui::Slider::new(&mut app.adjust.blend, 0.0..=1.0).text("NIR weight"));
+            ui.add(egui::Slider::new(&mut adjust.blend, 0.0..=1.0).text("NIR weight"));
         }
         if ui.button("Reset view adjustments").clicked() {
-            app.adjust = super::super::view::Adjust::default();
+            adjust = super::super::view::Adjust::default();
         }
+        if adjust != app.adjust {
+            out.push(Action::Set(Setting::Adjust(adjust)));
+        }
+        let mut markers = app.markers;
         ui.add(
             egui::Slider::new(
-                &mut app.markers.radius_ui,
+                &mut markers.radius_ui,
                 super::super::view::MarkerStyle::RADIUS_RANGE_UI,
             )
             .text("Marker size"),
         );
-        ui.checkbox(&mut app.markers.safe_palette, "Colour-blind-safe colours")
+        ui.checkbox(&mut markers.safe_palette, "Colour-blind-safe colours")
             .on_hover_text(
                 "Class colours that read with every common colour-vision deficiency and apart \
                  from leaves (off: the dataset's own colours)",
             );
+        if markers != app.markers {
+            out.push(Action::Set(Setting::Markers(markers)));
+        }
         ui.separator();
 
         ui.heading("Ground truth");
-        ui.checkbox(&mut app.overlay.enabled, "Ground-truth overlay")
-            .on_hover_text(Command::ToggleOverlay.tooltip());
+        toggle(
+            ui,
+            out,
+            app.overlay.enabled,
+            "Ground-truth overlay",
+            Command::ToggleOverlay,
+        );
+        let (mut sigma_px, mut opacity) = (app.overlay.sigma_px, app.overlay.opacity);
         let sigma = ui
             .add(
-                egui::Slider::new(&mut app.overlay.sigma_px, SIGMA_RANGE_PX)
+                egui::Slider::new(&mut sigma_px, SIGMA_RANGE_PX)
                     .text("Sigma px")
                     .step_by(0.5),
             )
             .on_hover_text("σ of the likelihood, in pixels of the network's input");
-        app.overlay.dragging = sigma.dragged();
-        ui.add(egui::Slider::new(&mut app.overlay.opacity, 0.0..=1.0).text("Opacity"));
+        let dragging = sigma.dragged();
+        ui.add(egui::Slider::new(&mut opacity, 0.0..=1.0).text("Opacity"));
+        let o = &app.overlay;
+        if (sigma_px, opacity, dragging) != (o.sigma_px, o.opacity, o.dragging) {
+            out.push(Action::Set(Setting::Overlay {
+                sigma_px,
+                opacity,
+                dragging,
+            }));
+        }
         if let Some(ms) = app.overlay.last_ms {
             ui.label(format!("Computed in {ms:.1} ms"));
         }
         ui.separator();
 
-        super::super::predict::model_ui(app, ui);
-        selection_ui(app, ui);
-        proposals_ui(app, ui);
-        conflicts_ui(app, ui);
+        super::super::predict::model_ui(app, ui, out);
+        selection_ui(app, ui, out);
+        proposals_ui(app, ui, out);
+        conflicts_ui(app, ui, out);
         messages_ui(app, ui);
     });
 }
 
-fn selection_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+fn selection_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     let Some(ann) = app.current_annotation().cloned() else {
         return;
     };
@@ -135,7 +163,7 @@ fn selection_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         ));
         let mut uncertain = plant.uncertain;
         if ui.checkbox(&mut uncertain, "Uncertain").changed() {
-            app.actions.push(Action::Edit(Edit::SetUncertain {
+            out.push(Action::Edit(Edit::SetUncertain {
                 plant_ids: vec![plant.id],
                 uncertain,
             }));
@@ -150,16 +178,16 @@ fn selection_ui(app: &mut Workbench, ui: &mut egui::Ui) {
             })
             .inner;
         if response.gained_focus() {
-            app.actions.push(Action::Tool(ToolEffect::BeginInteraction));
+            out.push(Action::Tool(ToolEffect::BeginInteraction));
         }
         if response.changed() {
-            app.actions.push(Action::Edit(Edit::SetNote {
+            out.push(Action::Edit(Edit::SetNote {
                 plant_id: plant.id,
                 note: Some(note),
             }));
         }
         if response.lost_focus() {
-            app.actions.push(Action::Tool(ToolEffect::EndInteraction));
+            out.push(Action::Tool(ToolEffect::EndInteraction));
         }
     }
     let uncertain: Vec<_> = ann.plants.iter().filter(|p| p.uncertain).collect();
@@ -172,14 +200,14 @@ fn selection_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 .clicked()
             {
                 let only = std::collections::BTreeSet::from([p.id]);
-                app.actions.push(Action::Tool(ToolEffect::Select(only)));
+                out.push(Action::Tool(ToolEffect::Select(only)));
             }
         }
     }
     ui.separator();
 }
 
-fn proposals_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+fn proposals_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     let Some(proposals) = &app.proposals else {
         if app.proposal_job.is_some() {
             ui.label("Estimating the shift from the previous frame…");
@@ -193,8 +221,8 @@ fn proposals_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .map(|p| format!("{} ({:.0}, {:.0})", p.class, p.sep[0], p.sep[1]))
         .collect();
     ui.horizontal(|ui| {
-        command_button(app, ui, Command::AcceptProposals);
-        command_button(app, ui, Command::DropProposals);
+        command_button(out, ui, Command::AcceptProposals);
+        command_button(out, ui, Command::DropProposals);
     });
     let mut accept = None;
     for (i, text) in list.iter().enumerate() {
@@ -206,12 +234,12 @@ fn proposals_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         });
     }
     if let Some(i) = accept {
-        app.actions.push(Action::AcceptProposal(Some(i)));
+        out.push(Action::AcceptProposal(Some(i)));
     }
     ui.separator();
 }
 
-fn conflicts_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+fn conflicts_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     let conflicts = app
         .document()
         .map(|d| d.conflicts().to_vec())
@@ -244,7 +272,7 @@ fn conflicts_ui(app: &mut Workbench, ui: &mut egui::Ui) {
                     ),
                 ] {
                     if ui.button(label).on_hover_text(tooltip).clicked() {
-                        app.actions.push(Action::ResolveConflict {
+                        out.push(Action::ResolveConflict {
                             key: key.clone(),
                             resolution,
                         });
@@ -256,7 +284,7 @@ fn conflicts_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     ui.separator();
 }
 
-fn messages_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+fn messages_ui(app: &Workbench, ui: &mut egui::Ui) {
     if app.messages().is_empty() {
         return;
     }

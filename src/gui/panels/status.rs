@@ -1,6 +1,7 @@
 //! The status bar (pointer position and pixel values, zoom, frame status, saving, timings, the
 //! cache and the running jobs) and the help window with every shortcut.
 
+use super::super::actions::{Action, Setting};
 use super::super::app::Workbench;
 use super::super::command::Command;
 use super::super::messages::{Level, count};
@@ -10,7 +11,7 @@ use super::status_name;
 /// How to move about the frame, for whoever has not read the help.
 const NAVIGATION_HINT: &str = "Wheel or pinch zooms · right-drag or two-finger scroll pans";
 
-pub(super) fn status_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+pub(super) fn status_ui(app: &Workbench, ui: &mut egui::Ui) {
     ui.horizontal_wrapped(|ui| {
         match app.pointer_in_image {
             Some(p) => {
@@ -103,7 +104,7 @@ pub(super) fn status_ui(app: &mut Workbench, ui: &mut egui::Ui) {
 
 /// The shortcuts, in a modal window: it scrolls, Esc (or F1, or a click beside it) closes it,
 /// and no key or click reaches the workbench behind it meanwhile.
-pub(super) fn help_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+pub(super) fn help_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     if !app.help_open {
         return;
     }
@@ -178,6 +179,6 @@ pub(super) fn help_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         }
     });
     if modal.should_close() {
-        app.help_open = false;
+        out.push(Action::Set(Setting::HelpClosed));
     }
 }

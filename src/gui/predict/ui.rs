@@ -2,18 +2,19 @@
 
 use egui::{Align2, FontId, Pos2, Rect, RichText, Shape, Stroke, Vec2};
 
-use super::super::actions::Action;
+use super::super::actions::{Action, Setting};
 use super::super::app::Workbench;
 use super::super::canvas::Transform;
 use super::super::command::Command;
 use super::super::panels::command_button;
+use super::super::panels::toggle;
 use super::super::theme;
 use super::{SCORE_LABEL_MIN_ZOOM, SEPS_LISTED, overlay_colors};
 use crate::detection::Detection;
 use crate::geometry::Point;
 
 /// The "Model" section of the side panel.
-pub(in crate::gui) fn model_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+pub(in crate::gui) fn model_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     ui.heading("Model");
     if app.model.is_loading() {
         ui.horizontal(|ui| {
@@ -38,33 +39,46 @@ pub(in crate::gui) fn model_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         }
     }
     ui.horizontal_wrapped(|ui| {
-        command_button(app, ui, Command::RunModelOnFrame);
-        command_button(app, ui, Command::RunModelOnSequence);
+        command_button(out, ui, Command::RunModelOnFrame);
+        command_button(out, ui, Command::RunModelOnSequence);
     });
     ui.horizontal(|ui| {
         let label = ui.label("Model file");
-        ui.add(
-            egui::TextEdit::singleline(&mut app.model.path_input)
-                .hint_text("an .onnx file")
-                .desired_width(120.0),
-        )
-        .labelled_by(label.id)
-        .on_hover_text("Type a model's path and press Load model… (no file dialog needed)");
+        let mut path = app.model.path_input.clone();
+        let typed = ui
+            .add(
+                egui::TextEdit::singleline(&mut path)
+                    .hint_text("an .onnx file")
+                    .desired_width(120.0),
+            )
+            .labelled_by(label.id)
+            .on_hover_text("Type a model's path and press Load model… (no file dialog needed)")
+            .changed();
+        if typed {
+            out.push(Action::Set(Setting::ModelPath(path)));
+        }
     });
     ui.horizontal_wrapped(|ui| {
-        command_button(app, ui, Command::LoadModel);
-        command_button(app, ui, Command::UseBuiltinModel);
+        command_button(out, ui, Command::LoadModel);
+        command_button(out, ui, Command::UseBuiltinModel);
     });
-    ui.checkbox(&mut app.model.show, Command::TogglePredictions.label())
-        .on_hover_text(Command::TogglePredictions.tooltip());
-    ui.add(egui::Slider::new(&mut app.model.opacity, 0.0..=1.0).text("Map opacity"));
-    ui.checkbox(&mut app.model.fit_colours, "Colours fit the map")
+    let predictions = Command::TogglePredictions;
+    toggle(ui, out, app.model.show, &predictions.label(), predictions);
+    let (mut opacity, mut fit_colours) = (app.model.opacity, app.model.fit_colours);
+    ui.add(egui::Slider::new(&mut opacity, 0.0..=1.0).text("Map opacity"));
+    ui.checkbox(&mut fit_colours, "Colours fit the map")
         .on_hover_text(
             "Spread the colours from 0 to the map's highest value (the legend says it) instead \
              of 0 to 1: a model whose peaks stay low is then visible",
         );
+    if (opacity, fit_colours) != (app.model.opacity, app.model.fit_colours) {
+        out.push(Action::Set(Setting::ModelOverlay {
+            opacity,
+            fit_colours,
+        }));
+    }
 
-    run_progress_ui(app, ui);
+    run_progress_ui(app, ui, out);
     if let Some((level, text)) = &app.model.outcome {
         ui.label(RichText::new(text).color(theme::level_color(*level)));
     }
@@ -126,7 +140,7 @@ pub(in crate::gui) fn model_ui(app: &mut Workbench, ui: &mut egui::Ui) {
     ui.separator();
 }
 
-fn run_progress_ui(app: &mut Workbench, ui: &mut egui::Ui) {
+fn run_progress_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     let Some(run) = &app.model.run else {
         return;
     };
@@ -165,7 +179,7 @@ fn run_progress_ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .on_hover_text("Stop after the frame in flight; what is predicted stays")
         .clicked();
     if cancel {
-        app.actions.push(Action::CancelModelRun);
+        out.push(Action::CancelModelRun);
     }
 }
 

@@ -7,7 +7,7 @@ use egui::RichText;
 use super::super::actions::Action;
 use super::super::app::Workbench;
 use super::super::command::Command;
-use super::super::panels::push_command_button as command_button;
+use super::super::panels::command_button;
 use super::super::theme;
 use super::curves::curves_ui;
 use super::{ErrorFilter, NarrowTab, ReviewAction, SourceChoice};
