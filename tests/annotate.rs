@@ -673,3 +673,145 @@ fn an_edit_that_cannot_be_saved_at_quit_is_kept_outside_and_listed_next_time() {
     assert!(notice.contains(&kept.display().to_string()), "{notice}");
     assert_eq!(kept_edits(&folder), [kept]);
 }
+
+/// The folder of a small tmpfs mounted for this test, when it runs inside its own mount
+/// namespace ([`on_a_small_disk`]).
+const SMALL_DISK: &str = "STEMMARK_TEST_SMALL_DISK";
+
+/// Runs the test `name` again inside a private mount namespace (`unshare`) with a 512 KiB
+/// tmpfs mounted on a fresh folder, named in [`SMALL_DISK`], and returns true once that run
+/// passed; returns false when this is that run. Without `unshare` (or the right to mount in a
+/// namespace of its own) the test cannot run: under CI that fails, elsewhere it says so.
+fn on_a_small_disk(name: &str) -> bool {
+    if std::env::var_os(SMALL_DISK).is_some() {
+        return false;
+    }
+    let disk = tempfile::tempdir().unwrap();
+    let exe = std::env::current_exe().unwrap();
+    let script = "mount -t tmpfs -o size=512k stemmark-small \"$0\" && exec \"$1\" --exact \"$2\" \
+                  --nocapture --test-threads 1";
+    let out = std::process::Command::new("unshare")
+        .args(["--map-root-user", "--mount", "sh", "-c", script])
+        .arg(disk.path())
+        .arg(&exe)
+        .arg(name)
+        .env(SMALL_DISK, disk.path())
+        .output();
+    let text = |o: &std::process::Output| {
+        format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        )
+    };
+    let ran = out
+        .as_ref()
+        .is_ok_and(|o| text(o).contains(&format!("test {name} ... ")));
+    if !ran {
+        let why = match &out {
+            Ok(o) => text(o),
+            Err(e) => e.to_string(),
+        };
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "no small disk for {name} (unshare and a tmpfs mount are needed): {why}"
+        );
+        eprintln!("skipped {name}: no small disk (unshare and a tmpfs mount): {why}");
+        return true;
+    }
+    let out = out.unwrap();
+    assert!(out.status.success(), "{}", text(&out));
+    true
+}
+
+/// Fills the file system holding `dir` until a write fails, as a full disk does.
+fn fill_disk(dir: &Path) -> PathBuf {
+    use std::io::Write;
+    let filler = dir.join("filler");
+    let mut file = std::fs::File::create(&filler).unwrap();
+    let block = vec![0u8; 4096];
+    loop {
+        if let Err(e) = file.write_all(&block).and_then(|()| file.sync_all()) {
+            assert_eq!(e.kind(), std::io::ErrorKind::StorageFull, "{e}");
+            return filler;
+        }
+    }
+}
+
+/// A save that hits a real full disk (ENOSPC from a small tmpfs, not a made-up error): the
+/// status says "disk full", the file on disk keeps its old content and no temporary file stays
+/// beside it; once space is freed the retry writes the edit; and a flush while the disk is full
+/// keeps the edit outside the dataset.
+#[test]
+fn a_save_on_a_really_full_disk_keeps_the_file_and_the_edit() {
+    use stemmark::annotate::SaveProblem;
+    use stemmark::annotate::recovery::dataset_folder;
+    if on_a_small_disk("a_save_on_a_really_full_disk_keeps_the_file_and_the_edit") {
+        return;
+    }
+    let disk = PathBuf::from(std::env::var_os(SMALL_DISK).unwrap());
+    let ds = dataset(&disk, &["0001"]);
+    let path = annotation_path(&disk, "0001");
+    let mut ann = FrameAnnotation::new(ImageSize {
+        width: WIDTH,
+        height: HEIGHT,
+    });
+    add_point(&mut ann, &ds.meta, 5.0, 5.0);
+    stemmark::dataset::save_annotation_file(&path, &ann, Some(&ds.meta), None).unwrap();
+    let before = std::fs::read(&path).unwrap();
+    let outside = tempfile::tempdir().unwrap();
+    let recovery = dataset_folder(&outside.path().join("recovery"), &ds.root);
+    let options = AutosaveOptions {
+        quiet: Duration::from_millis(10),
+        retry_after: Duration::from_millis(100),
+        recovery: Some(recovery.clone()),
+    };
+    let autosave = Autosave::for_dataset(&ds, options).unwrap();
+    let key = FrameKey::new("A-W4", "0001");
+    let filler = fill_disk(&disk);
+
+    add_point(&mut ann, &ds.meta, 9.0, 7.0);
+    autosave.save(&key, &ann);
+    match next_event(&autosave) {
+        SaveEvent::Failed {
+            problem, message, ..
+        } => {
+            assert_eq!(problem, SaveProblem::DiskFull, "{message}");
+            assert_eq!(problem.to_string(), "disk full");
+        }
+        other => panic!("expected a failed save, got {other:?}"),
+    }
+    assert_eq!(std::fs::read(&path).unwrap(), before, "the old file, whole");
+    let folder = path.parent().unwrap();
+    let names: Vec<String> = std::fs::read_dir(folder)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, ["0001.json"], "no temporary file left beside it");
+
+    // Space again: the retry writes the edit.
+    std::fs::remove_file(&filler).unwrap();
+    let saved = wait_for(Duration::from_secs(5), || {
+        autosave
+            .poll()
+            .iter()
+            .any(|e| matches!(e, SaveEvent::Saved { .. }))
+    });
+    assert!(saved.is_some(), "the retry saves once there is space");
+    assert_eq!(plants_on_disk(&path), Some(2));
+
+    // Full again, and the workbench closes: the edit goes outside the dataset.
+    let _filler = fill_disk(&disk);
+    add_point(&mut ann, &ds.meta, 20.0, 20.0);
+    autosave.save(&key, &ann);
+    let report = autosave.flush();
+    assert_eq!(report.failed, std::slice::from_ref(&key));
+    let kept = recovery.join("A-W4/0001.json");
+    assert_eq!(report.recovered, [(key, kept.clone())]);
+    assert_eq!(plants_on_disk(&kept), Some(3));
+    assert_eq!(
+        plants_on_disk(&path),
+        Some(2),
+        "the file keeps the last save"
+    );
+}
