@@ -1553,3 +1553,47 @@ fn digits_typed_into_a_window_field_fire_no_shortcut() {
     .ok();
     assert_eq!(before, after);
 }
+
+/// A frame with thousands of plants at once (a dense field, or an import of a whole survey):
+/// at fit zoom the canvas draws them as dots of their class colour in one mesh rather than a
+/// marker each (170,000 markers held gigabytes of vertices a frame), and zoomed in, where fewer
+/// than the limit are on screen, as markers again.
+#[test]
+fn thousands_of_plants_on_screen_are_drawn_as_dots_until_zoomed_in() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = dir.path().join("data");
+    dataset(&root);
+    let path = root.join("sequences/A-W4/annotations/000000.json");
+    let mut ann: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let plants: Vec<serde_json::Value> = (0..6000u32)
+        .map(|i| {
+            let (x, y) = (
+                f64::from(i % 100) * 4.8 + 2.0,
+                f64::from(i / 100) * 5.3 + 2.0,
+            );
+            serde_json::json!({"id": i + 1, "class": "sugar_beet", "sep": [x, y]})
+        })
+        .collect();
+    ann["plants"] = serde_json::Value::Array(plants);
+    std::fs::write(&path, serde_json::to_vec(&ann).unwrap()).unwrap();
+
+    let mut h = harness(Workbench::new(Source::Path(root)).unwrap());
+    wait(&mut h, "the dataset", |a| {
+        !a.is_opening() && a.frame_on_screen()
+    });
+    h.state_mut().go_to(0, 0);
+    wait(&mut h, "the dense frame", |a| a.frame_on_screen());
+    h.step();
+    assert_eq!(h.state().plants_drawn_as_dots(), Some(6000));
+    for _ in 0..4 {
+        h.state_mut().queue(stemmark::gui::Command::ZoomIn);
+        h.step();
+    }
+    h.step();
+    assert_eq!(
+        h.state().plants_drawn_as_dots(),
+        None,
+        "markers once zoomed in"
+    );
+}

@@ -15,14 +15,38 @@ use super::edit::{Applied, Edit, EditError, apply};
 /// Undo steps kept per frame unless told otherwise.
 pub const DEFAULT_UNDO_LIMIT: usize = 200;
 
+/// At most this much memory of snapshots per frame (estimated): a frame of 170,000 plants is
+/// about 30 MB a snapshot, so 200 of them would hold 6 GB. The oldest steps go first; the last
+/// step is always kept.
+pub const UNDO_BYTES: usize = 256 << 20;
+
+/// The memory an annotation holds, estimated from its plants (their classes, polygons and notes).
+pub fn approx_bytes(ann: &FrameAnnotation) -> usize {
+    std::mem::size_of::<FrameAnnotation>()
+        + ann
+            .plants
+            .iter()
+            .map(|p| {
+                std::mem::size_of_val(p)
+                    + p.class.capacity()
+                    + p.polygon.as_ref().map_or(0, |r| 16 * r.capacity())
+                    + p.note.as_ref().map_or(0, String::capacity)
+            })
+            .sum::<usize>()
+}
+
 /// Undo and redo stacks of one frame.
 #[derive(Clone, Debug)]
 pub struct History {
-    /// Oldest first.
-    undos: VecDeque<FrameAnnotation>,
+    /// Oldest first, each with its [`approx_bytes`].
+    undos: VecDeque<(FrameAnnotation, usize)>,
+    /// The sum of the undo steps' bytes.
+    undo_bytes: usize,
     /// Most recently undone last.
     redos: Vec<FrameAnnotation>,
     limit: usize,
+    /// At most this many bytes of undo steps ([`UNDO_BYTES`] unless told otherwise).
+    byte_limit: usize,
     /// The annotation when the current interaction (a drag) began.
     interaction_start: Option<FrameAnnotation>,
 }
@@ -36,8 +60,16 @@ impl Default for History {
 impl History {
     /// A history that keeps at most `limit` undo steps (the oldest are dropped first).
     pub fn new(limit: usize) -> Self {
+        Self::with_limits(limit, UNDO_BYTES)
+    }
+
+    /// A history that keeps at most `limit` undo steps and `byte_limit` bytes of them (the
+    /// oldest dropped first, the last one always kept).
+    pub fn with_limits(limit: usize, byte_limit: usize) -> Self {
         Self {
+            byte_limit,
             undos: VecDeque::new(),
+            undo_bytes: 0,
             redos: Vec::new(),
             limit,
             interaction_start: None,
@@ -95,7 +127,8 @@ impl History {
     /// steps equal to `current` are skipped.
     pub fn undo(&mut self, current: &FrameAnnotation) -> Option<FrameAnnotation> {
         self.end_interaction(current);
-        while let Some(previous) = self.undos.pop_back() {
+        while let Some((previous, bytes)) = self.undos.pop_back() {
+            self.undo_bytes -= bytes;
             if previous != *current {
                 self.redos.push(current.clone());
                 return Some(previous);
@@ -145,14 +178,21 @@ impl History {
     /// Forgets every step, e.g. after the frame was reloaded from disk.
     pub fn clear(&mut self) {
         self.undos.clear();
+        self.undo_bytes = 0;
         self.redos.clear();
         self.interaction_start = None;
     }
 
     fn push_undo(&mut self, before: FrameAnnotation) {
-        self.undos.push_back(before);
-        while self.undos.len() > self.limit {
-            self.undos.pop_front();
+        let bytes = approx_bytes(&before);
+        self.undos.push_back((before, bytes));
+        self.undo_bytes += bytes;
+        while self.undos.len() > self.limit
+            || (self.undos.len() > 1 && self.undo_bytes > self.byte_limit)
+        {
+            if let Some((_, bytes)) = self.undos.pop_front() {
+                self.undo_bytes -= bytes;
+            }
         }
     }
 }
@@ -208,6 +248,46 @@ mod tests {
     use super::*;
     use crate::dataset::ImageSize;
     use crate::geometry::Point;
+
+    /// A large frame keeps fewer undo steps: their memory stays under the byte limit, the oldest
+    /// go first, and the last step is kept even when it alone is over the limit.
+    #[test]
+    fn large_frames_keep_the_undo_steps_that_fit_their_memory() {
+        let meta = meta();
+        let mut ann = FrameAnnotation::new(ImageSize {
+            width: 1000,
+            height: 1000,
+        });
+        for i in 0..1000 {
+            let edit = Edit::AddPoint {
+                class: "sugar_beet".into(),
+                sep: Point::new(f64::from(i % 1000), 1.0),
+            };
+            apply(&mut ann, &meta, &edit).unwrap();
+        }
+        let one = approx_bytes(&ann);
+        assert!(one > 1000 * std::mem::size_of::<crate::dataset::Plant>());
+        let mut history = History::with_limits(200, 3 * one + one / 2);
+        let mut states = Vec::new();
+        for i in 0..10 {
+            states.push(ann.clone());
+            let edit = Edit::AddPoint {
+                class: "sugar_beet".into(),
+                sep: Point::new(f64::from(i), 500.0),
+            };
+            history.apply(&mut ann, &meta, &edit).unwrap();
+        }
+        assert_eq!(history.undo_steps(), 3);
+        for expected in states.iter().rev().take(3) {
+            assert!(history.undo_in_place(&mut ann));
+            assert_eq!(&ann, expected);
+        }
+        assert!(!history.undo_in_place(&mut ann));
+        let mut tight = History::with_limits(200, 1);
+        tight.record(ann.clone());
+        tight.record(ann.clone());
+        assert_eq!(tight.undo_steps(), 1, "the last step stays");
+    }
 
     fn meta() -> DatasetMeta {
         DatasetMeta::new("test")

@@ -55,6 +55,8 @@ pub const DRAWING: Color32 = Color32::from_rgb(255, 255, 255);
 pub const BOX_SELECT: Color32 = Color32::from_rgb(120, 180, 255);
 /// Background of the canvas outside the image.
 pub const CANVAS_BACKGROUND: Color32 = Color32::from_rgb(24, 24, 24);
+/// Behind a note on the canvas (the plants drawn as dots): dark, mostly opaque.
+pub const CANVAS_NOTE_BACKGROUND: Color32 = Color32::from_rgba_premultiplied(0, 0, 0, 200);
 /// Messages on the canvas: refusals and errors.
 pub const ERROR_TEXT: Color32 = Color32::from_rgb(255, 120, 110);
 pub const ERROR_BACKGROUND: Color32 = Color32::from_rgba_premultiplied(40, 0, 0, 220);

@@ -311,6 +311,63 @@ fn proposal_at(app: &mut Workbench, pointer: Option<Point>, radius: f64) -> bool
     }
 }
 
+/// Above this many plants on screen, each is drawn as a dot of its class colour in one mesh
+/// instead of a marker with outline and halo: 170,000 markers tessellate into gigabytes of
+/// vertices a frame, the dots into a few megabytes.
+pub const DENSE_MARKERS: usize = 4000;
+
+/// The plants whose SEP is on the canvas (or within 20 points of it).
+fn plants_on_screen(
+    plants: &[crate::dataset::Plant],
+    t: &super::super::canvas::Transform,
+) -> usize {
+    let clip = t.canvas_in_ui.expand(20.0);
+    plants
+        .iter()
+        .filter(|p| clip.contains(t.ui_from_image(p.sep_point())))
+        .count()
+}
+
+/// The plants as dots, one quad each in a single mesh (the selection in its colour, uncertain
+/// plants in theirs), and a line saying so at the bottom left of the canvas.
+fn paint_dots(
+    app: &Workbench,
+    painter: &egui::Painter,
+    t: &super::super::canvas::Transform,
+    plants: &[crate::dataset::Plant],
+    on_screen: usize,
+    color_of: &dyn Fn(&str) -> Color32,
+) {
+    let clip = painter.clip_rect();
+    let side = app.markers.radius_ui.clamp(1.5, 3.0);
+    let mut mesh = egui::Mesh::default();
+    for plant in plants {
+        let sep = t.ui_from_image(plant.sep_point());
+        if !clip.contains(sep) {
+            continue;
+        }
+        let color = if app.selection().contains(&plant.id) {
+            theme::SELECTION
+        } else if plant.uncertain {
+            theme::UNCERTAIN
+        } else {
+            color_of(&plant.class)
+        };
+        mesh.add_colored_rect(Rect::from_center_size(sep, Vec2::splat(side)), color);
+    }
+    painter.add(Shape::mesh(mesh));
+    let text = format!(
+        "{} on screen, drawn as dots: zoom in to below {} for markers",
+        super::super::messages::count(on_screen, "plant", "plants"),
+        DENSE_MARKERS
+    );
+    let at = clip.left_bottom() + Vec2::new(8.0, -8.0);
+    let galley = painter.layout_no_wrap(text, FontId::proportional(13.0), Color32::WHITE);
+    let back = Rect::from_min_size(at - Vec2::new(0.0, galley.size().y), galley.size()).expand(3.0);
+    painter.rect_filled(back, 3.0, theme::CANVAS_NOTE_BACKGROUND);
+    painter.galley(back.min + Vec2::splat(3.0), galley, Color32::WHITE);
+}
+
 fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::super::canvas::Transform) {
     let Some(ann) = app.current_annotation() else {
         return;
@@ -323,7 +380,11 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::super::canv
     let outline = Stroke::new(1.5, theme::MARKER_OUTLINE);
     let clip = painter.clip_rect().expand(20.0);
     let show_vertices = app.tool() == ToolKind::Polygon;
-    for plant in &ann.plants {
+    let on_screen = plants_on_screen(&ann.plants, t);
+    if on_screen > DENSE_MARKERS {
+        paint_dots(app, painter, t, &ann.plants, on_screen, &color_of);
+    }
+    for plant in ann.plants.iter().filter(|_| on_screen <= DENSE_MARKERS) {
         let color = color_of(&plant.class);
         let selected = app.selection().contains(&plant.id);
         let sep = t.ui_from_image(plant.sep_point());
@@ -484,6 +545,14 @@ fn ndvi_legend(painter: &egui::Painter, rect: Rect) {
 
 impl Workbench {
     /// What the canvas says while it has no frame to show.
+    /// How many plants the canvas drew as dots in the last frame, where it did (more than
+    /// [`DENSE_MARKERS`] on screen).
+    pub fn plants_drawn_as_dots(&self) -> Option<usize> {
+        let t = self.transform.as_ref()?;
+        let n = plants_on_screen(&self.current_annotation()?.plants, t);
+        (n > DENSE_MARKERS).then_some(n)
+    }
+
     pub fn canvas_placeholder(&self) -> &'static str {
         let frames = self.document().map(|d| {
             d.dataset
