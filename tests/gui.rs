@@ -1597,3 +1597,96 @@ fn thousands_of_plants_on_screen_are_drawn_as_dots_until_zoomed_in() {
         "markers once zoomed in"
     );
 }
+
+/// Every text on screen has glyphs in the workbench's fonts: a character the fonts lack is drawn
+/// as an empty box (the frame list's mark of the frames to annotate next once was). Walks the
+/// accessibility tree of the main views: annotation, review mode with its gallery, the help.
+#[test]
+fn every_text_on_screen_has_glyphs_in_the_fonts() {
+    use egui_kittest::kittest::NodeT;
+    let dir = tempfile::tempdir().unwrap();
+    let (_root, mut h) = open_generated(dir.path());
+    let mut missing = BTreeMap::new();
+    let mut check = |h: &mut Harness<'_, Workbench>, view: &str| {
+        h.run();
+        let texts: Vec<String> = h
+            .root()
+            .query_all(egui_kittest::kittest::By::new())
+            .flat_map(|n| {
+                let node = n.accesskit_node();
+                [node.label(), node.value()]
+            })
+            .flatten()
+            .collect();
+        let font = egui::FontId::proportional(14.0);
+        for text in texts {
+            let lacking: String = text
+                .chars()
+                .filter(|&c| !c.is_whitespace() && !h.ctx.fonts_mut(|f| f.has_glyph(&font, c)))
+                .collect();
+            if !lacking.is_empty() {
+                missing.insert(text, format!("{view}: {lacking:?}"));
+            }
+        }
+    };
+    check(&mut h, "annotation");
+    h.state_mut().queue(stemmark::gui::Command::ToggleReview);
+    h.run();
+    h.state_mut().queue(stemmark::gui::Command::ToggleGallery);
+    check(&mut h, "review");
+    h.state_mut().queue(stemmark::gui::Command::ShowHelp);
+    check(&mut h, "help");
+    assert!(
+        missing.is_empty(),
+        "texts with characters the fonts lack: {missing:#?}"
+    );
+
+    // And every character of the workbench's string literals, shown or not in the views above.
+    let font = egui::FontId::proportional(14.0);
+    let mut lacking = BTreeMap::new();
+    for (file, c) in literal_characters(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src/gui")) {
+        if !h.ctx.fonts_mut(|f| f.has_glyph(&font, c)) {
+            lacking.entry(c).or_insert(file);
+        }
+    }
+    assert!(
+        lacking.is_empty(),
+        "characters the fonts lack, in: {lacking:#?}"
+    );
+}
+
+/// The non-ASCII characters inside the string literals of the Rust files under `dir` (comment
+/// lines left out), with a file each is in.
+fn literal_characters(dir: &Path) -> Vec<(String, char)> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            out.extend(literal_characters(&path));
+            continue;
+        }
+        if path.extension().is_none_or(|e| e != "rs") {
+            continue;
+        }
+        let text = std::fs::read_to_string(&path).unwrap();
+        for line in text.lines().filter(|l| !l.trim_start().starts_with("//")) {
+            let (mut inside, mut escaped) = (false, false);
+            for c in line.chars() {
+                match c {
+                    '\\' if inside => escaped = !escaped,
+                    '"' if !escaped => inside = !inside,
+                    _ => {
+                        if inside && !c.is_ascii() {
+                            out.push((path.display().to_string(), c));
+                        }
+                        escaped = false;
+                    }
+                }
+                if c != '\\' {
+                    escaped = false;
+                }
+            }
+        }
+    }
+    out
+}

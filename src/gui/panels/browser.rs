@@ -137,7 +137,7 @@ pub(super) fn browser_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Actio
                 if let Some(s) = suggested {
                     text.push_str(&format!(" · {} unsure", s.unsure));
                     if s.rank < MARKED {
-                        text = format!("★ {text}");
+                        text = format!("» {text}");
                     }
                 }
                 let response = ui.selectable_label(current.1 == f, text);

@@ -295,8 +295,8 @@ impl Workbench {
         let doc = self.doc.as_ref().ok_or("Open a dataset first")?;
         if doc.dataset.is_read_only() {
             return Err(format!(
-                "{} is read-only here: save it in stemmark's format (File → Save as…) to train \
-                 on it",
+                "{} is read-only here: save it in stemmark's format (Save as… in the File menu) \
+                 to train on it",
                 doc.name()
             ));
         }

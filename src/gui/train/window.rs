@@ -432,7 +432,7 @@ fn models_ui(
             }
         });
     if state.models.is_empty() {
-        ui.label("No model trained on this dataset yet: Model → Train on this dataset…");
+        ui.label("No model trained on this dataset yet: Train on this dataset… in the Model menu");
     }
     if !state.unfinished.is_empty() {
         outcome_ui(
