@@ -123,7 +123,8 @@ impl OverlayWorker {
                 let mut cache = DistanceCache::default();
                 while let Ok(first) = request_rx.recv() {
                     let request = request_rx.try_iter().last().unwrap_or(first);
-                    if result_tx.send(render(&request, &mut cache)).is_err() {
+                    let image = super::view::on_view_pool(|| render(&request, &mut cache));
+                    if result_tx.send(image).is_err() {
                         return;
                     }
                     on_done();

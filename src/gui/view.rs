@@ -232,13 +232,18 @@ pub fn render_rgba(image: &FrameImage, mode: ViewMode, adjust: &Adjust) -> Vec<u
                 }
             });
     };
-    // On a pool of its own: on the shared pool the frame on screen would wait behind long
-    // parallel work elsewhere (the demo's frames being generated on the first run).
-    match view_pool() {
-        Some(pool) => pool.install(|| convert(&mut out)),
-        None => convert(&mut out),
-    }
+    on_view_pool(|| convert(&mut out));
     out
+}
+
+/// Runs `work` (parallel work for the screen: a frame's conversion, the ground-truth overlay) on
+/// the view threads, so that it never waits behind long parallel work on the shared pool (the
+/// demo's frames being generated on the first run held the overlay for 14 s).
+pub(super) fn on_view_pool<R: Send>(work: impl FnOnce() -> R + Send) -> R {
+    match view_pool() {
+        Some(pool) => pool.install(work),
+        None => work(),
+    }
 }
 
 /// The threads that convert frames for the screen (as many as the cores), started on first use;
