@@ -6,7 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::annotate::Rescan;
+use crate::annotate::{Document, Rescan};
 use crate::ingest::{
     AddedSequence, FrameSource, SequencePlan, SequenceRequest, Transfer, add_sequence,
     parse_channel_map, plan_sequence,
@@ -376,14 +376,16 @@ fn plan_ui(ui: &mut egui::Ui, plan: &SequencePlan) {
         });
 }
 
-pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    let mut open = app.add_sequence.open;
+pub(super) fn ui(
+    dialog: &mut AddSequenceDialog,
+    doc: Option<&Document>,
+    ui: &mut egui::Ui,
+    out: &mut Vec<Action>,
+) {
+    let mut open = dialog.open;
     let mut step = None;
     let mut pick = None;
-    let dataset = app
-        .doc
-        .as_ref()
-        .map(|d| format!("Into {} ({})", d.name(), d.dataset.root.display()));
+    let dataset = doc.map(|d| format!("Into {} ({})", d.name(), d.dataset.root.display()));
     egui::Window::new("Add sequence")
         .id(egui::Id::unique("add sequence"))
         .open(&mut open)
@@ -394,7 +396,7 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
             if let Some(dataset) = &dataset {
                 ui.label(dataset.as_str());
             }
-            let d = &mut app.add_sequence;
+            let d = &mut *dialog;
             field_ui(ui, "Sequence id", &mut d.id, "A-W4", 120.0);
             ui.horizontal(|ui| {
                 ui.radio_value(&mut d.kind, SourceKind::Separate, "RGB and NIR folders");
@@ -466,16 +468,16 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
             }
             outcome_ui(ui, d.outcome.as_ref());
         });
-    app.add_sequence.open = open;
+    dialog.open = open;
     if let Some((field, folder)) = pick {
-        app.actions.push(Action::PickPath {
+        out.push(Action::PickPath {
             purpose: PickFor::OwnImages(field),
             folder,
             title: "Images of the new sequence".into(),
         });
     }
     if let Some(step) = step {
-        app.actions.push(Action::OwnImages(step));
+        out.push(Action::OwnImages(step));
     }
 }
 

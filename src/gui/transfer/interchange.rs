@@ -354,11 +354,11 @@ fn prepare(snapshot: &Snapshot, how: &Read<'_>, input: &Path) -> Result<Prepared
     Ok(prepared)
 }
 
-pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    let mut open = app.interchange.open;
+pub(super) fn ui(dialog: &mut InterchangeDialog, ui: &mut egui::Ui, out: &mut Vec<Action>) {
+    let mut open = dialog.open;
     let mut run = false;
     let mut pick: Option<bool> = None;
-    let title = match app.interchange.mode {
+    let title = match dialog.mode {
         InterchangeMode::Import => "Import annotations",
         InterchangeMode::Export => "Export annotations",
     };
@@ -369,7 +369,7 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .collapsible(false)
         .default_width(480.0)
         .show(ui.ctx(), |ui| {
-            let d = &mut app.interchange;
+            let d = &mut *dialog;
             ui.horizontal(|ui| {
                 ui.selectable_value(&mut d.mode, InterchangeMode::Import, "Import");
                 ui.selectable_value(&mut d.mode, InterchangeMode::Export, "Export");
@@ -435,20 +435,20 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
                 notes_ui(ui, "Changed on the way in", &d.changed);
             }
         });
-    app.interchange.open = open;
+    dialog.open = open;
     if let Some(folder) = pick {
-        let title = match app.interchange.mode {
+        let title = match dialog.mode {
             InterchangeMode::Import => "Annotations to import",
             InterchangeMode::Export => "Folder to export the annotations into",
         };
-        app.actions.push(Action::PickPath {
+        out.push(Action::PickPath {
             purpose: PickFor::Interchange,
             folder,
             title: title.into(),
         });
     }
     if run {
-        app.actions.push(Action::RunInterchange);
+        out.push(Action::RunInterchange);
     }
 }
 

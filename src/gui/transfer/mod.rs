@@ -86,19 +86,20 @@ impl Workbench {
     }
 }
 
-/// Draws the dialogs that are open.
+/// Draws the dialogs that are open: each changes only its own form and pushes the rest.
 pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
+    let out = &mut app.actions;
     if app.split_dialog.open {
-        split_export::ui(app, ui);
+        split_export::ui(&mut app.split_dialog, app.doc.as_ref(), ui, out);
     }
     if app.interchange.open {
-        interchange::ui(app, ui);
+        interchange::ui(&mut app.interchange, ui, out);
     }
     if app.new_dataset.open {
-        new_dataset::ui(app, ui);
+        new_dataset::ui(&mut app.new_dataset, ui, out);
     }
     if app.add_sequence.open {
-        add_sequence::ui(app, ui);
+        add_sequence::ui(&mut app.add_sequence, app.doc.as_ref(), ui, out);
     }
 }
 

@@ -248,8 +248,8 @@ pub(super) fn path_ui(
     .inner
 }
 
-pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    let mut open = app.new_dataset.open;
+pub(super) fn ui(dialog: &mut NewDatasetDialog, ui: &mut egui::Ui, out: &mut Vec<Action>) {
+    let mut open = dialog.open;
     let mut create = false;
     let mut pick = false;
     egui::Window::new("New dataset")
@@ -259,7 +259,7 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .collapsible(false)
         .default_width(480.0)
         .show(ui.ctx(), |ui| {
-            let d = &mut app.new_dataset;
+            let d = &mut *dialog;
             pick = path_ui(
                 ui,
                 "Folder",
@@ -341,17 +341,16 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
             });
             outcome_ui(ui, d.outcome.as_ref());
         });
-    app.new_dataset.open = open;
+    dialog.open = open;
     if pick {
-        app.actions.push(Action::PickPath {
+        out.push(Action::PickPath {
             purpose: PickFor::OwnImages(PathField::NewDatasetFolder),
             folder: true,
             title: "Folder of the new dataset".into(),
         });
     }
     if create {
-        app.actions
-            .push(Action::OwnImages(OwnImagesStep::CreateDataset));
+        out.push(Action::OwnImages(OwnImagesStep::CreateDataset));
     }
 }
 

@@ -7,7 +7,7 @@ mod splits_file;
 
 use std::path::PathBuf;
 
-use crate::annotate::{FrameKey, Snapshot};
+use crate::annotate::{Document, FrameKey, Snapshot};
 use crate::dataset::{Dataset, Frame, FrameStatus, Sequence};
 use crate::export::{
     AugmentParams, ExportError, ExportOptions, ExportPlan, ExportSummary, Format, InputDtype,
@@ -375,15 +375,17 @@ impl Workbench {
     }
 }
 
-pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
-    let mut open = app.split_dialog.open;
-    let running = app.split_dialog.is_running();
+pub(super) fn ui(
+    dialog: &mut SplitDialog,
+    doc: Option<&Document>,
+    ui: &mut egui::Ui,
+    out: &mut Vec<Action>,
+) {
+    let mut open = dialog.open;
+    let running = dialog.is_running();
     // The assignment waits for splits.json to be read, and its save to be written.
-    let busy =
-        running || app.split_dialog.is_reading_splits() || app.split_dialog.is_saving_splits();
-    let weeks: Vec<String> = app
-        .doc
-        .as_ref()
+    let busy = running || dialog.is_reading_splits() || dialog.is_saving_splits();
+    let weeks: Vec<String> = doc
         .map(|d| {
             d.dataset
                 .sequences
@@ -407,7 +409,7 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
         .collapsible(false)
         .default_width(560.0)
         .show(ui.ctx(), |ui| {
-            let d = &mut app.split_dialog;
+            let d = &mut *dialog;
             ui.add_enabled_ui(!busy, |ui| {
                 ui.label("Whole sequences go into one split each (no frame of a sequence is in two splits).");
                 egui::Grid::new("split_assignment").striped(true).show(ui, |ui| {
@@ -554,21 +556,21 @@ pub(super) fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
             });
             outcome_ui(ui, d.outcome.as_ref());
         });
-    app.split_dialog.open = open;
+    dialog.open = open;
     if save_splits {
-        app.actions.push(Action::SaveSplits);
+        out.push(Action::SaveSplits);
     }
     if pick {
-        app.actions.push(Action::PickPath {
+        out.push(Action::PickPath {
             purpose: PickFor::SplitOutput,
             folder: true,
             title: "Output folder of the export".into(),
         });
     }
     if start {
-        app.actions.push(Action::StartSplitExport);
+        out.push(Action::StartSplitExport);
     }
     if cancel {
-        app.actions.push(Action::CancelSplitExport);
+        out.push(Action::CancelSplitExport);
     }
 }
