@@ -4,7 +4,7 @@
 
 use std::collections::BTreeSet;
 use std::path::PathBuf;
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use egui::TextureHandle;
@@ -18,7 +18,7 @@ use super::actions::Action;
 use super::canvas::{CanvasView, Transform};
 use super::command::Command;
 use super::editing::ConflictRead;
-use super::jobs::{Job, JobSummary};
+use super::jobs::{Job, JobSummary, Repaint};
 use super::loader::{DEFAULT_CACHE_BYTES, Loader};
 use super::maps::MapsState;
 use super::messages::{Level, Message, Messages};
@@ -32,28 +32,6 @@ use super::transfer::{
     AddSequenceDialog, InterchangeDialog, NewDatasetDialog, PickFor, SplitDialog,
 };
 use super::view::{Adjust, MarkerStyle, ViewMode};
-
-/// A repaint handle that threads can use before the context exists (tests build the app first).
-#[derive(Clone, Default)]
-pub struct Repaint(Arc<Mutex<Option<egui::Context>>>);
-
-impl Repaint {
-    pub fn request(&self) {
-        if let Ok(guard) = self.0.lock()
-            && let Some(ctx) = guard.as_ref()
-        {
-            ctx.request_repaint();
-        }
-    }
-
-    fn set(&self, ctx: &egui::Context) {
-        if let Ok(mut guard) = self.0.lock()
-            && guard.is_none()
-        {
-            *guard = Some(ctx.clone());
-        }
-    }
-}
 
 /// A dataset being opened in a job.
 pub struct Opening {

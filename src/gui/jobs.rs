@@ -5,13 +5,33 @@
 //! and is reported when its thread dies without one. The UI polls each job once per frame and
 //! the status bar lists the running ones.
 
-use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Instant;
 
-use super::app::Repaint;
+/// A repaint handle that threads can use before the context exists (tests build the app first).
+#[derive(Clone, Default)]
+pub struct Repaint(Arc<Mutex<Option<egui::Context>>>);
+
+impl Repaint {
+    pub fn request(&self) {
+        if let Ok(guard) = self.0.lock()
+            && let Some(ctx) = guard.as_ref()
+        {
+            ctx.request_repaint();
+        }
+    }
+
+    pub(super) fn set(&self, ctx: &egui::Context) {
+        if let Ok(mut guard) = self.0.lock()
+            && guard.is_none()
+        {
+            *guard = Some(ctx.clone());
+        }
+    }
+}
 
 /// Progress and cancellation shared between a job's thread and the UI.
 #[derive(Debug, Default)]

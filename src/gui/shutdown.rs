@@ -7,7 +7,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use signal_hook::consts::{SIGHUP, SIGINT, SIGTERM};
 use signal_hook::iterator::Signals;
 
-use super::app::Repaint;
+use super::jobs::Repaint;
 
 /// Set once a termination signal arrived: the next UI frame closes the window.
 #[derive(Clone, Default)]

@@ -19,7 +19,8 @@ use egui::{ColorImage, TextureHandle, TextureOptions};
 
 use crate::annotate::FrameKey;
 
-use super::app::{Repaint, Workbench};
+use super::app::Workbench;
+use super::jobs::Repaint;
 use super::messages::Level;
 use super::theme;
 

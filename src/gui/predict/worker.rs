@@ -24,7 +24,7 @@ use crate::predictions::cache::{InputStamp, ModelKey};
 
 pub(super) use cache::Ahead;
 
-use crate::gui::app::Repaint;
+use crate::gui::jobs::Repaint;
 use crate::gui::jobs::ServingThread;
 use crate::gui::loader::LoadResult;
 

@@ -15,7 +15,8 @@ use crate::export::{
 };
 
 use super::super::actions::Action;
-use super::super::app::{Repaint, Workbench};
+use super::super::app::Workbench;
+use super::super::jobs::Repaint;
 use super::super::jobs::{Job, JobSummary};
 use super::super::messages::{Level, count};
 use super::{PickFor, dialog_origin, human_bytes, outcome_ui};

@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 use crate::dataset::Dataset;
 use crate::export::{Split, SplitSpec, read_splits_file};
 
-use super::super::super::app::{Repaint, Workbench};
+use super::super::super::app::Workbench;
+use super::super::super::jobs::Repaint;
 use super::super::super::jobs::{Job, take_finished};
 use super::super::super::messages::Level;
 use super::SplitDialog;
