@@ -386,13 +386,7 @@ impl Workbench {
         .chain(self.split_dialog.jobs())
         .chain(self.maps.jobs())
         .collect();
-        if let Some(run) = self.model.run.as_ref() {
-            jobs.push(JobSummary {
-                name: format!("Model on {}", run.sequence),
-                fraction: Some(run.fraction()),
-                seconds: run.started.elapsed().as_secs_f64(),
-            });
-        }
+        jobs.extend(self.model.worker_jobs());
         jobs
     }
 

@@ -136,9 +136,26 @@ impl Messages {
     }
 }
 
-/// `n` and the noun in the number it needs: "1 frame", "2 frames".
+/// `n` and the noun in the number it needs: "1 frame", "2 frames", "170,000 plants" (digits
+/// grouped by three from 10,000 on).
 pub fn count(n: usize, one: &str, many: &str) -> String {
-    format!("{n} {}", if n == 1 { one } else { many })
+    format!("{} {}", grouped(n), if n == 1 { one } else { many })
+}
+
+/// `n` with its digits grouped by three from 10,000 on: "9999", "10,000", "170,000".
+pub fn grouped(n: usize) -> String {
+    let digits = n.to_string();
+    if n < 10_000 {
+        return digits;
+    }
+    let mut out = String::with_capacity(digits.len() + digits.len() / 3);
+    for (i, c) in digits.chars().enumerate() {
+        if i > 0 && (digits.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
 }
 
 /// The text with its first letter upper case ("cannot save" → "Cannot save").
@@ -153,6 +170,15 @@ fn capitalized(text: String) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn counts_group_their_digits_from_ten_thousand_on() {
+        assert_eq!(count(1, "plant", "plants"), "1 plant");
+        assert_eq!(count(9999, "plant", "plants"), "9999 plants");
+        assert_eq!(count(10_000, "plant", "plants"), "10,000 plants");
+        assert_eq!(count(170_000, "plant", "plants"), "170,000 plants");
+        assert_eq!(grouped(1_234_567), "1,234,567");
+    }
 
     #[test]
     fn canvas_messages_time_out_and_save_problems_are_said_once() {

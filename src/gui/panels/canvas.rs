@@ -359,7 +359,7 @@ fn paint_dots(
     let text = format!(
         "{} on screen, drawn as dots: zoom in to below {} for markers",
         super::super::messages::count(on_screen, "plant", "plants"),
-        DENSE_MARKERS
+        super::super::messages::grouped(DENSE_MARKERS)
     );
     let at = clip.left_bottom() + Vec2::new(8.0, -8.0);
     let galley = painter.layout_no_wrap(text, FontId::proportional(13.0), Color32::WHITE);

@@ -20,7 +20,7 @@ use egui::{ColorImage, TextureHandle, TextureOptions};
 use crate::annotate::FrameKey;
 
 use super::app::Workbench;
-use super::jobs::Repaint;
+use super::jobs::{JobSummary, Repaint};
 use super::messages::Level;
 use super::theme;
 
@@ -132,6 +132,8 @@ pub struct ModelState {
     /// Every frame predicted since the workbench started.
     counts: PredictionCounts,
     pub run: Option<SequenceRun>,
+    /// Since when the model thread has had a load or single frames to do (checked once a frame).
+    busy_since: Option<Instant>,
     /// The outcome of the last sequence run.
     pub outcome: Option<(Level, String)>,
     /// Show the overlay and the predicted SEPs.
@@ -167,6 +169,7 @@ impl ModelState {
             from_cache: HashSet::new(),
             counts: PredictionCounts::default(),
             run: None,
+            busy_since: None,
             outcome: None,
             show: true,
             opacity: 0.6,
@@ -188,6 +191,45 @@ impl ModelState {
 
     pub fn is_loading(&self) -> bool {
         self.loads_pending > 0
+    }
+
+    /// Keeps when the model thread started on the loads and single frames it has now.
+    pub(super) fn note_worker_busy(&mut self) {
+        if self.loads_pending > 0 || !self.frames_pending.is_empty() {
+            self.busy_since.get_or_insert_with(Instant::now);
+        } else {
+            self.busy_since = None;
+        }
+    }
+
+    /// What the long-lived model thread is doing, as the status bar lists it: loading a model,
+    /// predicting single frames, or running on a sequence.
+    pub fn worker_jobs(&self) -> Vec<JobSummary> {
+        let seconds = self.busy_since.map_or(0.0, |t| t.elapsed().as_secs_f64());
+        let mut jobs = Vec::new();
+        if self.loads_pending > 0 {
+            jobs.push(JobSummary {
+                name: "Loading the model".to_owned(),
+                fraction: None,
+                seconds,
+            });
+        }
+        if !self.frames_pending.is_empty() {
+            let frames = super::messages::count(self.frames_pending.len(), "frame", "frames");
+            jobs.push(JobSummary {
+                name: format!("Model on {frames}"),
+                fraction: None,
+                seconds,
+            });
+        }
+        if let Some(run) = &self.run {
+            jobs.push(JobSummary {
+                name: format!("Model on {}", run.sequence),
+                fraction: Some(run.fraction()),
+                seconds: run.started.elapsed().as_secs_f64(),
+            });
+        }
+        jobs
     }
 
     /// The prediction of `key` by the model in use.

@@ -240,6 +240,7 @@ impl Workbench {
             };
             self.message(Level::Error, text);
         }
+        self.model.note_worker_busy();
     }
 
     fn on_model_loaded(&mut self, loaded: LoadedModel, requested: bool) {
