@@ -381,10 +381,14 @@ fn paint_plants(app: &Workbench, painter: &egui::Painter, t: &super::super::canv
     let clip = painter.clip_rect().expand(20.0);
     let show_vertices = app.tool() == ToolKind::Polygon;
     let on_screen = plants_on_screen(&ann.plants, t);
-    if on_screen > DENSE_MARKERS {
+    // Markers one by one, unless there are too many on screen: dots then.
+    let markers: &[crate::dataset::Plant] = if on_screen > DENSE_MARKERS {
         paint_dots(app, painter, t, &ann.plants, on_screen, &color_of);
-    }
-    for plant in ann.plants.iter().filter(|_| on_screen <= DENSE_MARKERS) {
+        &[]
+    } else {
+        &ann.plants
+    };
+    for plant in markers {
         let color = color_of(&plant.class);
         let selected = app.selection().contains(&plant.id);
         let sep = t.ui_from_image(plant.sep_point());
@@ -544,7 +548,6 @@ fn ndvi_legend(painter: &egui::Painter, rect: Rect) {
 }
 
 impl Workbench {
-    /// What the canvas says while it has no frame to show.
     /// How many plants the canvas drew as dots in the last frame, where it did (more than
     /// [`DENSE_MARKERS`] on screen).
     pub fn plants_drawn_as_dots(&self) -> Option<usize> {
@@ -553,14 +556,9 @@ impl Workbench {
         (n > DENSE_MARKERS).then_some(n)
     }
 
+    /// What the canvas says while it has no frame to show.
     pub fn canvas_placeholder(&self) -> &'static str {
-        let frames = self.document().map(|d| {
-            d.dataset
-                .sequences
-                .iter()
-                .map(|s| s.frames.len())
-                .sum::<usize>()
-        });
+        let frames = self.document().map(|d| d.dataset.frame_count());
         if self.is_opening() {
             "Opening…"
         } else {

@@ -9,7 +9,7 @@ use egui::{ColorImage, Pos2, Rect, RichText, TextureHandle, TextureOptions};
 use crate::annotate::FrameKey;
 use crate::geometry::Point;
 
-use super::super::actions::Action;
+use super::super::actions::{Action, Setting};
 use super::super::app::Workbench;
 use super::super::canvas::Transform;
 use super::super::messages::Level;
@@ -348,7 +348,11 @@ pub(super) fn maps_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>)
         .add(egui::Slider::new(&mut opacity, 0.0..=1.0).text("Map opacity"))
         .changed()
     {
-        out.push(Action::Review(ReviewAction::MapOpacity(opacity)));
+        // The model overlay's opacity, which the side panel sets too.
+        out.push(Action::Set(Setting::ModelOverlay {
+            opacity,
+            fit_colours: app.model.fit_colours,
+        }));
     }
     if choice == MapChoice::Off {
         return;

@@ -53,8 +53,6 @@ pub enum ReviewAction {
     FolderInput(String),
     /// The map under the outcomes.
     Map(super::MapChoice),
-    /// The opacity of the map under the outcomes (the model's overlay opacity).
-    MapOpacity(f32),
     /// Where the error gallery was drawn.
     GalleryShown(Option<egui::Rect>),
     /// The error gallery's window was closed.
@@ -191,7 +189,6 @@ impl Workbench {
             ReviewAction::Tab(tab) => self.review.narrow_tab = tab,
             ReviewAction::FolderInput(text) => self.review.folder_input = text,
             ReviewAction::Map(choice) => self.set_review_map(choice),
-            ReviewAction::MapOpacity(opacity) => self.model.opacity = opacity,
             ReviewAction::GalleryShown(rect) => self.review.gallery.window = rect,
             ReviewAction::CloseGallery => self.review.gallery.open = false,
         }
