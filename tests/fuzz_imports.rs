@@ -158,7 +158,7 @@ fn fuzz_importer(format: InteropFormat) {
                         match prepare_import_with(
                             &dataset,
                             &read.meta,
-                            &read.sequences,
+                            read.sequences,
                             &input_root,
                             options,
                         ) {

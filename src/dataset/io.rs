@@ -11,6 +11,19 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     write_atomic_with(path, true, |file| file.write_all(bytes))
 }
 
+/// [`write_atomic`] with the content written by `fill` into the temporary file through a buffer
+/// (streamed: an export or a map of millions of plants is never whole in memory as text).
+pub fn write_atomic_streamed(
+    path: &Path,
+    fill: impl FnOnce(&mut std::io::BufWriter<&mut std::fs::File>) -> std::io::Result<()>,
+) -> std::io::Result<()> {
+    write_atomic_with(path, true, |file| {
+        let mut buffered = std::io::BufWriter::new(file);
+        fill(&mut buffered)?;
+        buffered.flush()
+    })
+}
+
 /// [`write_atomic`] without flushing to disk: every reader sees the old file or the whole new
 /// one, also after the writer is killed, but an operating-system crash may leave the new file
 /// short. For outputs that are checked when reused and can be written again (export samples,
@@ -80,6 +93,19 @@ pub(crate) fn write_json(
     path: &Path,
     value: &serde_json::Value,
 ) -> Result<(), crate::dataset::DatasetError> {
+    write_in_folder(path, || write_json_atomic(path, value))
+}
+
+/// Writes `bytes` into `path` atomically, creating the folder; the error names the file.
+pub(crate) fn write_file(path: &Path, bytes: &[u8]) -> Result<(), crate::dataset::DatasetError> {
+    write_in_folder(path, || write_atomic(path, bytes))
+}
+
+/// Creates `path`'s folder, then runs `write`; either's error names the file.
+fn write_in_folder(
+    path: &Path,
+    write: impl FnOnce() -> std::io::Result<()>,
+) -> Result<(), crate::dataset::DatasetError> {
     let write_error = |source| crate::dataset::DatasetError::Write {
         path: path.to_owned(),
         source,
@@ -87,7 +113,7 @@ pub(crate) fn write_json(
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(write_error)?;
     }
-    write_json_atomic(path, value).map_err(write_error)
+    write().map_err(write_error)
 }
 
 #[cfg(test)]

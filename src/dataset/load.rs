@@ -13,10 +13,11 @@
 
 use std::path::Path;
 
+use crate::dataset::document;
 use crate::dataset::error::size_of;
 use crate::dataset::error::{DatasetError, Violations};
 use crate::dataset::frame_image::{nonzero_pixel_centres, read_png, read_png_size};
-use crate::dataset::io::write_json;
+use crate::dataset::io::{write_file, write_json};
 use crate::dataset::model::{
     DatasetMeta, FrameAnnotation, FrameStatus, ImageSize, Plant, SequenceMeta,
 };
@@ -102,7 +103,16 @@ pub fn save_annotation_file(
     meta: Option<&DatasetMeta>,
     image_size: Option<ImageSize>,
 ) -> Result<(), DatasetError> {
-    let mut ann = ann.clone();
+    save_annotation_taken(path, ann.clone(), meta, image_size)
+}
+
+/// [`save_annotation_file`] of an annotation the caller gives up (no copy of its plants).
+pub fn save_annotation_taken(
+    path: &Path,
+    mut ann: FrameAnnotation,
+    meta: Option<&DatasetMeta>,
+    image_size: Option<ImageSize>,
+) -> Result<(), DatasetError> {
     let violations = check_annotation(&mut ann, meta, image_size);
     if !violations.is_empty() {
         return Err(DatasetError::Invalid {
@@ -110,8 +120,8 @@ pub fn save_annotation_file(
             violations: Violations(violations),
         });
     }
-    let value = schema::to_checked_value(FileKind::Frame, path, &ann)?;
-    write_json(path, &value)
+    let bytes = document::checked_bytes(path, &ann)?;
+    write_file(path, &bytes)
 }
 
 fn load_native_annotation(
@@ -123,7 +133,7 @@ fn load_native_annotation(
         return Ok(FrameAnnotation::new(image));
     }
     let path = &frame.annotation;
-    let mut ann: FrameAnnotation = schema::parse_file(FileKind::Frame, path)?;
+    let mut ann: FrameAnnotation = document::parse_file(path)?;
     let violations = check_annotation(&mut ann, Some(meta), Some(image));
     if violations.is_empty() {
         Ok(ann)

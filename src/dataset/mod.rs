@@ -5,8 +5,10 @@
 //! - [`load`]: [`Dataset::open`] (native or plantcentroids layout), annotations, predictions.
 //! - [`frame_image`]: a frame's RGB and NIR pixels.
 //! - [`validate`]: every problem of a dataset, for `stemmark validate`.
+//! - [`document`]: frames and predictions read, checked and written item by item.
 //! - [`io`]: atomic writes.
 
+pub mod document;
 pub mod error;
 pub mod frame_image;
 pub mod io;
@@ -24,7 +26,7 @@ pub use error::{DatasetError, Violation};
 pub use frame_image::{Channel, FrameImage, load_frame_image, turns_sideways};
 pub use load::{
     Dataset, Frame, Layout, Sequence, check_predictions, load_predictions, save_annotation_file,
-    save_dataset_meta, save_predictions, save_sequence_meta,
+    save_annotation_taken, save_dataset_meta, save_predictions, save_sequence_meta,
 };
 pub use model::*;
 pub use names::{canonical_sequence_id, parse_weeks, plain_name_problem, sequence_ids_match};

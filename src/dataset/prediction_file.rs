@@ -3,14 +3,14 @@
 
 use std::path::Path;
 
+use crate::dataset::document;
 use crate::dataset::error::{DatasetError, Violation, Violations};
-use crate::dataset::io::write_json;
+use crate::dataset::io::write_file;
 use crate::dataset::model::Predictions;
-use crate::dataset::schema::{self, FileKind};
 
 /// Loads a predictions file: checked against the schema of its version, every number finite.
 pub fn load_predictions(path: &Path) -> Result<Predictions, DatasetError> {
-    let predictions: Predictions = schema::parse_file(FileKind::Predictions, path)?;
+    let predictions: Predictions = document::parse_file(path)?;
     let violations = check_predictions(&predictions);
     if violations.is_empty() {
         Ok(predictions)
@@ -32,8 +32,8 @@ pub fn save_predictions(path: &Path, predictions: &Predictions) -> Result<(), Da
             violations: Violations(violations),
         });
     }
-    let value = schema::to_checked_value(FileKind::Predictions, path, predictions)?;
-    write_json(path, &value)
+    let bytes = document::checked_bytes(path, predictions)?;
+    write_file(path, &bytes)
 }
 
 /// Every number of a predictions file is finite and the downsampling factor is positive.

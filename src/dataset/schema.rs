@@ -125,7 +125,7 @@ pub fn committed(kind: FileKind) -> &'static str {
 type Compiled = Result<Validator, String>;
 
 /// The v1 validator of `kind`, compiled once.
-fn validator(kind: FileKind) -> Result<&'static Validator, DatasetError> {
+pub(crate) fn validator(kind: FileKind) -> Result<&'static Validator, DatasetError> {
     static DATASET: OnceLock<Compiled> = OnceLock::new();
     static SEQUENCE: OnceLock<Compiled> = OnceLock::new();
     static FRAME: OnceLock<Compiled> = OnceLock::new();

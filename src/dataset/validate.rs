@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use rayon::prelude::*;
 
+use crate::dataset::document;
 use crate::dataset::error::size_of;
 use crate::dataset::error::{DatasetError, Size, Violation, Violations};
 use crate::dataset::frame_image::{nir_values, nonzero_pixel_centres, read_png, rgb_values};
@@ -13,7 +14,6 @@ use crate::dataset::model::{Camera, DatasetMeta, FrameAnnotation, GeometryKind, 
 use crate::dataset::poses::{POSES_FILE, read_poses};
 use crate::dataset::prediction_file::load_predictions;
 use crate::dataset::scan::{self, Issue};
-use crate::dataset::schema::{self, FileKind};
 use crate::dataset::tree::{Dataset, Frame, Layout, Sequence};
 use crate::geometry::polygon_sep_of;
 
@@ -228,7 +228,7 @@ fn check_frame(dataset: &Dataset, meta: Option<&DatasetMeta>, frame: &Frame) -> 
     match dataset.layout {
         Layout::Native => {
             let path = &frame.annotation;
-            let loaded = schema::parse_file::<FrameAnnotation>(FileKind::Frame, path);
+            let loaded = document::parse_file::<FrameAnnotation>(path);
             match loaded {
                 Ok(mut ann) => {
                     let violations = check_annotation(&mut ann, meta, rgb_size);

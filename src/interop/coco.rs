@@ -12,13 +12,14 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use serde_json::{Value, json};
+use serde::Serialize;
+use serde_json::Value;
 
 use crate::dataset::{DatasetMeta, FrameAnnotation, GeometryKind, ImageSize, Plant};
 use crate::geometry::Point;
 use crate::interop::{
     FrameEntry, InteropError, PlantIds, ReadContext, SequenceAnnotations, ShapeOrigin, parse_error,
-    polygon_plant, status_from_name, status_name,
+    polygon_plant, split_document, status_from_name, status_name,
 };
 
 pub(super) const FORMAT: &str = "COCO JSON";
@@ -29,88 +30,186 @@ pub(super) const FORMAT: &str = "COCO JSON";
 /// default) or `Corner` (continuous coordinates, as datumaro and CVAT read and pass them on:
 /// export with it for a COCO file that goes through datumaro into CVAT); `Auto` is `Centre`. The
 /// file says which in `info.stemmark_keypoint_origin`, which our import reads.
-pub fn to_json(seq: &SequenceAnnotations, meta: &DatasetMeta, origin: CocoOrigin) -> Value {
+pub fn to_json<'a>(
+    seq: &'a SequenceAnnotations,
+    meta: &'a DatasetMeta,
+    origin: CocoOrigin,
+) -> impl Serialize + 'a {
     let corner = origin == CocoOrigin::Corner;
-    let shift = if corner { 0.0 } else { 0.5 };
-    let categories: Vec<Value> = meta
-        .classes
-        .iter()
-        .zip(1u64..)
-        .map(|(c, id)| {
-            json!({"id": id, "name": c.name, "supercategory": "plant",
-                   "keypoints": ["sep"], "skeleton": []})
-        })
-        .collect();
-    let mut images = Vec::new();
-    let mut annotations = Vec::new();
-    for (frame, image_id) in seq.frames.iter().zip(1u64..) {
-        let ann = &frame.annotation;
-        images.push(json!({
-            "id": image_id,
-            "file_name": frame.image_file,
-            "width": ann.image.width,
-            "height": ann.image.height,
-            "stemmark_status": status_name(ann.status)
-        }));
-        for plant in &ann.plants {
-            let category_id = meta
-                .classes
-                .iter()
-                .position(|c| c.name == plant.class)
-                .map_or(0, |i| i as u64 + 1);
-            let mut a = json!({
-                "id": annotations.len() + 1,
-                "image_id": image_id,
-                "category_id": category_id,
-                "keypoints": [plant.sep[0] - shift, plant.sep[1] - shift, 2],
-                "num_keypoints": 1,
-                "iscrowd": 0,
-                "attributes": {
-                    "uncertain": plant.uncertain,
-                    "plant_id": plant.id,
-                    "note": plant.note.clone().unwrap_or_default()
-                }
+    CocoFile {
+        info: Info {
+            description: format!("{} {}", meta.name, seq.sequence),
+            stemmark_sequence: &seq.sequence,
+            version: "1.0",
+            stemmark_keypoint_origin: if corner { ORIGIN_CORNER } else { ORIGIN_CENTRE },
+        },
+        licenses: [],
+        images: seq
+            .frames
+            .iter()
+            .zip(1u64..)
+            .map(|(frame, id)| Image {
+                id,
+                file_name: &frame.image_file,
+                width: frame.annotation.image.width,
+                height: frame.annotation.image.height,
+                stemmark_status: status_name(frame.annotation.status),
+            })
+            .collect(),
+        annotations: Annotations {
+            seq,
+            meta,
+            shift: if corner { 0.0 } else { 0.5 },
+        },
+        categories: meta
+            .classes
+            .iter()
+            .zip(1u64..)
+            .map(|(c, id)| CategoryOut {
+                id,
+                name: &c.name,
+                supercategory: "plant",
+                keypoints: ["sep"],
+                skeleton: [],
+            })
+            .collect(),
+    }
+}
+
+#[derive(Serialize)]
+struct CocoFile<'a> {
+    info: Info<'a>,
+    licenses: [(); 0],
+    images: Vec<Image<'a>>,
+    annotations: Annotations<'a>,
+    categories: Vec<CategoryOut<'a>>,
+}
+
+#[derive(Serialize)]
+struct Info<'a> {
+    description: String,
+    stemmark_sequence: &'a str,
+    version: &'static str,
+    stemmark_keypoint_origin: &'static str,
+}
+
+#[derive(Serialize)]
+struct Image<'a> {
+    id: u64,
+    file_name: &'a str,
+    width: u32,
+    height: u32,
+    stemmark_status: &'static str,
+}
+
+#[derive(Serialize)]
+struct CategoryOut<'a> {
+    id: u64,
+    name: &'a str,
+    supercategory: &'static str,
+    keypoints: [&'static str; 1],
+    skeleton: [(); 0],
+}
+
+/// Every plant of the sequence as an annotation, made one by one as the file is written (a
+/// sequence can hold millions). Ids 1, 2, … over the sequence, keypoints shifted by `shift`.
+struct Annotations<'a> {
+    seq: &'a SequenceAnnotations,
+    meta: &'a DatasetMeta,
+    shift: f64,
+}
+
+impl Serialize for Annotations<'_> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        let plants = self
+            .seq
+            .frames
+            .iter()
+            .zip(1u64..)
+            .flat_map(|(frame, image_id)| {
+                frame.annotation.plants.iter().map(move |p| (image_id, p))
             });
-            if let Some(poly) = &plant.polygon {
-                let flat: Vec<f64> = poly.iter().flat_map(|v| [v[0], v[1]]).collect();
-                let (x0, y0, x1, y1) = poly.iter().fold(
-                    (
-                        f64::INFINITY,
-                        f64::INFINITY,
-                        f64::NEG_INFINITY,
-                        f64::NEG_INFINITY,
-                    ),
-                    |(a, b, c, d), v| (a.min(v[0]), b.min(v[1]), c.max(v[0]), d.max(v[1])),
-                );
-                let area = crate::geometry::polygon_sep_of(poly).map_or(0.0, |s| s.area_px2);
-                a["segmentation"] = json!([flat]);
-                a["area"] = json!(area);
-                a["bbox"] = json!([x0, y0, x1 - x0, y1 - y0]);
-            } else {
-                // A point has no extent, but COCO's keypoint evaluation scales its tolerance by
-                // the square root of the area: give it the square of twice the dataset's sigma
-                // (full-resolution pixels), the ground truth's own scale, and the box of it.
-                let side = 2.0 * meta.default_sigma_px * f64::from(meta.network_downsample);
-                a["area"] = json!(side * side);
-                a["bbox"] = json!([
-                    plant.sep[0] - side / 2.0,
-                    plant.sep[1] - side / 2.0,
-                    side,
-                    side
-                ]);
-            }
-            annotations.push(a);
+        serializer.collect_seq(
+            plants
+                .zip(1u64..)
+                .map(|((image_id, plant), id)| self.annotation(id, image_id, plant)),
+        )
+    }
+}
+
+impl<'a> Annotations<'a> {
+    fn annotation(&self, id: u64, image_id: u64, plant: &'a Plant) -> Annotation<'a> {
+        let category_id = self
+            .meta
+            .classes
+            .iter()
+            .position(|c| c.name == plant.class)
+            .map_or(0, |i| i as u64 + 1);
+        let (segmentation, area, bbox) = if let Some(poly) = &plant.polygon {
+            let flat: Vec<f64> = poly.iter().flat_map(|v| [v[0], v[1]]).collect();
+            let (x0, y0, x1, y1) = poly.iter().fold(
+                (
+                    f64::INFINITY,
+                    f64::INFINITY,
+                    f64::NEG_INFINITY,
+                    f64::NEG_INFINITY,
+                ),
+                |(a, b, c, d), v| (a.min(v[0]), b.min(v[1]), c.max(v[0]), d.max(v[1])),
+            );
+            let area = crate::geometry::polygon_sep_of(poly).map_or(0.0, |s| s.area_px2);
+            (Some([flat]), area, [x0, y0, x1 - x0, y1 - y0])
+        } else {
+            // A point has no extent, but COCO's keypoint evaluation scales its tolerance by the
+            // square root of the area: give it the square of twice the dataset's sigma
+            // (full-resolution pixels), the ground truth's own scale, and the box of it.
+            let side = 2.0 * self.meta.default_sigma_px * f64::from(self.meta.network_downsample);
+            let bbox = [
+                plant.sep[0] - side / 2.0,
+                plant.sep[1] - side / 2.0,
+                side,
+                side,
+            ];
+            (None, side * side, bbox)
+        };
+        Annotation {
+            id,
+            image_id,
+            category_id,
+            keypoints: (plant.sep[0] - self.shift, plant.sep[1] - self.shift, 2),
+            num_keypoints: 1,
+            iscrowd: 0,
+            attributes: Attributes {
+                uncertain: plant.uncertain,
+                plant_id: plant.id,
+                note: plant.note.as_deref().unwrap_or_default(),
+            },
+            segmentation,
+            area,
+            bbox,
         }
     }
-    json!({
-        "info": {"description": format!("{} {}", meta.name, seq.sequence),
-                 "stemmark_sequence": seq.sequence, "version": "1.0",
-                 "stemmark_keypoint_origin": if corner { ORIGIN_CORNER } else { ORIGIN_CENTRE }},
-        "licenses": [],
-        "images": images,
-        "annotations": annotations,
-        "categories": categories
-    })
+}
+
+#[derive(Serialize)]
+struct Annotation<'a> {
+    id: u64,
+    image_id: u64,
+    category_id: u64,
+    keypoints: (f64, f64, u8),
+    num_keypoints: u8,
+    iscrowd: u8,
+    attributes: Attributes<'a>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    segmentation: Option<[Vec<f64>; 1]>,
+    area: f64,
+    bbox: [f64; 4],
+}
+
+#[derive(Serialize)]
+struct Attributes<'a> {
+    uncertain: bool,
+    plant_id: u64,
+    note: &'a str,
 }
 
 fn num(v: Option<&Value>) -> Option<f64> {
@@ -158,7 +257,9 @@ pub fn from_json(
     sequence: Option<&str>,
     fallback: &str,
 ) -> Result<SequenceAnnotations, InteropError> {
-    let doc: Value = serde_json::from_str(text).map_err(|e| parse_error(FORMAT, path, e))?;
+    // The annotations are parsed one at a time: a sequence of 170,000 plants, whole as a value,
+    // took nine times its file.
+    let (doc, annotations) = split_document(text, "annotations", FORMAT, path)?;
     let list = |key: &str| -> Result<&Vec<Value>, InteropError> {
         doc.get(key)
             .and_then(Value::as_array)
@@ -263,24 +364,30 @@ pub fn from_json(
             ),
         ));
     }
-    let annotations = list("annotations")?;
+    let annotations =
+        annotations.ok_or_else(|| parse_error(FORMAT, path, "annotations must be a list"))?;
     let corner = match ctx.options.coco_origin {
         CocoOrigin::Corner => true,
         CocoOrigin::Centre => false,
         CocoOrigin::Auto => match doc
-            .pointer("/info/stemmark_keypoint_origin")
+            .get("info")
+            .and_then(|info| info.get("stemmark_keypoint_origin"))
             .and_then(Value::as_str)
         {
             Some(ORIGIN_CORNER) => true,
             Some(ORIGIN_CENTRE) => false,
-            _ => annotations
-                .iter()
-                .any(|a| a.pointer("/attributes/occluded").is_some()),
+            _ => annotations.iter().any(|a| {
+                a.get().contains("occluded")
+                    && serde_json::from_str::<Value>(a.get())
+                        .is_ok_and(|a| a.pointer("/attributes/occluded").is_some())
+            }),
         },
     };
     let shift = if corner { 0.0 } else { 0.5 };
     let mut ids: HashMap<usize, PlantIds> = HashMap::new();
-    for (i, a) in annotations.iter().enumerate() {
+    for (i, raw) in annotations.into_iter().enumerate() {
+        let a: Value = serde_json::from_str(raw.get()).map_err(|e| parse_error(FORMAT, path, e))?;
+        let a = &a;
         let label = a
             .get("category_id")
             .and_then(Value::as_u64)
@@ -332,7 +439,8 @@ pub fn from_json(
     let sequence = sequence
         .map(str::to_owned)
         .or_else(|| {
-            doc.pointer("/info/stemmark_sequence")
+            doc.get("info")
+                .and_then(|info| info.get("stemmark_sequence"))
                 .and_then(Value::as_str)
                 .map(str::to_owned)
         })

@@ -13,7 +13,6 @@
 //! (`<box>`, `<polyline>`, `<ellipse>`, `<mask>`, `<skeleton>`, `<cuboid>`, `<tag>`) is a clear
 //! error naming the shape.
 
-use std::fmt::Write as _;
 use std::path::Path;
 
 use quick_xml::Reader;
@@ -32,51 +31,56 @@ const UNSUPPORTED: [&str; 7] = [
     "box", "polyline", "ellipse", "mask", "skeleton", "cuboid", "tag",
 ];
 
-/// One sequence as a CVAT for images 1.1 document; the task is named after the sequence.
-pub fn to_xml(seq: &SequenceAnnotations, meta: &DatasetMeta) -> String {
-    let mut x = String::from(
-        "<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<annotations>\n  <version>1.1</version>\n  <meta>\n    <task>\n",
-    );
-    let _ = writeln!(x, "      <name>{}</name>", escape(seq.sequence.as_str()));
-    let _ = writeln!(
+/// Writes one sequence as a CVAT for images 1.1 document into `x` (a buffered file: the document
+/// is never whole in memory); the task is named after the sequence.
+pub fn write_xml(
+    seq: &SequenceAnnotations,
+    meta: &DatasetMeta,
+    x: &mut impl std::io::Write,
+) -> std::io::Result<()> {
+    x.write_all(
+        b"<?xml version=\"1.0\" encoding=\"utf-8\"?>\n<annotations>\n  <version>1.1</version>\n  <meta>\n    <task>\n",
+    )?;
+    writeln!(x, "      <name>{}</name>", escape(seq.sequence.as_str()))?;
+    writeln!(
         x,
         "      <size>{}</size>\n      <mode>annotation</mode>\n      <labels>",
         seq.frames.len()
-    );
+    )?;
     for class in &meta.classes {
         let kind = match class.geometry {
             GeometryKind::Point => "points",
             GeometryKind::Polygon => "polygon",
         };
-        let _ = writeln!(
+        writeln!(
             x,
             "        <label>\n          <name>{}</name>",
             escape(class.name.as_str())
-        );
+        )?;
         if let Some(color) = &class.color {
-            let _ = writeln!(x, "          <color>{}</color>", escape(color.as_str()));
+            writeln!(x, "          <color>{}</color>", escape(color.as_str()))?;
         }
-        let _ = writeln!(x, "          <type>{kind}</type>\n          <attributes>");
-        x.push_str("            <attribute>\n              <name>uncertain</name>\n              <mutable>False</mutable>\n              <input_type>checkbox</input_type>\n              <default_value>false</default_value>\n              <values>false\ntrue</values>\n            </attribute>\n");
+        writeln!(x, "          <type>{kind}</type>\n          <attributes>")?;
+        x.write_all(b"            <attribute>\n              <name>uncertain</name>\n              <mutable>False</mutable>\n              <input_type>checkbox</input_type>\n              <default_value>false</default_value>\n              <values>false\ntrue</values>\n            </attribute>\n")?;
         for name in ["note", "plant_id"] {
-            let _ = writeln!(
+            writeln!(
                 x,
                 "            <attribute>\n              <name>{name}</name>\n              <mutable>False</mutable>\n              <input_type>text</input_type>\n              <default_value></default_value>\n              <values></values>\n            </attribute>"
-            );
+            )?;
         }
-        x.push_str("          </attributes>\n        </label>\n");
+        x.write_all(b"          </attributes>\n        </label>\n")?;
     }
-    x.push_str("      </labels>\n    </task>\n  </meta>\n");
+    x.write_all(b"      </labels>\n    </task>\n  </meta>\n")?;
     for (frame, id) in seq.frames.iter().zip(0u64..) {
         let ann = &frame.annotation;
-        let _ = writeln!(
+        writeln!(
             x,
             "  <image id=\"{id}\" name=\"{}\" width=\"{}\" height=\"{}\" stemmark_status=\"{}\">",
             escape(frame.image_file.as_str()),
             ann.image.width,
             ann.image.height,
             status_name(ann.status)
-        );
+        )?;
         for plant in &ann.plants {
             let (tag, points) = match &plant.polygon {
                 Some(poly) => (
@@ -88,34 +92,33 @@ pub fn to_xml(seq: &SequenceAnnotations, meta: &DatasetMeta) -> String {
                 ),
                 None => ("points", format!("{},{}", plant.sep[0], plant.sep[1])),
             };
-            let _ = writeln!(
+            writeln!(
                 x,
                 "    <{tag} label=\"{}\" source=\"manual\" occluded=\"0\" points=\"{points}\" z_order=\"0\">",
                 escape(plant.class.as_str())
-            );
-            let _ = writeln!(
+            )?;
+            writeln!(
                 x,
                 "      <attribute name=\"uncertain\">{}</attribute>",
                 plant.uncertain
-            );
-            let _ = writeln!(
+            )?;
+            writeln!(
                 x,
                 "      <attribute name=\"plant_id\">{}</attribute>",
                 plant.id
-            );
+            )?;
             if let Some(note) = &plant.note {
-                let _ = writeln!(
+                writeln!(
                     x,
                     "      <attribute name=\"note\">{}</attribute>",
                     escape(note.as_str())
-                );
+                )?;
             }
-            let _ = writeln!(x, "    </{tag}>");
+            writeln!(x, "    </{tag}>")?;
         }
-        x.push_str("  </image>\n");
+        x.write_all(b"  </image>\n")?;
     }
-    x.push_str("</annotations>\n");
-    x
+    x.write_all(b"</annotations>\n")
 }
 
 struct Shape {

@@ -10,7 +10,7 @@ use super::{
 };
 use crate::dataset::{
     Dataset, DatasetMeta, FrameAnnotation, ImageSize, Sequence, check_annotation,
-    save_annotation_file,
+    save_annotation_taken,
 };
 
 /// What an import did.
@@ -44,6 +44,7 @@ pub fn prepare_import(
         strict: true,
         ..ImportOptions::default()
     };
+    let sequences = sequences.to_vec();
     Ok(prepare_import_with(dataset, &dataset.meta, sequences, source, &options)?.frames)
 }
 
@@ -90,7 +91,7 @@ fn frames_by_source_name(seq: &Sequence) -> HashMap<String, String> {
 pub fn prepare_import_with(
     dataset: &Dataset,
     meta: &DatasetMeta,
-    sequences: &[SequenceAnnotations],
+    sequences: Vec<SequenceAnnotations>,
     source: &Path,
     options: &ImportOptions,
 ) -> Result<Prepared, InteropError> {
@@ -114,7 +115,7 @@ pub fn prepare_import_with(
             continue;
         };
         let by_source = frames_by_source_name(seq);
-        for entry in &seq_ann.frames {
+        for entry in seq_ann.frames {
             let frame = seq.frame(&entry.frame).or_else(|| {
                 by_source
                     .get(&entry.image_file)
@@ -162,8 +163,9 @@ pub fn prepare_import_with(
                 // frame with plants as annotated without any.
                 continue;
             }
-            let mut ann = entry.annotation.clone();
-            let mut origins = entry.origins.clone();
+            // Taken, not copied: a frame can hold hundreds of thousands of plants.
+            let mut ann = entry.annotation;
+            let mut origins = entry.origins;
             if options.repair_polygons {
                 repair_polygons(&mut ann, &origins, &entry.source, &mut ctx);
             }
@@ -296,7 +298,7 @@ pub fn import_into(
     source: &Path,
 ) -> Result<ImportSummary, InteropError> {
     let todo = prepare_import(dataset, sequences, source)?;
-    save_prepared(&dataset.meta, &todo, overwrite)
+    save_prepared(&dataset.meta, todo, overwrite)
 }
 
 /// What an import did and what it left out.
@@ -334,7 +336,7 @@ pub fn import_with(
     options: &ImportOptions,
 ) -> Result<ImportReport, InteropError> {
     let read = read_annotations_with(format, input, sequence, &dataset.meta, options)?;
-    let prepared = prepare_import_with(dataset, &read.meta, &read.sequences, input, options)?;
+    let prepared = prepare_import_with(dataset, &read.meta, read.sequences, input, options)?;
     let mut left_out = read.left_out;
     left_out.extend(prepared.left_out);
     let mut notes = read.notes;
@@ -360,7 +362,7 @@ pub fn import_with(
             crate::dataset::save_dataset_meta(&dataset.root, &meta)?;
         }
     }
-    let summary = save_prepared(&meta, &prepared.frames, overwrite)?;
+    let summary = save_prepared(&meta, prepared.frames, overwrite)?;
     Ok(ImportReport {
         summary,
         left_out,
@@ -386,15 +388,15 @@ fn check_overwrite(todo: &[PreparedFrame], overwrite: bool) -> Result<(), Intero
 
 fn save_prepared(
     meta: &DatasetMeta,
-    todo: &[PreparedFrame],
+    todo: Vec<PreparedFrame>,
     overwrite: bool,
 ) -> Result<ImportSummary, InteropError> {
-    check_overwrite(todo, overwrite)?;
+    check_overwrite(&todo, overwrite)?;
     let mut summary = ImportSummary::default();
     for f in todo {
-        save_annotation_file(&f.path, &f.annotation, Some(meta), Some(f.image))?;
         summary.frames += 1;
         summary.plants += f.annotation.plants.len();
+        save_annotation_taken(&f.path, f.annotation, Some(meta), Some(f.image))?;
     }
     Ok(summary)
 }

@@ -5,12 +5,13 @@
 
 use std::path::Path;
 
-use serde_json::{Map, Value, json};
+use serde::Serialize;
+use serde_json::Value;
 
 use crate::dataset::{FrameAnnotation, GeometryKind, ImageSize, Plant};
 use crate::interop::{
     FrameEntry, InteropError, PlantIds, ReadContext, ShapeOrigin, parse_error, polygon_plant,
-    status_from_name, status_name,
+    split_document, status_from_name, status_name,
 };
 
 pub(super) const FORMAT: &str = "LabelMe JSON";
@@ -19,44 +20,92 @@ pub const LABELME_VERSION: &str = "5.4.1";
 const STATUSES: [&str; 3] = ["in_progress", "done", "reviewed"];
 
 /// One frame as a LabelMe document, `image_path` its `imagePath` (relative to the JSON file's
-/// folder, so that LabelMe opens the image); `imageData` is left out (null).
-pub fn to_json(entry: &FrameEntry, image_path: &str) -> Value {
+/// folder, so that LabelMe opens the image); `imageData` is left out (null). The shapes are
+/// serialized one by one as the document is written, never held as a whole.
+pub fn to_json<'a>(entry: &'a FrameEntry, image_path: &'a str) -> impl Serialize + 'a {
     let ann = &entry.annotation;
-    let shapes: Vec<Value> = ann
-        .plants
-        .iter()
-        .map(|p| {
+    let status = status_name(ann.status);
+    LabelmeFile {
+        version: LABELME_VERSION,
+        flags: FileFlags {
+            in_progress: status == STATUSES[0],
+            done: status == STATUSES[1],
+            reviewed: status == STATUSES[2],
+        },
+        shapes: Shapes(&ann.plants),
+        image_path,
+        image_data: None,
+        image_height: ann.image.height,
+        image_width: ann.image.width,
+    }
+}
+
+/// The keys in the order LabelMe itself writes them.
+#[derive(Serialize)]
+#[serde(rename_all = "camelCase")]
+struct LabelmeFile<'a> {
+    version: &'static str,
+    flags: FileFlags,
+    shapes: Shapes<'a>,
+    image_path: &'a str,
+    image_data: Option<&'a str>,
+    image_height: u32,
+    image_width: u32,
+}
+
+/// The frame status as LabelMe's image flags, in [`STATUSES`] order.
+#[derive(Serialize)]
+struct FileFlags {
+    in_progress: bool,
+    done: bool,
+    reviewed: bool,
+}
+
+struct Shapes<'a>(&'a [Plant]);
+
+impl Serialize for Shapes<'_> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_seq(self.0.iter().map(|p| {
             let (shape_type, points) = match &p.polygon {
-                Some(poly) => (
-                    "polygon",
-                    poly.iter().map(|v| json!([v[0], v[1]])).collect(),
-                ),
-                None => ("point", vec![json!([p.sep[0], p.sep[1]])]),
+                Some(poly) => ("polygon", Points::Polygon(poly)),
+                None => ("point", Points::Point([p.sep])),
             };
-            json!({
-                "label": p.class,
-                "points": points,
-                "group_id": p.id,
-                "description": p.note.clone().unwrap_or_default(),
-                "shape_type": shape_type,
-                "flags": {"uncertain": p.uncertain},
-                "mask": null
-            })
-        })
-        .collect();
-    let flags: Map<String, Value> = STATUSES
-        .iter()
-        .map(|s| ((*s).to_owned(), Value::Bool(status_name(ann.status) == *s)))
-        .collect();
-    json!({
-        "version": LABELME_VERSION,
-        "flags": flags,
-        "shapes": shapes,
-        "imagePath": image_path,
-        "imageData": null,
-        "imageHeight": ann.image.height,
-        "imageWidth": ann.image.width
-    })
+            Shape {
+                label: &p.class,
+                points,
+                group_id: p.id,
+                description: p.note.as_deref().unwrap_or_default(),
+                shape_type,
+                flags: ShapeFlags {
+                    uncertain: p.uncertain,
+                },
+                mask: None,
+            }
+        }))
+    }
+}
+
+#[derive(Serialize)]
+struct Shape<'a> {
+    label: &'a str,
+    points: Points<'a>,
+    group_id: u64,
+    description: &'a str,
+    shape_type: &'static str,
+    flags: ShapeFlags,
+    mask: Option<&'a str>,
+}
+
+#[derive(Serialize)]
+#[serde(untagged)]
+enum Points<'a> {
+    Polygon(&'a [[f64; 2]]),
+    Point([[f64; 2]; 1]),
+}
+
+#[derive(Serialize)]
+struct ShapeFlags {
+    uncertain: bool,
 }
 
 /// Reads one LabelMe file. A shape that cannot be imported (a type other than `point` and
@@ -69,7 +118,9 @@ pub fn from_json(
     path: &Path,
     ctx: &mut ReadContext<'_>,
 ) -> Result<FrameEntry, InteropError> {
-    let doc: Value = serde_json::from_str(text).map_err(|e| parse_error(FORMAT, path, e))?;
+    // The shapes are parsed one at a time: a frame of 170,000 plants, whole as a value, took nine
+    // times its file.
+    let (doc, shapes) = split_document(text, "shapes", FORMAT, path)?;
     let field = |key: &str| doc.get(key);
     let dim = |key: &str| -> Result<u32, InteropError> {
         field(key)
@@ -103,13 +154,14 @@ pub fn from_json(
         None if has_status_flags => status_from_name(Some("unlabelled")),
         None => status_from_name(None),
     };
-    let shapes = field("shapes")
-        .and_then(Value::as_array)
-        .ok_or_else(|| parse_error(FORMAT, path, "shapes must be a list"))?;
+    let shapes = shapes.ok_or_else(|| parse_error(FORMAT, path, "shapes must be a list"))?;
     let mut ids = PlantIds::default();
     let mut origins = Vec::new();
     let mut left_out = 0;
-    for (i, shape) in shapes.iter().enumerate() {
+    for (i, raw) in shapes.into_iter().enumerate() {
+        let shape: Value =
+            serde_json::from_str(raw.get()).map_err(|e| parse_error(FORMAT, path, e))?;
+        let shape = &shape;
         let label = shape.get("label").and_then(Value::as_str).unwrap_or("");
         match shape_plant(shape, i, path, ctx, &mut ids) {
             Ok(mut plant) => {

@@ -32,6 +32,8 @@ mod write;
 
 use std::path::PathBuf;
 
+use crate::dataset::document::Split;
+
 use crate::dataset::{DatasetMeta, FrameAnnotation, FrameStatus, Plant};
 
 pub use error::InteropError;
@@ -138,6 +140,22 @@ pub struct ShapeOrigin {
 pub struct SequenceAnnotations {
     pub sequence: String,
     pub frames: Vec<FrameEntry>,
+}
+
+/// The top level of an imported JSON document, with the array at `key` as raw items (see
+/// [`crate::dataset::document::split_object`]); a text that is not a JSON object gives its parse
+/// error, or no keys where it is other JSON (the reader then names what is missing).
+pub(crate) fn split_document<'a>(
+    text: &'a str,
+    key: &str,
+    format: &'static str,
+    path: &std::path::Path,
+) -> Result<Split<'a>, InteropError> {
+    if let Some(split) = crate::dataset::document::split_object(text, key) {
+        return Ok(split);
+    }
+    serde_json::from_str::<serde_json::Value>(text).map_err(|e| parse_error(format, path, e))?;
+    Ok((serde_json::Map::new(), None))
 }
 
 /// A plant of a polygon class: `ring` and its area centroid as the SEP. An invalid ring gets

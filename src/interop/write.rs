@@ -1,6 +1,7 @@
 //! Export: the dataset's annotations (from its files or from memory) written as LabelMe, COCO or
 //! CVAT files.
 
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use super::{FrameEntry, InteropError, InteropFormat, SequenceAnnotations, coco, cvat, labelme};
@@ -96,20 +97,18 @@ pub fn write_sequences(
                         .as_deref()
                         .and_then(|image| path.parent().map(|dir| relative_path(dir, image)))
                         .unwrap_or_else(|| frame.image_file.clone());
-                    let value = labelme::to_json(frame, &image_path);
-                    write_bytes(&path, &json_bytes(&value))?;
+                    write_json(&path, &labelme::to_json(frame, &image_path))?;
                     files.push(path);
                 }
             }
             InteropFormat::Coco => {
                 let path = out.join(format!("{}.json", seq.sequence));
-                let value = coco::to_json(seq, meta, coco_origin);
-                write_bytes(&path, &json_bytes(&value))?;
+                write_json(&path, &coco::to_json(seq, meta, coco_origin))?;
                 files.push(path);
             }
             InteropFormat::Cvat => {
                 let path = out.join(format!("{}.xml", seq.sequence));
-                write_bytes(&path, cvat::to_xml(seq, meta).as_bytes())?;
+                write_streamed(&path, |file| cvat::write_xml(seq, meta, file))?;
                 files.push(path);
             }
         }
@@ -139,13 +138,19 @@ fn relative_path(from: &Path, target: &Path) -> String {
     parts.join("/")
 }
 
-fn json_bytes(value: &serde_json::Value) -> Vec<u8> {
-    let mut bytes = serde_json::to_vec_pretty(value).unwrap_or_default();
-    bytes.push(b'\n');
-    bytes
+/// Writes `value` as pretty JSON with a trailing newline, streamed into the file.
+fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), InteropError> {
+    write_streamed(path, |file| {
+        serde_json::to_writer_pretty(&mut *file, value).map_err(std::io::Error::other)?;
+        file.write_all(b"\n")
+    })
 }
 
-fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), InteropError> {
+/// Writes the file atomically, its folder made, its content streamed by `fill`.
+fn write_streamed(
+    path: &Path,
+    fill: impl FnOnce(&mut BufWriter<&mut std::fs::File>) -> std::io::Result<()>,
+) -> Result<(), InteropError> {
     let err = |source| InteropError::Write {
         path: path.to_owned(),
         source,
@@ -153,5 +158,5 @@ fn write_bytes(path: &Path, bytes: &[u8]) -> Result<(), InteropError> {
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir).map_err(err)?;
     }
-    crate::dataset::io::write_atomic(path, bytes).map_err(err)
+    crate::dataset::io::write_atomic_streamed(path, fill).map_err(err)
 }

@@ -9,9 +9,9 @@ use std::time::Instant;
 use super::{AutosaveOptions, Command, FlushReport, PathOf, SaveEvent, SaveProblem, Target};
 use crate::annotate::FrameKey;
 use crate::annotate::changes::{ChangeState, Fingerprint};
+use crate::dataset::document;
 use crate::dataset::error::Violations;
 use crate::dataset::io::write_atomic;
-use crate::dataset::schema::{FileKind, to_checked_value};
 use crate::dataset::{DatasetMeta, FrameAnnotation, check_annotation};
 
 #[derive(Default)]
@@ -440,10 +440,7 @@ fn checked_bytes(
             Violations(violations)
         ));
     }
-    let value = to_checked_value(FileKind::Frame, path, &ann).map_err(|e| e.to_string())?;
-    let mut bytes = serde_json::to_vec_pretty(&value).map_err(|e| e.to_string())?;
-    bytes.push(b'\n');
-    Ok(bytes)
+    document::checked_bytes(path, &ann).map_err(|e| e.to_string())
 }
 
 /// The prefix of the files that keep the workbench's version of a frame in conflict, beside its

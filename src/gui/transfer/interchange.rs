@@ -306,7 +306,7 @@ fn prepare(snapshot: &Snapshot, how: &Read<'_>, input: &Path) -> Result<Prepared
     let mut prepared = prepare_import_with(
         &snapshot.dataset,
         &read.meta,
-        &read.sequences,
+        read.sequences,
         input,
         options,
     )
