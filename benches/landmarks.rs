@@ -1,6 +1,6 @@
 //! Speed of landmark maps: georeferencing and merging a 300-frame sequence with 50 SEPs per
-//! frame (the gated merge, the default, and the paper's), and comparing two maps of 20,000
-//! landmarks each (seeded data).
+//! frame (the gated merge, the default, and the paper's) and a frame of 20,000 SEPs, and
+//! comparing two maps of 20,000 landmarks each (seeded data).
 
 use std::hint::black_box;
 
@@ -18,6 +18,7 @@ use stemmark::synthetic::{SynthConfig, camera_for};
 const FRAMES: usize = 300;
 const SEPS: usize = 50;
 const LANDMARKS: usize = 20_000;
+const DENSE: usize = 20_000;
 
 /// A row of plants every 8 mm or so along x (dense: each frame of 389 mm sees about 50), 300
 /// frames at half-frame steps; each frame's SEPs are its plants seen with a noisy pose.
@@ -59,6 +60,35 @@ fn sequence(seed: u64) -> Vec<FrameInput> {
                 size: Some((1296, 966)),
                 seps: Some(seps),
             }
+        })
+        .collect()
+}
+
+/// One frame of 20,000 SEPs on a 1.6 mm grid (a frame annotated densely, or a model's noise)
+/// beside a frame of 50: the gated merge must not walk a frame's own SEPs.
+fn dense_frame() -> Vec<FrameInput> {
+    let sep = |u_px: f64, v_px: f64| SepInput {
+        u_px,
+        v_px,
+        score: Some(0.8),
+        class: None,
+        plant_id: None,
+        uncertain: false,
+    };
+    let dense: Vec<SepInput> = (0..DENSE)
+        .map(|k| sep((k % 160) as f64 * 8.0 + 4.0, (k / 160) as f64 * 7.5 + 4.0))
+        .collect();
+    let sparse: Vec<SepInput> = (0..SEPS)
+        .map(|k| sep(k as f64 * 25.0 + 10.0, 480.0))
+        .collect();
+    [(0.0, dense), (0.1944, sparse)]
+        .into_iter()
+        .enumerate()
+        .map(|(k, (x_m, seps))| FrameInput {
+            name: format!("{k:06}"),
+            pose: Some(FramePose::new(x_m, 0.0, 0.0)),
+            size: Some((1296, 966)),
+            seps: Some(seps),
         })
         .collect()
 }
@@ -138,6 +168,10 @@ fn bench(c: &mut Criterion) {
         "georeference and merge 300 frames x 50 SEPs, the paper's merge",
         |b| b.iter(|| build_landmarks(black_box(&frames), &camera, &paper)),
     );
+    let dense = dense_frame();
+    c.bench_function("georeference and merge a frame of 20000 SEPs", |b| {
+        b.iter(|| build_landmarks(black_box(&dense), &camera, &options))
+    });
     let (a, b_map) = maps(2);
     c.bench_function("compare two maps of 20000 landmarks", |b| {
         b.iter(|| compare_maps(black_box(&a), black_box(&b_map), 0.07))

@@ -2,14 +2,16 @@
 //! its JSON file, its folder, or a CSV file with `x_m` and `y_m` columns (the generator's
 //! `landmarks_true.csv`, or a `map.csv`).
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use serde_json::{Value, json};
+use serde::Serialize;
+use serde_json::Value;
 
 use super::map::{
     CoordinateFrame, Landmark, LandmarkMap, MAP_FORMAT, MAP_SCHEMA_VERSION, MapSource,
 };
-use crate::dataset::io::{write_atomic, write_json_atomic};
+use crate::dataset::io::write_atomic_streamed;
 
 pub const MAP_JSON: &str = "map.json";
 pub const MAP_CSV: &str = "map.csv";
@@ -82,25 +84,43 @@ fn write_err(path: &Path) -> impl FnOnce(std::io::Error) -> MapError + '_ {
     }
 }
 
-/// Writes `map.json`, `map.csv` and `map.geojson` into `dir` (which must exist), atomically each.
+/// Writes `map.json`, `map.csv` and `map.geojson` into `dir` (which must exist), atomically each,
+/// streamed through a buffer: a map of a sequence of millions of SEPs is never whole in memory
+/// as text.
 pub fn write_map_files(dir: &Path, map: &LandmarkMap) -> Result<(), MapError> {
     let csv_path = dir.join(MAP_CSV);
-    write_atomic(&csv_path, map_csv(map).as_bytes()).map_err(write_err(&csv_path))?;
+    write_atomic_streamed(&csv_path, |out| write_csv(map, out)).map_err(write_err(&csv_path))?;
     let geo_path = dir.join(MAP_GEOJSON);
-    write_json_atomic(&geo_path, &geojson(map)).map_err(write_err(&geo_path))?;
+    write_atomic_streamed(&geo_path, |out| write_json_to(out, &geojson(map)))
+        .map_err(write_err(&geo_path))?;
     let json_path = dir.join(MAP_JSON);
-    write_json_atomic(&json_path, map).map_err(write_err(&json_path))
+    write_atomic_streamed(&json_path, |out| write_json_to(out, map)).map_err(write_err(&json_path))
+}
+
+/// Pretty JSON with a trailing newline, as `crate::dataset::io::write_json_atomic` writes it.
+fn write_json_to(out: &mut impl Write, value: &impl Serialize) -> std::io::Result<()> {
+    serde_json::to_writer_pretty(&mut *out, value).map_err(std::io::Error::other)?;
+    out.write_all(b"\n")
 }
 
 /// One row per landmark:
 /// `id,x_m,y_m,class,uncertain,frames_seen,frames_visible,mean_score,observations,spread_mm`.
 pub fn map_csv(map: &LandmarkMap) -> String {
-    let mut out = String::from(
-        "id,x_m,y_m,class,uncertain,frames_seen,frames_visible,mean_score,observations,spread_mm\n",
-    );
+    let mut out = Vec::new();
+    // Writing into memory cannot fail.
+    let _ = write_csv(map, &mut out);
+    String::from_utf8_lossy(&out).into_owned()
+}
+
+/// [`map_csv`], written into `out`.
+fn write_csv(map: &LandmarkMap, out: &mut impl Write) -> std::io::Result<()> {
+    out.write_all(
+        b"id,x_m,y_m,class,uncertain,frames_seen,frames_visible,mean_score,observations,spread_mm\n",
+    )?;
     for l in &map.landmarks {
-        out.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{}\n",
+        writeln!(
+            out,
+            "{},{},{},{},{},{},{},{},{},{}",
             l.id,
             l.x_m,
             l.y_m,
@@ -111,40 +131,82 @@ pub fn map_csv(map: &LandmarkMap) -> String {
             l.mean_score.map(|s| s.to_string()).unwrap_or_default(),
             l.observations,
             l.spread_mm.map(|s| s.to_string()).unwrap_or_default()
-        ));
+        )?;
     }
-    out
+    Ok(())
 }
 
 /// A GeoJSON FeatureCollection of points, coordinates `[x_m, y_m]` in the map's local metric
 /// frame (no `crs` member: RFC 7946 has none for local frames; GIS tools open it as planar
-/// coordinates, to be given a local CRS in metres).
-pub fn geojson(map: &LandmarkMap) -> Value {
-    let features: Vec<Value> = map
-        .landmarks
-        .iter()
-        .map(|l| {
-            json!({
-                "type": "Feature",
-                "id": l.id,
-                "geometry": {"type": "Point", "coordinates": [l.x_m, l.y_m]},
-                "properties": {
-                    "id": l.id,
-                    "class": l.class,
-                    "uncertain": l.uncertain,
-                    "frames_seen": l.frames_seen,
-                    "frames_visible": l.frames_visible,
-                    "mean_score": l.mean_score,
-                },
-            })
-        })
-        .collect();
-    json!({
-        "type": "FeatureCollection",
-        "name": format!("{} {}", map.dataset, map.sequence).trim(),
-        "coordinate_frame": map.coordinate_frame,
-        "features": features,
-    })
+/// coordinates, to be given a local CRS in metres). The features are made one by one as it is
+/// written.
+pub fn geojson(map: &LandmarkMap) -> impl Serialize + '_ {
+    FeatureCollection {
+        kind: "FeatureCollection",
+        name: format!("{} {}", map.dataset, map.sequence)
+            .trim()
+            .to_owned(),
+        coordinate_frame: &map.coordinate_frame,
+        features: Features(&map.landmarks),
+    }
+}
+
+#[derive(Serialize)]
+struct FeatureCollection<'a> {
+    #[serde(rename = "type")]
+    kind: &'static str,
+    name: String,
+    coordinate_frame: &'a CoordinateFrame,
+    features: Features<'a>,
+}
+
+struct Features<'a>(&'a [Landmark]);
+
+impl Serialize for Features<'_> {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_seq(self.0.iter().map(|l| Feature {
+            kind: "Feature",
+            id: l.id,
+            geometry: Geometry {
+                kind: "Point",
+                coordinates: [l.x_m, l.y_m],
+            },
+            properties: Properties {
+                id: l.id,
+                class: l.class.as_deref(),
+                uncertain: l.uncertain,
+                frames_seen: l.frames_seen,
+                frames_visible: l.frames_visible,
+                mean_score: l.mean_score,
+            },
+        }))
+    }
+}
+
+#[derive(Serialize)]
+struct Feature<'a> {
+    #[serde(rename = "type")]
+    kind: &'static str,
+    id: u64,
+    geometry: Geometry,
+    properties: Properties<'a>,
+}
+
+#[derive(Serialize)]
+struct Geometry {
+    #[serde(rename = "type")]
+    kind: &'static str,
+    coordinates: [f64; 2],
+}
+
+#[derive(Serialize)]
+struct Properties<'a> {
+    id: u64,
+    class: Option<&'a str>,
+    uncertain: bool,
+    frames_seen: usize,
+    frames_visible: usize,
+    mean_score: Option<f64>,
 }
 
 /// Reads a map: a folder holding `map.json`, a `.json` map file, or a `.csv` file with `x_m` and
@@ -317,6 +379,7 @@ fn read_csv_map(path: &Path, bytes: &[u8]) -> Result<LandmarkMap, MapError> {
 #[allow(clippy::unwrap_used, clippy::expect_used)]
 mod tests {
     use super::*;
+    use serde_json::json;
 
     #[test]
     fn versions_and_formats_are_checked() {

@@ -301,8 +301,13 @@ pub fn build_landmarks(
         total: frames.len(),
         ..FrameCounts::default()
     };
-    let mut observations = Vec::new();
-    let mut sources: Vec<Placed> = Vec::new();
+    let sep_count: usize = frames
+        .iter()
+        .filter(|f| f.pose.is_some())
+        .filter_map(|f| f.seps.as_ref().map(Vec::len))
+        .sum();
+    let mut observations = Vec::with_capacity(sep_count);
+    let mut sources: Vec<Placed> = Vec::with_capacity(sep_count);
     let mut with_covariance = 0;
     let mut posed: Vec<(u32, &FrameInput, FramePose)> = Vec::new();
     for (rank, frame) in order.iter().enumerate() {
@@ -335,18 +340,11 @@ pub fn build_landmarks(
                 cov_m2,
             });
             sources.push(Placed {
-                sep: SourceSep {
-                    frame: frame.name.clone(),
-                    index,
-                    u_px: sep.u_px,
-                    v_px: sep.v_px,
-                    x_m,
-                    y_m,
-                    score: sep.score,
-                    plant_id: sep.plant_id,
-                    uncertain: sep.uncertain,
-                },
-                class: sep.class.clone(),
+                frame: &frame.name,
+                index,
+                sep,
+                x_m,
+                y_m,
                 cov_m2,
             });
         }
@@ -357,10 +355,14 @@ pub fn build_landmarks(
     } else {
         merge_observations(&observations, options.merge_radius_m)
     };
-    let mut landmarks: Vec<Landmark> = clusters
-        .iter()
-        .filter_map(|members| landmark_of(members, &sources, gated))
-        .collect();
+    drop(observations);
+    let mut landmarks: Vec<Landmark> = Vec::with_capacity(clusters.len());
+    landmarks.extend(
+        clusters
+            .iter()
+            .filter_map(|members| landmark_of(members, &sources, gated)),
+    );
+    drop((clusters, sources));
     count_visible(&mut landmarks, &posed, camera);
     landmarks.sort_by(|a, b| a.x_m.total_cmp(&b.x_m).then(a.y_m.total_cmp(&b.y_m)));
     for (k, landmark) in landmarks.iter_mut().enumerate() {
@@ -369,11 +371,32 @@ pub fn build_landmarks(
     (landmarks, counts, options.settings(with_covariance))
 }
 
-/// A georeferenced SEP with its class and the covariance of its ground point.
-struct Placed {
-    sep: SourceSep,
-    class: Option<String>,
+/// A georeferenced SEP: its frame, its index there, its ground point and that point's
+/// covariance. It borrows the input, so that a sequence of millions of SEPs is not copied
+/// before its landmarks are made.
+struct Placed<'a> {
+    frame: &'a str,
+    index: usize,
+    sep: &'a SepInput,
+    x_m: f64,
+    y_m: f64,
     cov_m2: Sym2,
+}
+
+impl Placed<'_> {
+    fn source(&self) -> SourceSep {
+        SourceSep {
+            frame: self.frame.to_owned(),
+            index: self.index,
+            u_px: self.sep.u_px,
+            v_px: self.sep.v_px,
+            x_m: self.x_m,
+            y_m: self.y_m,
+            score: self.sep.score,
+            plant_id: self.sep.plant_id,
+            uncertain: self.sep.uncertain,
+        }
+    }
 }
 
 /// The information-weighted mean of `placed` and its covariance, or `None` where a covariance
@@ -381,12 +404,12 @@ struct Placed {
 fn weighted_mean(placed: &[&Placed]) -> Option<([f64; 2], Sym2)> {
     let mut fused = Information::default();
     for p in placed {
-        fused = fused.add(Information::of([p.sep.x_m, p.sep.y_m], p.cov_m2)?);
+        fused = fused.add(Information::of([p.x_m, p.y_m], p.cov_m2)?);
     }
     fused.estimate()
 }
 
-fn landmark_of(members: &[usize], sources: &[Placed], gated: bool) -> Option<Landmark> {
+fn landmark_of(members: &[usize], sources: &[Placed<'_>], gated: bool) -> Option<Landmark> {
     let members: Vec<&Placed> = members.iter().filter_map(|&i| sources.get(i)).collect();
     if members.is_empty() {
         return None;
@@ -399,8 +422,8 @@ fn landmark_of(members: &[usize], sources: &[Placed], gated: bool) -> Option<Lan
         .collect();
     let n = placed.len().max(1) as f64;
     let mean = [
-        placed.iter().map(|p| p.sep.x_m).sum::<f64>() / n,
-        placed.iter().map(|p| p.sep.y_m).sum::<f64>() / n,
+        placed.iter().map(|p| p.x_m).sum::<f64>() / n,
+        placed.iter().map(|p| p.y_m).sum::<f64>() / n,
     ];
     let (position, covariance_m2) = match gated.then(|| weighted_mean(&placed)).flatten() {
         Some((position, covariance)) => (position, Some(covariance)),
@@ -410,14 +433,14 @@ fn landmark_of(members: &[usize], sources: &[Placed], gated: bool) -> Option<Lan
     let spread_mm = (placed.len() > 1).then(|| {
         let ss: f64 = placed
             .iter()
-            .map(|p| (p.sep.x_m - x_m).powi(2) + (p.sep.y_m - y_m).powi(2))
+            .map(|p| (p.x_m - x_m).powi(2) + (p.y_m - y_m).powi(2))
             .sum();
         (ss / n).sqrt() * 1e3
     });
     let mut classes: BTreeMap<&str, usize> = BTreeMap::new();
-    for Placed { sep: s, class, .. } in &members {
-        if let Some(class) = class
-            && (uncertain || !s.uncertain)
+    for p in &members {
+        if let Some(class) = &p.sep.class
+            && (uncertain || !p.sep.uncertain)
         {
             *classes.entry(class.as_str()).or_insert(0) += 1;
         }
@@ -432,7 +455,7 @@ fn landmark_of(members: &[usize], sources: &[Placed], gated: bool) -> Option<Lan
         .map(|(name, _)| name.to_owned());
     let scores: Vec<f64> = members.iter().filter_map(|p| p.sep.score).collect();
     let mean_score = (!scores.is_empty()).then(|| scores.iter().sum::<f64>() / scores.len() as f64);
-    let mut frames: Vec<&str> = members.iter().map(|p| p.sep.frame.as_str()).collect();
+    let mut frames: Vec<&str> = members.iter().map(|p| p.frame).collect();
     frames.dedup();
     Some(Landmark {
         id: 0,
@@ -446,7 +469,7 @@ fn landmark_of(members: &[usize], sources: &[Placed], gated: bool) -> Option<Lan
         observations: placed.len(),
         spread_mm,
         covariance_m2,
-        sources: members.iter().map(|p| p.sep.clone()).collect(),
+        sources: members.iter().map(|p| p.source()).collect(),
     })
 }
 

@@ -35,8 +35,13 @@
 //! sorted by their first member. An empty input gives no clusters; an observation linked to
 //! nothing is a cluster of its own.
 
-use rstar::RTree;
-use rstar::primitives::GeomWithData;
+use std::collections::BTreeMap;
+
+use rstar::primitives::{GeomWithData, Rectangle};
+use rstar::{AABB, RTree};
+
+/// The SEPs of one frame, each with its observation's index.
+type SepTree = RTree<GeomWithData<[f64; 2], usize>>;
 
 /// One georeferenced SEP.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -191,26 +196,71 @@ fn canonical(observations: &[Observation], sets: &mut DisjointSets) -> Vec<Vec<u
 /// O(n log n) for well-spread points.
 pub fn merge_observations(observations: &[Observation], radius_m: f64) -> Vec<Vec<usize>> {
     let mut sets = DisjointSets::new(observations.len());
-    let points: Vec<GeomWithData<[f64; 2], usize>> = observations
-        .iter()
-        .enumerate()
-        .filter(|(_, o)| o.finite())
-        .map(|(i, o)| GeomWithData::new([o.x_m, o.y_m], i))
+    let finite: Vec<usize> = (0..observations.len())
+        .filter(|&i| observations.get(i).is_some_and(Observation::finite))
         .collect();
-    let tree = RTree::bulk_load(points);
     let r2 = radius_m * radius_m;
-    for (i, o) in observations.iter().enumerate() {
-        if !o.finite() {
-            continue;
+    cross_frame_pairs(observations, &finite, |_| r2, |i, j| sets.union(i, j));
+    canonical(observations, &mut sets)
+}
+
+/// Calls `visit(i, j)` for every pair of observations of `indices` from different frames with
+/// i < j and j within `radius2(i)` (squared metres) of i.
+///
+/// Each frame has an R-tree of its own, and a tree of the frames' bounding boxes finds the
+/// frames near an observation, so a query never walks its own frame's SEPs: one tree of all of
+/// them returned every SEP of a dense frame within the radius (170,000 SEPs in one frame, 1.6 mm
+/// apart, took 20 s to merge).
+fn cross_frame_pairs(
+    observations: &[Observation],
+    indices: &[usize],
+    radius2: impl Fn(usize) -> f64,
+    mut visit: impl FnMut(usize, usize),
+) {
+    let mut by_frame: BTreeMap<u32, Vec<GeomWithData<[f64; 2], usize>>> = BTreeMap::new();
+    for &i in indices {
+        if let Some(o) = observations.get(i) {
+            by_frame
+                .entry(o.frame)
+                .or_default()
+                .push(GeomWithData::new([o.x_m, o.y_m], i));
         }
-        for near in tree.locate_within_distance([o.x_m, o.y_m], r2) {
-            let j = near.data;
-            if j > i && observations.get(j).is_some_and(|p| p.frame != o.frame) {
-                sets.union(i, j);
+    }
+    let frames: Vec<(u32, SepTree)> = by_frame
+        .into_iter()
+        .map(|(frame, points)| (frame, RTree::bulk_load(points)))
+        .collect();
+    let boxes = RTree::bulk_load(
+        frames
+            .iter()
+            .enumerate()
+            .map(|(slot, (_, tree))| {
+                GeomWithData::new(Rectangle::from_aabb(tree.root().envelope()), slot)
+            })
+            .collect(),
+    );
+    for &i in indices {
+        let Some(o) = observations.get(i) else {
+            continue;
+        };
+        let p = [o.x_m, o.y_m];
+        let r2 = radius2(i);
+        let r = r2.sqrt();
+        let around = AABB::from_corners([p[0] - r, p[1] - r], [p[0] + r, p[1] + r]);
+        for near_frame in boxes.locate_in_envelope_intersecting(&around) {
+            let Some((frame, tree)) = frames.get(near_frame.data) else {
+                continue;
+            };
+            if *frame == o.frame {
+                continue;
+            }
+            for near in tree.locate_within_distance(p, r2) {
+                if near.data > i {
+                    visit(i, near.data);
+                }
             }
         }
     }
-    canonical(observations, &mut sets)
 }
 
 /// The naive reference: every pair checked. O(n²); for tests.
@@ -381,30 +431,18 @@ pub fn merge_gated(observations: &[Observation], gate: f64) -> Vec<Vec<usize>> {
             .map_or(0.0, |o| largest_eigenvalue(o.cov_m2))
     };
     let lambda_max = valid.iter().map(|&i| lambda(i)).fold(0.0, f64::max);
-    let points: Vec<GeomWithData<[f64; 2], usize>> = valid
-        .iter()
-        .filter_map(|&i| {
-            observations
-                .get(i)
-                .map(|o| GeomWithData::new([o.x_m, o.y_m], i))
-        })
-        .collect();
-    let tree = RTree::bulk_load(points);
     let mut candidates = Vec::new();
-    for &i in &valid {
-        let Some(o) = observations.get(i) else {
-            continue;
-        };
+    cross_frame_pairs(
+        observations,
+        &valid,
         // A hair wider than the bound, so rounding never drops a pair the gate keeps.
-        let r2 = gate * (lambda(i) + lambda_max) * (1.0 + 1e-9);
-        for near in tree.locate_within_distance([o.x_m, o.y_m], r2) {
-            if near.data > i
-                && let Some(c) = candidate(observations, i, near.data, gate)
-            {
+        |i| gate * (lambda(i) + lambda_max) * (1.0 + 1e-9),
+        |i, j| {
+            if let Some(c) = candidate(observations, i, j, gate) {
                 candidates.push(c);
             }
-        }
-    }
+        },
+    );
     agglomerate(observations, candidates, gate)
 }
 
