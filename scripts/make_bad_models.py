@@ -47,6 +47,40 @@ def conv_model(in_channels, out_channels, *, in_shape, out_shape, stride=1, outp
     return model.SerializeToString()
 
 
+def huge_intermediate_model():
+    """The input broadcast to 2^34 copies, then averaged back: a valid model whose intermediate
+    tensor needs 2^34 × 4 × H × W float32s (256 TB on the contract's 32×32 trial input, beyond
+    a 64-bit process's address space), so no machine can allocate it, overcommit or not."""
+    copies = 1 << 34
+    weight = np.full((1, 4, 3, 3), 0.01, np.float32)
+    nodes = [
+        helper.make_node("Shape", ["input"], ["in_shape"]),
+        helper.make_node("Slice", ["in_shape", "one", "four"], ["chw"]),
+        helper.make_node("Concat", ["copies", "chw"], ["big_shape"], axis=0),
+        helper.make_node("Expand", ["input", "big_shape"], ["big"]),
+        helper.make_node("ReduceMean", ["big", "axes"], ["mean"], keepdims=1),
+        helper.make_node("Conv", ["mean", "w", "b"], ["pre"], pads=[1, 1, 1, 1]),
+        helper.make_node("Sigmoid", ["pre"], ["likelihood"]),
+    ]
+    ints = lambda name, values: numpy_helper.from_array(np.array(values, np.int64), name)
+    graph = helper.make_graph(
+        nodes, "huge", [helper.make_tensor_value_info("input", TensorProto.FLOAT,
+                                                      ["N", 4, "H", "W"])],
+        [helper.make_tensor_value_info("likelihood", TensorProto.FLOAT, ["N", 1, "H", "W"])],
+        initializer=[numpy_helper.from_array(weight, "w"),
+                     numpy_helper.from_array(np.zeros(1, np.float32), "b"),
+                     ints("one", [1]), ints("four", [4]), ints("copies", [copies]),
+                     ints("axes", [0])])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)])
+    model.ir_version = 8
+    helper.set_model_props(model, {
+        "stemmark.contract": "1", "stemmark.stride": "1", "stemmark.downsample": "2",
+        "stemmark.sigma_px": "17", "stemmark.channels": "R,G,B,NIR",
+        "stemmark.description": "a model whose intermediate tensor no machine can hold"})
+    onnx.checker.check_model(model)
+    return model.SerializeToString()
+
+
 def main(out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     dyn = lambda c: ["N", c, "H", "W"]
@@ -66,6 +100,7 @@ def main(out: Path) -> None:
                                            downsample="1024"),
         # Integer output: no likelihood.
         "int64_output.onnx": conv_model(4, 1, in_shape=dyn(4), out_shape=dyn(1), int64=True),
+        "huge_intermediate.onnx": huge_intermediate_model(),
         "not_onnx.onnx": b"This is a text file with an .onnx name, not a model.\n",
         "empty.onnx": b"",
     }

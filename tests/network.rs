@@ -54,6 +54,12 @@ fn models_that_break_the_contract_are_refused_saying_why() {
             "int64_output.onnx",
             "its output holds integers, not float32 likelihoods",
         ),
+        // Its trial run would need a terabyte: the engine's allocation fails inside it.
+        (
+            "huge_intermediate.onnx",
+            "the inference engine failed on a [1, 4, 32, 32] input (32×32 px after \
+             downsampling): failed to allocate",
+        ),
     ];
     for (name, expected) in cases {
         let path = bad_model(name);
@@ -277,6 +283,22 @@ fn predict_refuses_a_bad_model_and_a_frame_without_nir_naming_the_file() {
         .code(2)
         .stderr(predicate::str::contains("its input has 3 channels"))
         .stderr(predicate::str::contains("three_channels.onnx"));
+    // A model whose intermediate tensor cannot be allocated: the error, without the engine's
+    // panic and backtrace before it.
+    stemmark()
+        .arg("predict")
+        .arg(&data)
+        .arg("--model")
+        .arg(bad_model("huge_intermediate.onnx"))
+        .arg("--out")
+        .arg(tmp.path().join("p0"))
+        .env("RUST_BACKTRACE", "1")
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("failed to allocate"))
+        .stderr(predicate::str::contains("huge_intermediate.onnx"))
+        .stderr(predicate::str::contains("panicked").not())
+        .stderr(predicate::str::contains("stack backtrace").not());
     let nir = data.join("sequences/A-W4/nir/0002.png");
     std::fs::remove_file(&nir).unwrap();
     stemmark()

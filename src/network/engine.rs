@@ -1,9 +1,10 @@
 //! Running a likelihood model with tract: loading and checking it, padding, inference, cropping.
 
+use std::cell::Cell;
 use std::collections::HashMap;
 use std::io::Cursor;
 use std::path::Path;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, Once};
 
 use ndarray::{Array2, Axis, Ix2};
 use tract_linalg::multithread::{Executor, multithread_tract_scope};
@@ -316,17 +317,15 @@ impl Network {
             multithread_tract_scope(self.executor.clone(), || plan.run(tvec![tensor.into()]))
                 .map_err(|e| self.inference_error(&e))
         };
-        let outputs = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run)).map_err(
-            |payload| NetworkError::Inference {
-                origin: self.origin.clone(),
-                reason: format!(
-                    "the inference engine failed on a [1, 4, {ph}, {pw}] input ({w}×{h} px after \
+        let outputs = catch_quietly(run).map_err(|panic| NetworkError::Inference {
+            origin: self.origin.clone(),
+            reason: format!(
+                "the inference engine failed on a [1, 4, {ph}, {pw}] input ({w}×{h} px after \
                      downsampling): {}; a smaller frame, or a model with smaller intermediate \
                      tensors, may run",
-                    panic_text(payload.as_ref())
-                ),
-            },
-        )??;
+                panic
+            ),
+        })??;
         let output = outputs.first().ok_or_else(|| NetworkError::BadOutput {
             origin: self.origin.clone(),
             problem: "it returned no output".to_owned(),
@@ -517,6 +516,32 @@ fn padded_planar(input: &StackedImage, ph: usize, pw: usize) -> Vec<f32> {
 fn root_cause(e: &TractError) -> String {
     let parts: Vec<String> = e.chain().map(ToString::to_string).collect();
     parts.join(": ")
+}
+
+thread_local! {
+    /// Whether this thread is inside [`catch_quietly`].
+    static CATCHING: Cell<bool> = const { Cell::new(false) };
+}
+
+/// Runs `run`, a panic becoming its message. While it runs, the panic hook prints nothing for
+/// this thread (the message and backtrace of a failure that is the model's, not a bug, would
+/// stand before the error that explains it); the panic is logged at debug level instead.
+fn catch_quietly<T>(run: impl FnOnce() -> T) -> Result<T, String> {
+    static HOOK: Once = Once::new();
+    HOOK.call_once(|| {
+        let default = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            if CATCHING.with(Cell::get) {
+                tracing::debug!("the inference engine panicked (caught): {info}");
+            } else {
+                default(info);
+            }
+        }));
+    });
+    let before = CATCHING.with(|c| c.replace(true));
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run));
+    CATCHING.with(|c| c.set(before));
+    result.map_err(|payload| panic_text(payload.as_ref()))
 }
 
 /// The message a panic carried.
