@@ -362,30 +362,10 @@ impl Workbench {
         self.actions.push(Action::Command(command));
     }
 
-    /// The background jobs running now, as the status bar lists them.
+    /// What runs in the background, as the status bar lists it: every named job (the registry
+    /// lists each one while it is held), then what the model thread is doing.
     pub fn running_jobs(&self) -> Vec<JobSummary> {
-        let mut jobs: Vec<JobSummary> = [
-            self.opening.as_ref().map(|o| o.job.summary()),
-            self.proposal_job.as_ref().map(Job::summary),
-            self.picker.as_ref().map(|(_, job)| job.summary()),
-            self.conflict_read.as_ref().map(|read| read.job.summary()),
-            self.save_as_job.as_ref().map(Job::summary),
-            self.demo_job.as_ref().map(Job::summary),
-            self.interchange.job.as_ref().map(Job::summary),
-            self.new_dataset.job.as_ref().map(Job::summary),
-            self.add_sequence.job.as_ref().map(Job::summary),
-            self.review.folder_job.as_ref().map(Job::summary),
-            self.review.compare_job.as_ref().map(Job::summary),
-            self.review.candidates.job().map(Job::summary),
-            self.train.job.as_ref().map(super::train::TrainJob::summary),
-            self.review.gallery.job().map(Job::summary),
-        ]
-        .into_iter()
-        .flatten()
-        .chain(self.closing.iter().map(Job::summary))
-        .chain(self.split_dialog.jobs())
-        .chain(self.maps.jobs())
-        .collect();
+        let mut jobs = self.repaint.running();
         jobs.extend(self.model.worker_jobs());
         jobs
     }

@@ -2,30 +2,72 @@
 //! copy from the previous frame, Save as…, importing and exporting annotations, reading and
 //! saving `splits.json`, reading a file changed on disk to resolve a conflict, a file dialog)
 //! runs as a [`Job`] on a thread of its own, with a name, progress, a cancel flag and a result,
-//! and is reported when its thread dies without one. The UI polls each job once per frame and
-//! the status bar lists the running ones.
+//! and is reported when its thread dies without one. The UI polls each job once per frame. Every
+//! job registers itself, on spawn, in the registry that [`Repaint`] carries, and leaves it when
+//! it is dropped; the status bar lists that registry, so no list of jobs is kept by hand.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, Weak};
 use std::thread::JoinHandle;
 use std::time::Instant;
 
-/// A repaint handle that threads can use before the context exists (tests build the app first).
+/// The UI's handle for background work: threads wake the UI with it (also before the context
+/// exists: tests build the app first), and it holds the registry of the named jobs spawned with
+/// it, which the status bar lists.
 #[derive(Clone, Default)]
-pub struct Repaint(Arc<Mutex<Option<egui::Context>>>);
+pub struct Repaint {
+    ctx: Arc<Mutex<Option<egui::Context>>>,
+    jobs: Arc<Mutex<Vec<Weak<Listed>>>>,
+}
+
+/// A job as the registry knows it: alive while its [`Job`] is.
+struct Listed {
+    name: String,
+    progress: Arc<JobProgress>,
+    started: Instant,
+}
+
+impl Listed {
+    fn summary(&self) -> JobSummary {
+        JobSummary {
+            name: self.name.clone(),
+            fraction: self.progress.fraction(),
+            seconds: self.started.elapsed().as_secs_f64(),
+        }
+    }
+}
 
 impl Repaint {
     pub fn request(&self) {
-        if let Ok(guard) = self.0.lock()
+        if let Ok(guard) = self.ctx.lock()
             && let Some(ctx) = guard.as_ref()
         {
             ctx.request_repaint();
         }
     }
 
+    /// Every job spawned with this handle that is still held, oldest first.
+    pub fn running(&self) -> Vec<JobSummary> {
+        let Ok(mut jobs) = self.jobs.lock() else {
+            return Vec::new();
+        };
+        jobs.retain(|job| job.strong_count() > 0);
+        jobs.iter()
+            .filter_map(Weak::upgrade)
+            .map(|job| job.summary())
+            .collect()
+    }
+
+    fn register(&self, job: &Arc<Listed>) {
+        if let Ok(mut jobs) = self.jobs.lock() {
+            jobs.retain(|job| job.strong_count() > 0);
+            jobs.push(Arc::downgrade(job));
+        }
+    }
+
     pub(super) fn set(&self, ctx: &egui::Context) {
-        if let Ok(mut guard) = self.0.lock()
+        if let Ok(mut guard) = self.ctx.lock()
             && guard.is_none()
         {
             *guard = Some(ctx.clone());
@@ -84,11 +126,9 @@ pub enum Poll<T> {
 
 /// One background job and its result of type `T`.
 pub struct Job<T> {
-    name: String,
-    progress: Arc<JobProgress>,
+    listed: Arc<Listed>,
     result: Receiver<T>,
     thread: Option<JoinHandle<()>>,
-    started: Instant,
 }
 
 /// A running job as the status bar lists it.
@@ -100,8 +140,9 @@ pub struct JobSummary {
 }
 
 impl<T: Send + 'static> Job<T> {
-    /// Starts `work` on a thread named after the job; the UI is asked to repaint when it ends.
-    /// The error is the message for the user when no thread could be started.
+    /// Starts `work` on a thread named after the job, listed in `repaint`'s registry while the
+    /// job is held; the UI is asked to repaint when it ends. The error is the message for the
+    /// user when no thread could be started.
     pub fn spawn(
         name: &str,
         repaint: &Repaint,
@@ -110,7 +151,7 @@ impl<T: Send + 'static> Job<T> {
         let progress = Arc::new(JobProgress::default());
         let (tx, rx) = mpsc::channel();
         let thread_progress = Arc::clone(&progress);
-        let repaint = repaint.clone();
+        let waker = repaint.clone();
         let thread = std::thread::Builder::new()
             .name(format!(
                 "stemmark-{}",
@@ -119,43 +160,43 @@ impl<T: Send + 'static> Job<T> {
             .spawn(move || {
                 let result = work(&thread_progress);
                 let _ = tx.send(result);
-                repaint.request();
+                waker.request();
             })
             .map_err(|e| format!("cannot start {name}: {e}"))?;
-        Ok(Self {
+        let listed = Arc::new(Listed {
             name: name.to_owned(),
             progress,
+            started: Instant::now(),
+        });
+        repaint.register(&listed);
+        Ok(Self {
+            listed,
             result: rx,
             thread: Some(thread),
-            started: Instant::now(),
         })
     }
 }
 
 impl<T> Job<T> {
     pub fn name(&self) -> &str {
-        &self.name
+        &self.listed.name
     }
 
     pub fn progress(&self) -> &JobProgress {
-        &self.progress
+        &self.listed.progress
     }
 
     /// Asks the job to stop at its next check.
     pub fn cancel(&self) {
-        self.progress.cancel.store(true, Ordering::Relaxed);
+        self.listed.progress.cancel.store(true, Ordering::Relaxed);
     }
 
     pub fn elapsed_secs(&self) -> f64 {
-        self.started.elapsed().as_secs_f64()
+        self.listed.started.elapsed().as_secs_f64()
     }
 
     pub fn summary(&self) -> JobSummary {
-        JobSummary {
-            name: self.name.clone(),
-            fraction: self.progress.fraction(),
-            seconds: self.started.elapsed().as_secs_f64(),
-        }
+        self.listed.summary()
     }
 
     /// Once the job ended: its result, or the message of how its thread died.
@@ -180,7 +221,7 @@ impl<T> Job<T> {
             Err(_) => match self.poll() {
                 Poll::Done(result) => Ok(result),
                 Poll::Died(message) => Err(message),
-                Poll::Running => Err(format!("{} ended without a result", self.name)),
+                Poll::Running => Err(format!("{} ended without a result", self.name())),
             },
         }
     }
@@ -200,7 +241,7 @@ impl<T> Job<T> {
                     Some(Err(payload)) => panic_text(payload.as_ref()),
                     _ => "it ended without a result".to_owned(),
                 };
-                Poll::Died(format!("{} stopped unexpectedly: {how}", self.name))
+                Poll::Died(format!("{} stopped unexpectedly: {how}", self.name()))
             }
         }
     }
@@ -280,6 +321,18 @@ mod tests {
         panic!("the job did not end");
     }
 
+    /// [`take_finished`] once the job in `slot` ends (within 2.5 s).
+    fn take_when_finished<T>(slot: &mut Option<Job<T>>) -> Option<Result<T, String>> {
+        for _ in 0..500 {
+            let outcome = take_finished(slot);
+            if outcome.is_some() {
+                return outcome;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        None
+    }
+
     #[test]
     fn a_job_returns_its_result_and_progress() {
         let mut job = Job::spawn("Count", &Repaint::default(), |p| {
@@ -290,6 +343,24 @@ mod tests {
         assert_eq!(wait(&mut job), Poll::Done(42));
         assert_eq!(job.progress().fraction(), Some(0.75));
         assert_eq!(job.summary().name, "Count");
+    }
+
+    #[test]
+    fn the_registry_lists_every_job_while_it_is_held() {
+        let repaint = Repaint::default();
+        let mut first = Some(Job::spawn("First", &repaint, |_| 1).unwrap());
+        let second = Job::spawn("Second", &repaint, |p| {
+            p.set(1, 2);
+            2
+        })
+        .unwrap();
+        let names = |r: &Repaint| r.running().into_iter().map(|j| j.name).collect::<Vec<_>>();
+        assert_eq!(names(&repaint), ["First", "Second"]);
+        // Taking a finished job's result drops it, and it leaves the list.
+        assert_eq!(take_when_finished(&mut first), Some(Ok(1)));
+        assert_eq!(names(&repaint), ["Second"]);
+        drop(second);
+        assert!(repaint.running().is_empty());
     }
 
     #[test]
@@ -318,15 +389,7 @@ mod tests {
         .unwrap();
         job.cancel();
         let mut slot = Some(job);
-        let mut outcome = None;
-        for _ in 0..500 {
-            outcome = take_finished(&mut slot);
-            if outcome.is_some() {
-                break;
-            }
-            std::thread::sleep(std::time::Duration::from_millis(5));
-        }
-        assert_eq!(outcome, Some(Ok("stopped")));
+        assert_eq!(take_when_finished(&mut slot), Some(Ok("stopped")));
         assert!(slot.is_none());
     }
 }

@@ -30,7 +30,7 @@ use crate::landmarks::{Comparison, DEFAULT_MATCH_RADIUS_MM, DEFAULT_MERGE_RADIUS
 
 use super::app::Workbench;
 use super::command::Command;
-use super::jobs::{Job, JobSummary};
+use super::jobs::Job;
 
 pub(in crate::gui) use open::paint_highlight;
 pub(in crate::gui) use window::maps_window;
@@ -237,19 +237,6 @@ impl Workbench {
 }
 
 impl MapsState {
-    /// The running jobs, as the status bar lists them.
-    pub(in crate::gui) fn jobs(&self) -> Vec<JobSummary> {
-        let [a, b] = &self.read_jobs;
-        [a.as_ref(), b.as_ref()]
-            .into_iter()
-            .flatten()
-            .map(Job::summary)
-            .chain(self.build_job.as_ref().map(|(_, j)| j.summary()))
-            .chain(self.compare_job.as_ref().map(|(_, j)| j.summary()))
-            .chain(self.poses_job.as_ref().map(|(_, j)| j.summary()))
-            .collect()
-    }
-
     fn slot(&self, slot: MapSlot) -> Option<&ShownMap> {
         self.maps.get(slot.index())?.as_ref()
     }

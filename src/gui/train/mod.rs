@@ -28,7 +28,7 @@ use crate::training::{
 };
 
 use super::app::Workbench;
-use super::jobs::{Job, JobSummary};
+use super::jobs::Job;
 use super::messages::Level;
 use super::predict::ModelSource;
 use super::review::SourceChoice;
@@ -111,10 +111,6 @@ impl TrainJob {
 
     pub fn is_stopping(&self) -> bool {
         self.job.progress().is_cancelled()
-    }
-
-    pub fn summary(&self) -> JobSummary {
-        self.job.summary()
     }
 
     pub fn elapsed_secs(&self) -> f64 {

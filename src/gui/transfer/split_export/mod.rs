@@ -16,8 +16,8 @@ use crate::export::{
 
 use super::super::actions::Action;
 use super::super::app::Workbench;
+use super::super::jobs::Job;
 use super::super::jobs::Repaint;
-use super::super::jobs::{Job, JobSummary};
 use super::super::messages::{Level, count};
 use super::{PickFor, dialog_origin, human_bytes, outcome_ui};
 use splits_file::assignment_of;
@@ -94,10 +94,6 @@ impl ExportJob {
     pub fn is_stopping(&self) -> bool {
         self.job.progress().is_cancelled()
     }
-
-    pub fn summary(&self) -> JobSummary {
-        self.job.summary()
-    }
 }
 
 impl Drop for ExportJob {
@@ -166,18 +162,6 @@ impl SplitDialog {
     /// Whether the splits are being written into `splits.json`.
     pub fn is_saving_splits(&self) -> bool {
         self.splits_save.is_some()
-    }
-
-    /// The jobs of the dialog as the status bar lists them.
-    pub fn jobs(&self) -> impl Iterator<Item = JobSummary> {
-        [
-            self.job.as_ref().map(ExportJob::summary),
-            self.splits_read.as_ref().map(Job::summary),
-            self.splits_save.as_ref().map(Job::summary),
-            self.preview_job.as_ref().map(|(_, job)| job.summary()),
-        ]
-        .into_iter()
-        .flatten()
     }
 
     /// Sets up the dialog for `dataset` (once per dataset): every sequence unassigned until the
