@@ -1,10 +1,11 @@
 //! Speed of landmark maps: georeferencing and merging a 300-frame sequence with 50 SEPs per
 //! frame (the gated merge, the default, and the paper's) and a frame of 20,000 SEPs, and
-//! comparing two maps of 20,000 landmarks each (seeded data).
+//! comparing two maps of 20,000 landmarks each (seeded data). The frames are cloned outside the
+//! timing: the builder takes them by value.
 
 use std::hint::black_box;
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, criterion_group, criterion_main};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
@@ -158,7 +159,11 @@ fn bench(c: &mut Criterion) {
         .sum();
     assert!(n >= FRAMES * SEPS * 9 / 10, "{n} SEPs");
     c.bench_function("georeference and merge 300 frames x 50 SEPs", |b| {
-        b.iter(|| build_landmarks(black_box(&frames), &camera, &options))
+        b.iter_batched(
+            || frames.clone(),
+            |f| build_landmarks(black_box(f), &camera, &options),
+            BatchSize::LargeInput,
+        )
     });
     let paper = BuildOptions {
         method: MergeMethod::Paper,
@@ -166,11 +171,21 @@ fn bench(c: &mut Criterion) {
     };
     c.bench_function(
         "georeference and merge 300 frames x 50 SEPs, the paper's merge",
-        |b| b.iter(|| build_landmarks(black_box(&frames), &camera, &paper)),
+        |b| {
+            b.iter_batched(
+                || frames.clone(),
+                |f| build_landmarks(black_box(f), &camera, &paper),
+                BatchSize::LargeInput,
+            )
+        },
     );
     let dense = dense_frame();
     c.bench_function("georeference and merge a frame of 20000 SEPs", |b| {
-        b.iter(|| build_landmarks(black_box(&dense), &camera, &options))
+        b.iter_batched(
+            || dense.clone(),
+            |f| build_landmarks(black_box(f), &camera, &options),
+            BatchSize::LargeInput,
+        )
     });
     let (a, b_map) = maps(2);
     c.bench_function("compare two maps of 20000 landmarks", |b| {

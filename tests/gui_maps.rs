@@ -273,7 +273,7 @@ fn two_maps_compared_in_the_view_agree_with_compare_maps_and_a_click_opens_the_b
     let key = h.state().current_key().unwrap();
     assert_eq!(
         (key.sequence.as_str(), key.frame.as_str()),
-        ("E-W5", best.frame.as_str())
+        ("E-W5", &*best.frame)
     );
     // Zoomed on the SEP; centred on it unless the window covers the centre, when the canvas
     // pans it into the part the window leaves free (checked above).

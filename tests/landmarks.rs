@@ -288,7 +288,7 @@ fn two_runs_of_one_field_recover_the_pose_noise() {
     let a_map = &maps["A-W4"];
     assert_eq!(a_map.merge.as_ref().unwrap().method.name(), "gated");
     for l in &a_map.landmarks {
-        let mut frames: Vec<&str> = l.sources.iter().map(|s| s.frame.as_str()).collect();
+        let mut frames: Vec<&str> = l.sources.iter().map(|s| &*s.frame).collect();
         frames.dedup();
         assert_eq!(
             frames.len(),

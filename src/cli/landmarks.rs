@@ -216,7 +216,7 @@ pub fn landmarks(args: &LandmarksArgs, ui: &Ui) -> Result<()> {
         .to_owned(),
         path: args.pred.as_ref().map(|p| p.display().to_string()),
     };
-    let mut map = sequence_map(&dataset, sequence, &camera, &frames, &options, source);
+    let mut map = sequence_map(&dataset, sequence, &camera, frames, &options, source);
     map.min_score_from = min_score_from;
     prepare_output_dir(&args.out, MAP_JSON, "landmarks")?;
     write_map_files(&args.out, &map)?;

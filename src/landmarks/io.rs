@@ -4,6 +4,7 @@
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use serde::Serialize;
 use serde_json::Value;
@@ -342,7 +343,7 @@ fn read_csv_map(path: &Path, bytes: &[u8]) -> Result<LandmarkMap, MapError> {
             class: class_col
                 .and_then(|c| record.get(c))
                 .filter(|s| !s.is_empty())
-                .map(str::to_owned),
+                .map(Arc::from),
             uncertain: uncertain_col
                 .and_then(|c| record.get(c))
                 .is_some_and(|s| s == "true" || s == "1"),

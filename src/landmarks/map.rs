@@ -1,6 +1,7 @@
 //! A landmark map: its on-disk form (versioned) and how it is built from the SEPs of a sequence.
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -70,7 +71,8 @@ pub struct FrameCounts {
 /// One SEP of one frame that went into a landmark.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct SourceSep {
-    pub frame: String,
+    // Shared by the SEPs of one frame (a doc comment would enter the map's schema).
+    pub frame: Arc<str>,
     /// Its index among the frame's SEPs (plants or detections, in file order).
     pub index: usize,
     pub u_px: f64,
@@ -95,7 +97,7 @@ pub struct Landmark {
     pub y_m: f64,
     /// The most frequent class of its SEPs (ties: the first by name); none for detections.
     #[serde(default)]
-    pub class: Option<String>,
+    pub class: Option<Arc<str>>,
     /// Every SEP of it is uncertain: carried, but left out of comparisons.
     #[serde(default)]
     pub uncertain: bool,
@@ -201,7 +203,8 @@ pub struct SepInput {
     pub u_px: f64,
     pub v_px: f64,
     pub score: Option<f64>,
-    pub class: Option<String>,
+    /// Shared by the SEPs of a class (a frame of 100,000 plants has a handful of classes).
+    pub class: Option<Arc<str>>,
     pub plant_id: Option<u64>,
     pub uncertain: bool,
 }
@@ -290,13 +293,15 @@ impl BuildOptions {
 /// points (of all of them if none is certain), summed in (frame, index) order, weighted by their
 /// information (inverse covariance) with the gated merge; landmarks are numbered in order of x,
 /// then y. Also returns the frame counts and the settings the map records.
+///
+/// The frames are taken by value: each SEP moves into its landmark, and the memory of what has
+/// moved is given back as the landmarks are made, so a frame of 100,000 SEPs is not held twice.
 pub fn build_landmarks(
-    frames: &[FrameInput],
+    mut frames: Vec<FrameInput>,
     camera: &Camera,
     options: &BuildOptions,
 ) -> (Vec<Landmark>, FrameCounts, MergeSettings) {
-    let mut order: Vec<&FrameInput> = frames.iter().collect();
-    order.sort_by(|a, b| a.name.cmp(&b.name));
+    frames.sort_by(|a, b| a.name.cmp(&b.name));
     let mut counts = FrameCounts {
         total: frames.len(),
         ..FrameCounts::default()
@@ -307,24 +312,34 @@ pub fn build_landmarks(
         .filter_map(|f| f.seps.as_ref().map(Vec::len))
         .sum();
     let mut observations = Vec::with_capacity(sep_count);
-    let mut sources: Vec<Placed> = Vec::with_capacity(sep_count);
+    let mut placed: Vec<Placed> = Vec::with_capacity(sep_count);
     let mut with_covariance = 0;
-    let mut posed: Vec<(u32, &FrameInput, FramePose)> = Vec::new();
-    for (rank, frame) in order.iter().enumerate() {
-        let Some(pose) = frame.pose else {
+    let mut posed: Vec<Posed> = Vec::new();
+    for (rank, frame) in frames.into_iter().enumerate() {
+        let FrameInput {
+            name,
+            pose,
+            size,
+            seps,
+        } = frame;
+        let Some(pose) = pose else {
             counts.without_pose += 1;
-            counts.without_pose_names.push(frame.name.clone());
+            counts.without_pose_names.push(name);
             continue;
         };
-        let Some(seps) = &frame.seps else {
+        let Some(seps) = seps else {
             counts.without_seps += 1;
             continue;
         };
         counts.used += 1;
         with_covariance += usize::from(pose.covariance_m2.is_some());
-        let rank = rank as u32;
-        posed.push((rank, frame, pose));
-        for (index, sep) in seps.iter().enumerate() {
+        let name: Arc<str> = Arc::from(name);
+        posed.push(Posed {
+            name: Arc::clone(&name),
+            pose,
+            size,
+        });
+        for (index, sep) in seps.into_iter().enumerate() {
             if let (Some(min), Some(score)) = (options.min_score, sep.score)
                 && score < min
             {
@@ -333,18 +348,25 @@ pub fn build_landmarks(
             let [x_m, y_m] = ground_from_image(&pose, camera, sep.u_px, sep.v_px);
             let cov_m2 = options.observation_covariance(&pose, [x_m, y_m]);
             observations.push(Observation {
-                frame: rank,
+                frame: rank as u32,
                 index: index as u32,
                 x_m,
                 y_m,
                 cov_m2,
             });
-            sources.push(Placed {
-                frame: &frame.name,
-                index,
-                sep,
-                x_m,
-                y_m,
+            placed.push(Placed {
+                source: SourceSep {
+                    frame: Arc::clone(&name),
+                    index,
+                    u_px: sep.u_px,
+                    v_px: sep.v_px,
+                    x_m,
+                    y_m,
+                    score: sep.score,
+                    plant_id: sep.plant_id,
+                    uncertain: sep.uncertain,
+                },
+                class: sep.class,
                 cov_m2,
             });
         }
@@ -356,13 +378,7 @@ pub fn build_landmarks(
         merge_observations(&observations, options.merge_radius_m)
     };
     drop(observations);
-    let mut landmarks: Vec<Landmark> = Vec::with_capacity(clusters.len());
-    landmarks.extend(
-        clusters
-            .iter()
-            .filter_map(|members| landmark_of(members, &sources, gated)),
-    );
-    drop((clusters, sources));
+    let mut landmarks = landmarks_of(clusters, placed, gated);
     count_visible(&mut landmarks, &posed, camera);
     landmarks.sort_by(|a, b| a.x_m.total_cmp(&b.x_m).then(a.y_m.total_cmp(&b.y_m)));
     for (k, landmark) in landmarks.iter_mut().enumerate() {
@@ -371,32 +387,71 @@ pub fn build_landmarks(
     (landmarks, counts, options.settings(with_covariance))
 }
 
-/// A georeferenced SEP: its frame, its index there, its ground point and that point's
-/// covariance. It borrows the input, so that a sequence of millions of SEPs is not copied
-/// before its landmarks are made.
-struct Placed<'a> {
-    frame: &'a str,
-    index: usize,
-    sep: &'a SepInput,
-    x_m: f64,
-    y_m: f64,
+/// A frame with a pose, as the footprint count needs it.
+struct Posed {
+    name: Arc<str>,
+    pose: FramePose,
+    size: Option<(u32, u32)>,
+}
+
+/// A georeferenced SEP: its source entry (frame, index, pixel and ground point), its class and
+/// its ground point's covariance.
+struct Placed {
+    source: SourceSep,
+    class: Option<Arc<str>>,
     cov_m2: Sym2,
 }
 
-impl Placed<'_> {
-    fn source(&self) -> SourceSep {
-        SourceSep {
-            frame: self.frame.to_owned(),
-            index: self.index,
-            u_px: self.sep.u_px,
-            v_px: self.sep.v_px,
-            x_m: self.x_m,
-            y_m: self.y_m,
-            score: self.sep.score,
-            plant_id: self.sep.plant_id,
-            uncertain: self.sep.uncertain,
+/// The landmarks of `clusters` (indices into `placed`), in their order. The placed SEPs are first
+/// put in cluster order in place, then each cluster is taken off the end of the vector and moved
+/// into its landmark, and the vector's memory is given back as it shrinks: the SEPs are never
+/// held twice. An index in no cluster (or repeated) gives no landmark.
+fn landmarks_of(clusters: Vec<Vec<usize>>, mut placed: Vec<Placed>, gated: bool) -> Vec<Landmark> {
+    let n = placed.len();
+    // Where each placed SEP goes: clusters first, in order, then those in none.
+    let mut target = vec![usize::MAX; n];
+    let mut next = 0;
+    let mut sizes = Vec::with_capacity(clusters.len());
+    for members in &clusters {
+        let mut size = 0;
+        for &i in members {
+            if let Some(t) = target.get_mut(i)
+                && *t == usize::MAX
+            {
+                *t = next;
+                next += 1;
+                size += 1;
+            }
+        }
+        sizes.push(size);
+    }
+    drop(clusters);
+    for t in target.iter_mut().filter(|t| **t == usize::MAX) {
+        *t = next;
+        next += 1;
+    }
+    // Applies the permutation by following its cycles: each swap puts one SEP in its place.
+    for i in 0..n {
+        while let Some(&t) = target.get(i)
+            && t != i
+        {
+            placed.swap(i, t);
+            target.swap(i, t);
         }
     }
+    drop(target);
+    placed.truncate(sizes.iter().sum());
+    let mut landmarks: Vec<Landmark> = Vec::with_capacity(sizes.len());
+    while let Some(size) = sizes.pop() {
+        let members: Vec<Placed> = placed.drain(placed.len().saturating_sub(size)..).collect();
+        if placed.capacity() > 2 * placed.len() + 4096 {
+            placed.shrink_to_fit();
+        }
+        landmarks.extend(landmark_of(members, gated));
+    }
+    // Back to cluster order, which the sort by position keeps for ties.
+    landmarks.reverse();
+    landmarks
 }
 
 /// The information-weighted mean of `placed` and its covariance, or `None` where a covariance
@@ -404,26 +459,24 @@ impl Placed<'_> {
 fn weighted_mean(placed: &[&Placed]) -> Option<([f64; 2], Sym2)> {
     let mut fused = Information::default();
     for p in placed {
-        fused = fused.add(Information::of([p.x_m, p.y_m], p.cov_m2)?);
+        fused = fused.add(Information::of([p.source.x_m, p.source.y_m], p.cov_m2)?);
     }
     fused.estimate()
 }
 
-fn landmark_of(members: &[usize], sources: &[Placed<'_>], gated: bool) -> Option<Landmark> {
-    let members: Vec<&Placed> = members.iter().filter_map(|&i| sources.get(i)).collect();
+fn landmark_of(members: Vec<Placed>, gated: bool) -> Option<Landmark> {
     if members.is_empty() {
         return None;
     }
-    let uncertain = members.iter().all(|p| p.sep.uncertain);
+    let uncertain = members.iter().all(|p| p.source.uncertain);
     let placed: Vec<&Placed> = members
         .iter()
-        .copied()
-        .filter(|p| uncertain || !p.sep.uncertain)
+        .filter(|p| uncertain || !p.source.uncertain)
         .collect();
     let n = placed.len().max(1) as f64;
     let mean = [
-        placed.iter().map(|p| p.x_m).sum::<f64>() / n,
-        placed.iter().map(|p| p.y_m).sum::<f64>() / n,
+        placed.iter().map(|p| p.source.x_m).sum::<f64>() / n,
+        placed.iter().map(|p| p.source.y_m).sum::<f64>() / n,
     ];
     let (position, covariance_m2) = match gated.then(|| weighted_mean(&placed)).flatten() {
         Some((position, covariance)) => (position, Some(covariance)),
@@ -433,72 +486,98 @@ fn landmark_of(members: &[usize], sources: &[Placed<'_>], gated: bool) -> Option
     let spread_mm = (placed.len() > 1).then(|| {
         let ss: f64 = placed
             .iter()
-            .map(|p| (p.x_m - x_m).powi(2) + (p.y_m - y_m).powi(2))
+            .map(|p| (p.source.x_m - x_m).powi(2) + (p.source.y_m - y_m).powi(2))
             .sum();
         (ss / n).sqrt() * 1e3
     });
-    let mut classes: BTreeMap<&str, usize> = BTreeMap::new();
+    let observations = placed.len();
+    drop(placed);
+    let mut classes: BTreeMap<&Arc<str>, usize> = BTreeMap::new();
     for p in &members {
-        if let Some(class) = &p.sep.class
-            && (uncertain || !p.sep.uncertain)
+        if let Some(class) = &p.class
+            && (uncertain || !p.source.uncertain)
         {
-            *classes.entry(class.as_str()).or_insert(0) += 1;
+            *classes.entry(class).or_insert(0) += 1;
         }
     }
     // Most frequent; BTreeMap order makes the first name win ties.
     let class = classes
         .iter()
-        .fold(None::<(&str, usize)>, |best, (&name, &count)| match best {
-            Some((_, c)) if c >= count => best,
-            _ => Some((name, count)),
-        })
-        .map(|(name, _)| name.to_owned());
-    let scores: Vec<f64> = members.iter().filter_map(|p| p.sep.score).collect();
+        .fold(
+            None::<(&Arc<str>, usize)>,
+            |best, (&name, &count)| match best {
+                Some((_, c)) if c >= count => best,
+                _ => Some((name, count)),
+            },
+        )
+        .map(|(name, _)| Arc::clone(name));
+    drop(classes);
+    let scores: Vec<f64> = members.iter().filter_map(|p| p.source.score).collect();
     let mean_score = (!scores.is_empty()).then(|| scores.iter().sum::<f64>() / scores.len() as f64);
-    let mut frames: Vec<&str> = members.iter().map(|p| p.frame).collect();
+    let mut frames: Vec<&str> = members.iter().map(|p| &*p.source.frame).collect();
     frames.dedup();
+    let frames_seen = frames.len();
+    drop(frames);
     Some(Landmark {
         id: 0,
         x_m,
         y_m,
         class,
         uncertain,
-        frames_seen: frames.len(),
-        frames_visible: frames.len(),
+        frames_seen,
+        frames_visible: frames_seen,
         mean_score,
-        observations: placed.len(),
+        observations,
         spread_mm,
         covariance_m2,
-        sources: members.iter().map(|p| p.source()).collect(),
+        sources: members.into_iter().map(|p| p.source).collect(),
     })
 }
 
 /// Counts, for each landmark, the frames whose footprint holds it, through an R-tree of the
-/// landmarks queried once per frame.
-fn count_visible(
-    landmarks: &mut [Landmark],
-    posed: &[(u32, &FrameInput, FramePose)],
-    camera: &Camera,
-) {
-    let tree = super::compare::tree_of(landmarks.iter());
-    let mut visible = vec![0usize; landmarks.len()];
-    for (_, frame, pose) in posed {
-        let Some((w, h)) = frame.size else { continue };
-        let r = footprint_radius_m(camera, w, h);
-        for near in tree.locate_within_distance([pose.x_m, pose.y_m], r * r) {
-            let i = near.data;
-            let Some(l) = landmarks.get(i) else { continue };
+/// frames' centres queried once per landmark (a tree of the frames, not of the landmarks: a
+/// frame of 100,000 SEPs gives as many landmarks, and few frames).
+fn count_visible(landmarks: &mut [Landmark], posed: &[Posed], camera: &Camera) {
+    let sized: Vec<(usize, f64)> = posed
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| f.pose.x_m.is_finite() && f.pose.y_m.is_finite())
+        .filter_map(|(k, f)| f.size.map(|(w, h)| (k, footprint_radius_m(camera, w, h))))
+        .collect();
+    let r_max = sized.iter().map(|&(_, r)| r).fold(0.0, f64::max);
+    let tree = rstar::RTree::bulk_load(
+        sized
+            .iter()
+            .filter_map(|&(k, r)| {
+                let f = posed.get(k)?;
+                Some(rstar::primitives::GeomWithData::new(
+                    [f.pose.x_m, f.pose.y_m],
+                    (k, r),
+                ))
+            })
+            .collect(),
+    );
+    for l in landmarks.iter_mut() {
+        let at = [l.x_m, l.y_m];
+        let mut visible = 0;
+        for near in tree.locate_within_distance(at, r_max * r_max) {
+            let (k, r) = near.data;
+            let [cx, cy] = *near.geom();
+            let (dx, dy) = (cx - at[0], cy - at[1]);
+            let (Some(frame), Some((w, h))) = (posed.get(k), posed.get(k).and_then(|f| f.size))
+            else {
+                continue;
+            };
+            if dx * dx + dy * dy > r * r {
+                continue;
+            }
             let saw = l.sources.iter().any(|s| s.frame == frame.name);
-            if (saw || frame_sees(pose, camera, w, h, [l.x_m, l.y_m]))
-                && let Some(v) = visible.get_mut(i)
-            {
-                *v += 1;
+            if saw || frame_sees(&frame.pose, camera, w, h, at) {
+                visible += 1;
             }
         }
-    }
-    for (l, v) in landmarks.iter_mut().zip(visible) {
         // Frames without a size count only where they saw it.
-        l.frames_visible = v.max(l.frames_seen);
+        l.frames_visible = visible.max(l.frames_seen);
     }
 }
 
@@ -524,7 +603,7 @@ mod tests {
             u_px: u,
             v_px: v,
             score: Some(score),
-            class: Some("sugar_beet".into()),
+            class: Some(Arc::from("sugar_beet")),
             plant_id: None,
             uncertain: false,
         }
@@ -561,7 +640,7 @@ mod tests {
     }
 
     fn two_frames_one_plant(frames: &[FrameInput], options: &BuildOptions) {
-        let (landmarks, counts, settings) = build_landmarks(frames, &camera(), options);
+        let (landmarks, counts, settings) = build_landmarks(frames.to_vec(), &camera(), options);
         assert_eq!(settings.method, options.method);
         assert_eq!(settings.poses_with_covariance, 0);
         assert_eq!(counts.total, 3);
@@ -573,7 +652,7 @@ mod tests {
         assert_eq!((l.frames_seen, l.frames_visible), (2, 2));
         assert!((l.mean_score.unwrap() - 0.7).abs() < 1e-12);
         assert_eq!(l.class.as_deref(), Some("sugar_beet"));
-        assert_eq!(l.sources[0].frame, "a");
+        assert_eq!(&*l.sources[0].frame, "a");
         assert_eq!((l.observations, l.spread_mm), (2, Some(0.0)));
         assert_eq!(
             l.covariance_m2.is_some(),
@@ -582,7 +661,7 @@ mod tests {
         // Frame order does not matter.
         let mut reversed = frames.to_vec();
         reversed.reverse();
-        assert_eq!(build_landmarks(&reversed, &camera(), options).0, landmarks);
+        assert_eq!(build_landmarks(reversed, &camera(), options).0, landmarks);
     }
 
     #[test]
@@ -599,11 +678,12 @@ mod tests {
             method: MergeMethod::Paper,
             ..BuildOptions::default()
         };
-        let count =
-            |frames: &[FrameInput], o: &BuildOptions| build_landmarks(frames, &camera(), o).0.len();
+        let count = |frames: &[FrameInput], o: &BuildOptions| {
+            build_landmarks(frames.to_vec(), &camera(), o).0.len()
+        };
         assert_eq!(count(&frames, &paper), 2);
         assert_eq!(count(&frames, &BuildOptions::default()), 1);
-        let (merged, _, _) = build_landmarks(&frames, &camera(), &BuildOptions::default());
+        let (merged, _, _) = build_landmarks(frames.clone(), &camera(), &BuildOptions::default());
         let spread = merged[0].spread_mm.unwrap();
         assert!((spread - 6.0).abs() < 1e-9, "{spread}");
         for f in &mut frames {
@@ -611,7 +691,8 @@ mod tests {
                 p.covariance_m2 = Some([1e-6, 0.0, 1e-6]);
             }
         }
-        let (kept, _, settings) = build_landmarks(&frames, &camera(), &BuildOptions::default());
+        let (kept, _, settings) =
+            build_landmarks(frames.clone(), &camera(), &BuildOptions::default());
         assert_eq!((kept.len(), settings.poses_with_covariance), (2, 2));
     }
 
@@ -653,7 +734,8 @@ mod tests {
             frame("b", 0.0, vec![sep(50.0, 50.0, 1.0)]),
             frame("c", 1.0, vec![u]),
         ];
-        let (landmarks, _, _) = build_landmarks(&frames, &camera(), &BuildOptions::default());
+        let (landmarks, _, _) =
+            build_landmarks(frames.clone(), &camera(), &BuildOptions::default());
         let flags: Vec<bool> = landmarks.iter().map(|l| l.uncertain).collect();
         assert_eq!(flags, vec![false, false, true]);
     }

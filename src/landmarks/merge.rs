@@ -175,15 +175,26 @@ impl DisjointSets {
     }
 }
 
-/// Groups from sets: members sorted by key, groups sorted by their first member.
+/// Groups from sets: members sorted by key, groups sorted by their first member. Grouped
+/// through a vector indexed by root, not a map: a frame of 100,000 SEPs gives as many groups.
 fn canonical(observations: &[Observation], sets: &mut DisjointSets) -> Vec<Vec<usize>> {
-    let mut by_root: std::collections::HashMap<usize, Vec<usize>> =
-        std::collections::HashMap::new();
+    let mut group_of_root = vec![usize::MAX; observations.len()];
+    let mut clusters: Vec<Vec<usize>> = Vec::new();
     for i in 0..observations.len() {
-        by_root.entry(sets.find(i)).or_default().push(i);
+        let root = sets.find(i);
+        let Some(group) = group_of_root.get_mut(root) else {
+            continue;
+        };
+        if *group == usize::MAX {
+            *group = clusters.len();
+            clusters.push(Vec::with_capacity(1));
+        }
+        if let Some(members) = clusters.get_mut(*group) {
+            members.push(i);
+        }
     }
+    drop(group_of_root);
     let key = |i: &usize| observations.get(*i).map(Observation::key);
-    let mut clusters: Vec<Vec<usize>> = by_root.into_values().collect();
     for members in &mut clusters {
         members.sort_by_key(key);
     }
@@ -371,6 +382,21 @@ fn candidate(observations: &[Observation], i: usize, j: usize, gate: f64) -> Opt
     })
 }
 
+/// Puts clusters taken out of `joined` back as they were: a single observation's is not kept (it
+/// is made again from the observation when needed).
+fn put_back(
+    joined: &mut std::collections::HashMap<usize, Cluster>,
+    taken: [(usize, Option<Cluster>); 2],
+) {
+    for (root, cluster) in taken {
+        if let Some(cluster) = cluster
+            && cluster.frames.len() > 1
+        {
+            joined.insert(root, cluster);
+        }
+    }
+}
+
 /// Joins landmarks along `candidates` under the contract's three rules.
 fn agglomerate(
     observations: &[Observation],
@@ -384,35 +410,45 @@ fn agglomerate(
             .then_with(|| key(a.2).cmp(&key(b.2)))
     });
     let mut sets = DisjointSets::new(observations.len());
-    let mut clusters: Vec<Option<Cluster>> = observations.iter().map(Cluster::of).collect();
+    // The landmarks that have been joined, by their root; a root not in it is one observation
+    // alone, whose cluster is made when a candidate reaches it (most never are, and a frame of
+    // 100,000 SEPs would otherwise hold a cluster for each).
+    let mut joined: std::collections::HashMap<usize, Cluster> = std::collections::HashMap::new();
+    let cluster_of = |joined: &mut std::collections::HashMap<usize, Cluster>, root: usize| {
+        joined
+            .remove(&root)
+            .or_else(|| observations.get(root).and_then(Cluster::of))
+    };
     for (_, i, j) in candidates {
         let (ri, rj) = (sets.find(i), sets.find(j));
         if ri == rj {
             continue;
         }
-        let (Some(Some(a)), Some(Some(b))) = (clusters.get(ri), clusters.get(rj)) else {
-            continue;
-        };
-        if a.shares_a_frame(b) {
-            continue;
-        }
-        let agree = match (a.fused.estimate(), b.fused.estimate()) {
-            (Some((ma, pa)), Some((mb, pb))) => {
-                mahalanobis2([ma[0] - mb[0], ma[1] - mb[1]], add(pa, pb)) <= gate
+        let (a, b) = match (cluster_of(&mut joined, ri), cluster_of(&mut joined, rj)) {
+            (Some(a), Some(b)) => (a, b),
+            (a, b) => {
+                put_back(&mut joined, [(ri, a), (rj, b)]);
+                continue;
             }
-            _ => false,
         };
+        let agree = !a.shares_a_frame(&b)
+            && match (a.fused.estimate(), b.fused.estimate()) {
+                (Some((ma, pa)), Some((mb, pb))) => {
+                    mahalanobis2([ma[0] - mb[0], ma[1] - mb[1]], add(pa, pb)) <= gate
+                }
+                _ => false,
+            };
         if !agree {
+            put_back(&mut joined, [(ri, Some(a)), (rj, Some(b))]);
             continue;
         }
         sets.union(ri, rj);
         let root = sets.find(ri);
-        let other = if root == ri { rj } else { ri };
-        let taken = clusters.get_mut(other).and_then(Option::take);
-        if let (Some(taken), Some(Some(kept))) = (taken, clusters.get_mut(root)) {
-            kept.absorb(taken);
-        }
+        let (mut kept, taken) = if root == ri { (a, b) } else { (b, a) };
+        kept.absorb(taken);
+        joined.insert(root, kept);
     }
+    drop(joined);
     canonical(observations, &mut sets)
 }
 

@@ -1,6 +1,8 @@
 //! A sequence's SEPs as the map builder takes them, the map of a sequence, and a frame's ground
 //! footprint: the pieces `stemmark landmarks` and the workbench's map view share.
 
+use std::sync::Arc;
+
 use super::georef::ground_from_image;
 use super::map::{
     BuildOptions, CoordinateFrame, FrameInput, LandmarkMap, MAP_FORMAT, MAP_SCHEMA_VERSION,
@@ -9,18 +11,30 @@ use super::map::{
 use crate::dataset::poses::FramePose;
 use crate::dataset::{Camera, Dataset, FrameAnnotation, ScoredSep, Sequence};
 
-/// The annotated SEPs of a frame, in file order, with their class, plant id and uncertainty.
+/// The annotated SEPs of a frame, in file order, with their class (one shared name per class),
+/// plant id and uncertainty.
 pub fn seps_of_annotation(annotation: &FrameAnnotation) -> Vec<SepInput> {
+    let mut classes: Vec<Arc<str>> = Vec::new();
     annotation
         .plants
         .iter()
-        .map(|p| SepInput {
-            u_px: p.sep[0],
-            v_px: p.sep[1],
-            score: None,
-            class: Some(p.class.clone()),
-            plant_id: Some(p.id),
-            uncertain: p.uncertain,
+        .map(|p| {
+            let class = match classes.iter().find(|c| ***c == *p.class) {
+                Some(c) => Arc::clone(c),
+                None => {
+                    let c: Arc<str> = Arc::from(p.class.as_str());
+                    classes.push(Arc::clone(&c));
+                    c
+                }
+            };
+            SepInput {
+                u_px: p.sep[0],
+                v_px: p.sep[1],
+                score: None,
+                class: Some(class),
+                plant_id: Some(p.id),
+                uncertain: p.uncertain,
+            }
         })
         .collect()
 }
@@ -45,7 +59,7 @@ pub fn sequence_map(
     dataset: &Dataset,
     sequence: &Sequence,
     camera: &Camera,
-    frames: &[FrameInput],
+    frames: Vec<FrameInput>,
     options: &BuildOptions,
     source: MapSource,
 ) -> LandmarkMap {

@@ -87,7 +87,7 @@ fn build(
             seps: f.seps,
         })
         .collect();
-    let map = sequence_map(dataset, sequence, &camera, &inputs, options, source);
+    let map = sequence_map(dataset, sequence, &camera, inputs, options, source);
     let label = label_of(&map, "built here");
     Ok(ShownMap {
         map,

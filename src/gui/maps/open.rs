@@ -65,7 +65,7 @@ impl Workbench {
             let frame = sequence
                 .frames
                 .iter()
-                .position(|f| f.name == source.frame)?;
+                .position(|f| *f.name == *source.frame)?;
             Some((
                 seq,
                 frame,
