@@ -154,8 +154,8 @@ impl Workbench {
         let repaint = Repaint::default();
         let r1 = repaint.clone();
         let r2 = repaint.clone();
-        let loader = Loader::spawn(DEFAULT_CACHE_BYTES, move || r1.request())?;
-        let overlay_worker = OverlayWorker::spawn(Box::new(move || r2.request()))?;
+        let loader = Loader::spawn(DEFAULT_CACHE_BYTES, repaint.clone(), move || r1.request())?;
+        let overlay_worker = OverlayWorker::spawn(r2)?;
         let model = ModelState::new(repaint.clone())?;
         let mut app = Self {
             repaint,

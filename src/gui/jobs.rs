@@ -4,13 +4,15 @@
 //! runs as a [`Job`] on a thread of its own, with a name, progress, a cancel flag and a result,
 //! and is reported when its thread dies without one. The UI polls each job once per frame. Every
 //! job registers itself, on spawn, in the registry that [`Repaint`] carries, and leaves it when
-//! it is dropped; the status bar lists that registry, so no list of jobs is kept by hand.
+//! it is dropped; the long-lived worker threads (frame loader, overlay and review-map renderers)
+//! list each request they work on the same way ([`Repaint::busy`]). The status bar lists that
+//! registry, so no list of jobs is kept by hand.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
 use std::sync::{Arc, Mutex, Weak};
 use std::thread::JoinHandle;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// The UI's handle for background work: threads wake the UI with it (also before the context
 /// exists: tests build the app first), and it holds the registry of the named jobs spawned with
@@ -21,11 +23,24 @@ pub struct Repaint {
     jobs: Arc<Mutex<Vec<Weak<Listed>>>>,
 }
 
-/// A job as the registry knows it: alive while its [`Job`] is.
+/// A job as the registry knows it: alive while its [`Job`] (or [`Busy`]) is.
 struct Listed {
     name: String,
     progress: Arc<JobProgress>,
     started: Instant,
+    /// Listed only once it has run this long (a worker's request, most of which take
+    /// milliseconds: an entry that flickers in the status bar is noise).
+    shown_after: Duration,
+}
+
+/// How long a long-lived worker's request runs before the status bar lists it.
+pub const WORKER_SHOWN_AFTER: Duration = Duration::from_millis(250);
+
+/// A request a long-lived worker thread (the frame loader, the overlay and review-map
+/// renderers) has in hand: listed in the registry, as jobs are, while it is held, once it has
+/// taken longer than [`WORKER_SHOWN_AFTER`].
+pub struct Busy {
+    _listed: Arc<Listed>,
 }
 
 impl Listed {
@@ -47,7 +62,8 @@ impl Repaint {
         }
     }
 
-    /// Every job spawned with this handle that is still held, oldest first.
+    /// Every job spawned with this handle that is still held, and every worker's request held
+    /// longer than a moment, oldest first.
     pub fn running(&self) -> Vec<JobSummary> {
         let Ok(mut jobs) = self.jobs.lock() else {
             return Vec::new();
@@ -55,8 +71,31 @@ impl Repaint {
         jobs.retain(|job| job.strong_count() > 0);
         jobs.iter()
             .filter_map(Weak::upgrade)
+            .filter(|job| job.started.elapsed() >= job.shown_after)
             .map(|job| job.summary())
             .collect()
+    }
+
+    /// Lists `name` while the returned guard is held: a long-lived worker thread holds one while
+    /// it works on a request. The UI is asked to repaint once the entry is due to show.
+    pub fn busy(&self, name: &str) -> Busy {
+        self.busy_after(name, WORKER_SHOWN_AFTER)
+    }
+
+    fn busy_after(&self, name: &str, shown_after: Duration) -> Busy {
+        let listed = Arc::new(Listed {
+            name: name.to_owned(),
+            progress: Arc::default(),
+            started: Instant::now(),
+            shown_after,
+        });
+        self.register(&listed);
+        if let Ok(guard) = self.ctx.lock()
+            && let Some(ctx) = guard.as_ref()
+        {
+            ctx.request_repaint_after(shown_after);
+        }
+        Busy { _listed: listed }
     }
 
     fn register(&self, job: &Arc<Listed>) {
@@ -167,6 +206,7 @@ impl<T: Send + 'static> Job<T> {
             name: name.to_owned(),
             progress,
             started: Instant::now(),
+            shown_after: Duration::ZERO,
         });
         repaint.register(&listed);
         Ok(Self {
@@ -360,6 +400,23 @@ mod tests {
         assert_eq!(take_when_finished(&mut first), Some(Ok(1)));
         assert_eq!(names(&repaint), ["Second"]);
         drop(second);
+        assert!(repaint.running().is_empty());
+    }
+
+    #[test]
+    fn a_worker_s_request_is_listed_while_held_once_it_takes_longer_than_a_moment() {
+        let repaint = Repaint::default();
+        let names = |r: &Repaint| r.running().into_iter().map(|j| j.name).collect::<Vec<_>>();
+        // A request that has not run its moment yet is held but not listed.
+        let quick = repaint.busy_after("Rendering the overlay", Duration::from_secs(3600));
+        assert!(repaint.running().is_empty());
+        let slow = repaint.busy_after("Reading frame A-W4/000001", Duration::ZERO);
+        assert_eq!(names(&repaint), ["Reading frame A-W4/000001"]);
+        let job = Job::spawn("Export", &repaint, |_| ()).unwrap();
+        assert_eq!(names(&repaint), ["Reading frame A-W4/000001", "Export"]);
+        drop(slow);
+        assert_eq!(names(&repaint), ["Export"]);
+        drop((quick, job));
         assert!(repaint.running().is_empty());
     }
 

@@ -12,6 +12,8 @@ use crate::annotate::FrameKey;
 use crate::dataset::{Frame, FrameImage, load_frame_image};
 use crate::predictions::cache::InputStamp;
 
+use super::jobs::Repaint;
+
 /// Name of the loader thread.
 pub const THREAD_NAME: &str = "stemmark-loader";
 
@@ -152,6 +154,8 @@ pub struct Loader {
     loaded: Receiver<FrameKey>,
     worker: Option<JoinHandle<()>>,
     on_loaded: Arc<dyn Fn() + Send + Sync>,
+    /// The registry each frame being read is listed in.
+    repaint: Repaint,
     /// The last wish, sent again to a restarted thread.
     last_wish: Vec<LoadRequest>,
     /// When the frame on screen's files were last compared with its image ([`Self::check_due`]).
@@ -168,11 +172,13 @@ type Started = (Sender<Vec<LoadRequest>>, Receiver<FrameKey>, JoinHandle<()>);
 fn start(
     cache: &Arc<Mutex<FrameCache>>,
     on_loaded: &Arc<dyn Fn() + Send + Sync>,
+    repaint: &Repaint,
 ) -> std::io::Result<Started> {
     let (wishes, wish_rx) = mpsc::channel::<Vec<LoadRequest>>();
     let (loaded_tx, loaded) = mpsc::channel();
     let cache = Arc::clone(cache);
     let on_loaded = Arc::clone(on_loaded);
+    let repaint = repaint.clone();
     let worker = std::thread::Builder::new()
         .name(THREAD_NAME.to_owned())
         .spawn(move || {
@@ -203,6 +209,7 @@ fn start(
                     nir: request.nir.clone(),
                     annotation: PathBuf::new(),
                 };
+                let busy = repaint.busy(&format!("Reading frame {}", request.key));
                 let started = std::time::Instant::now();
                 // Stamped first: a file replaced while it is read then looks changed, not fresh.
                 let stamp = InputStamp::of(&frame).ok();
@@ -215,6 +222,7 @@ fn start(
                     "frame decoded"
                 );
                 lock(&cache).insert_stamped(request.key.clone(), result, stamp);
+                drop(busy);
                 if loaded_tx.send(request.key).is_err() {
                     return;
                 }
@@ -225,21 +233,24 @@ fn start(
 }
 
 impl Loader {
-    /// Starts the thread; `on_loaded` is called after each frame lands in the cache (the GUI
-    /// passes a repaint request).
+    /// Starts the thread; each frame it reads is listed in `repaint`'s registry while it is
+    /// read, and `on_loaded` is called after each frame lands in the cache (the GUI passes a
+    /// repaint request).
     pub fn spawn(
         cache_bytes: usize,
+        repaint: Repaint,
         on_loaded: impl Fn() + Send + Sync + 'static,
     ) -> std::io::Result<Self> {
         let cache = Arc::new(Mutex::new(FrameCache::new(cache_bytes)));
         let on_loaded: Arc<dyn Fn() + Send + Sync> = Arc::new(on_loaded);
-        let (wishes, loaded, worker) = start(&cache, &on_loaded)?;
+        let (wishes, loaded, worker) = start(&cache, &on_loaded, &repaint)?;
         Ok(Self {
             cache,
             wishes: Some(wishes),
             loaded,
             worker: Some(worker),
             on_loaded,
+            repaint,
             last_wish: Vec::new(),
             last_check: std::time::Instant::now(),
         })
@@ -259,7 +270,7 @@ impl Loader {
                 .unwrap_or_else(|| "it panicked".to_owned()),
             _ => "it ended".to_owned(),
         };
-        match start(&self.cache, &self.on_loaded) {
+        match start(&self.cache, &self.on_loaded, &self.repaint) {
             Ok((wishes, loaded, worker)) => {
                 self.wishes = Some(wishes);
                 self.loaded = loaded;
@@ -383,7 +394,7 @@ mod tests {
         use std::sync::atomic::{AtomicBool, Ordering};
         let first = Arc::new(AtomicBool::new(true));
         let flag = Arc::clone(&first);
-        let mut loader = Loader::spawn(1 << 20, move || {
+        let mut loader = Loader::spawn(1 << 20, Repaint::default(), move || {
             if flag.swap(false, Ordering::SeqCst) {
                 panic!("decoder on fire");
             }

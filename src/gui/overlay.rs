@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use crate::annotate::OverlayDistances;
 use crate::geometry::Point;
-use crate::gui::jobs::ServingThread;
+use crate::gui::jobs::{Repaint, ServingThread};
 
 /// Name of the overlay thread.
 pub const THREAD_NAME: &str = "stemmark-overlay";
@@ -116,18 +116,22 @@ pub struct OverlayWorker {
 }
 
 impl OverlayWorker {
-    pub fn spawn(on_done: Box<dyn Fn() + Send>) -> std::io::Result<Self> {
+    /// Starts the thread; each request is listed in `repaint`'s registry while it is rendered,
+    /// and the UI is asked to repaint when it is done.
+    pub fn spawn(repaint: Repaint) -> std::io::Result<Self> {
         let (result_tx, results) = mpsc::channel();
         let thread =
             ServingThread::spawn(THREAD_NAME, move |request_rx: Receiver<OverlayRequest>| {
                 let mut cache = DistanceCache::default();
                 while let Ok(first) = request_rx.recv() {
                     let request = request_rx.try_iter().last().unwrap_or(first);
+                    let busy = repaint.busy("Rendering the ground-truth overlay");
                     let image = super::view::on_view_pool(|| render(&request, &mut cache));
+                    drop(busy);
                     if result_tx.send(image).is_err() {
                         return;
                     }
-                    on_done();
+                    repaint.request();
                 }
             })?;
         Ok(Self { thread, results })

@@ -10,7 +10,7 @@ use std::sync::mpsc::{self, Receiver};
 
 use crate::geometry::Point;
 
-use super::super::jobs::ServingThread;
+use super::super::jobs::{Repaint, ServingThread};
 use super::super::predict::{Prediction, colorize};
 use super::super::theme;
 
@@ -240,16 +240,20 @@ pub struct MapWorker {
 }
 
 impl MapWorker {
-    pub fn spawn(on_done: Box<dyn Fn() + Send>) -> std::io::Result<Self> {
+    /// Starts the thread; each request is listed in `repaint`'s registry while it is rendered,
+    /// and the UI is asked to repaint when it is done.
+    pub fn spawn(repaint: Repaint) -> std::io::Result<Self> {
         let (result_tx, results) = mpsc::channel();
         let thread = ServingThread::spawn(THREAD_NAME, move |requests: Receiver<MapRequest>| {
             while let Ok(first) = requests.recv() {
                 let request = requests.try_iter().last().unwrap_or(first);
+                let busy = repaint.busy("Rendering the review map");
                 let answer = (request.revision, render(&request));
+                drop(busy);
                 if result_tx.send(answer).is_err() {
                     return;
                 }
-                on_done();
+                repaint.request();
             }
         })?;
         Ok(Self { thread, results })

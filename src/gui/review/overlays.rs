@@ -178,8 +178,7 @@ impl Workbench {
             return;
         }
         if self.review.maps.worker.is_none() {
-            let repaint = self.repaint.clone();
-            match MapWorker::spawn(Box::new(move || repaint.request())) {
+            match MapWorker::spawn(self.repaint.clone()) {
                 Ok(worker) => self.review.maps.worker = Some(worker),
                 Err(e) => {
                     self.review.maps.wanted = Some((key, 0));
