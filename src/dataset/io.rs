@@ -81,11 +81,17 @@ fn default_permissions() -> std::fs::Permissions {
     std::fs::Permissions::from_mode(0o644)
 }
 
-/// Serializes `value` as pretty JSON (with a trailing newline) and writes it atomically.
+/// Serializes `value` as pretty JSON (with a trailing newline) and writes it atomically, streamed
+/// into the file (a map or an export of millions of plants is never whole in memory as text).
 pub fn write_json_atomic<T: Serialize>(path: &Path, value: &T) -> std::io::Result<()> {
-    let mut bytes = serde_json::to_vec_pretty(value).map_err(std::io::Error::other)?;
-    bytes.push(b'\n');
-    write_atomic(path, &bytes)
+    write_atomic_streamed(path, |out| write_pretty_json(out, value))
+}
+
+/// `value` as pretty JSON with a trailing newline, into `out`: the form of every JSON file this
+/// program writes.
+pub fn write_pretty_json(out: &mut impl Write, value: &impl Serialize) -> std::io::Result<()> {
+    serde_json::to_writer_pretty(&mut *out, value).map_err(std::io::Error::other)?;
+    out.write_all(b"\n")
 }
 
 /// Writes `value` as JSON into `path` atomically, creating the folder; the error names the file.

@@ -1,7 +1,7 @@
 //! Export: the dataset's annotations (from its files or from memory) written as LabelMe, COCO or
 //! CVAT files.
 
-use std::io::{BufWriter, Write};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use super::{FrameEntry, InteropError, InteropFormat, SequenceAnnotations, coco, cvat, labelme};
@@ -141,8 +141,7 @@ fn relative_path(from: &Path, target: &Path) -> String {
 /// Writes `value` as pretty JSON with a trailing newline, streamed into the file.
 fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<(), InteropError> {
     write_streamed(path, |file| {
-        serde_json::to_writer_pretty(&mut *file, value).map_err(std::io::Error::other)?;
-        file.write_all(b"\n")
+        crate::dataset::io::write_pretty_json(file, value)
     })
 }
 

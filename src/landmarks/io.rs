@@ -12,7 +12,7 @@ use serde_json::Value;
 use super::map::{
     CoordinateFrame, Landmark, LandmarkMap, MAP_FORMAT, MAP_SCHEMA_VERSION, MapSource,
 };
-use crate::dataset::io::write_atomic_streamed;
+use crate::dataset::io::{write_atomic_streamed, write_json_atomic};
 
 pub const MAP_JSON: &str = "map.json";
 pub const MAP_CSV: &str = "map.csv";
@@ -92,16 +92,9 @@ pub fn write_map_files(dir: &Path, map: &LandmarkMap) -> Result<(), MapError> {
     let csv_path = dir.join(MAP_CSV);
     write_atomic_streamed(&csv_path, |out| write_csv(map, out)).map_err(write_err(&csv_path))?;
     let geo_path = dir.join(MAP_GEOJSON);
-    write_atomic_streamed(&geo_path, |out| write_json_to(out, &geojson(map)))
-        .map_err(write_err(&geo_path))?;
+    write_json_atomic(&geo_path, &geojson(map)).map_err(write_err(&geo_path))?;
     let json_path = dir.join(MAP_JSON);
-    write_atomic_streamed(&json_path, |out| write_json_to(out, map)).map_err(write_err(&json_path))
-}
-
-/// Pretty JSON with a trailing newline, as `crate::dataset::io::write_json_atomic` writes it.
-fn write_json_to(out: &mut impl Write, value: &impl Serialize) -> std::io::Result<()> {
-    serde_json::to_writer_pretty(&mut *out, value).map_err(std::io::Error::other)?;
-    out.write_all(b"\n")
+    write_json_atomic(&json_path, map).map_err(write_err(&json_path))
 }
 
 /// One row per landmark:

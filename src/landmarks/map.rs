@@ -3,6 +3,8 @@
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
+use rstar::primitives::GeomWithData;
+use rstar::{PointDistance, RTree};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
@@ -491,7 +493,6 @@ fn landmark_of(members: Vec<Placed>, gated: bool) -> Option<Landmark> {
         (ss / n).sqrt() * 1e3
     });
     let observations = placed.len();
-    drop(placed);
     let mut classes: BTreeMap<&Arc<str>, usize> = BTreeMap::new();
     for p in &members {
         if let Some(class) = &p.class
@@ -511,13 +512,11 @@ fn landmark_of(members: Vec<Placed>, gated: bool) -> Option<Landmark> {
             },
         )
         .map(|(name, _)| Arc::clone(name));
-    drop(classes);
     let scores: Vec<f64> = members.iter().filter_map(|p| p.source.score).collect();
     let mean_score = (!scores.is_empty()).then(|| scores.iter().sum::<f64>() / scores.len() as f64);
     let mut frames: Vec<&str> = members.iter().map(|p| &*p.source.frame).collect();
     frames.dedup();
     let frames_seen = frames.len();
-    drop(frames);
     Some(Landmark {
         id: 0,
         x_m,
@@ -538,37 +537,24 @@ fn landmark_of(members: Vec<Placed>, gated: bool) -> Option<Landmark> {
 /// frames' centres queried once per landmark (a tree of the frames, not of the landmarks: a
 /// frame of 100,000 SEPs gives as many landmarks, and few frames).
 fn count_visible(landmarks: &mut [Landmark], posed: &[Posed], camera: &Camera) {
-    let sized: Vec<(usize, f64)> = posed
+    // Each frame with a size, with its footprint's radius.
+    let centres: Vec<_> = posed
         .iter()
-        .enumerate()
-        .filter(|(_, f)| f.pose.x_m.is_finite() && f.pose.y_m.is_finite())
-        .filter_map(|(k, f)| f.size.map(|(w, h)| (k, footprint_radius_m(camera, w, h))))
+        .filter(|f| f.pose.x_m.is_finite() && f.pose.y_m.is_finite())
+        .filter_map(|f| {
+            let (w, h) = f.size?;
+            let r = footprint_radius_m(camera, w, h);
+            Some(GeomWithData::new([f.pose.x_m, f.pose.y_m], (f, w, h, r)))
+        })
         .collect();
-    let r_max = sized.iter().map(|&(_, r)| r).fold(0.0, f64::max);
-    let tree = rstar::RTree::bulk_load(
-        sized
-            .iter()
-            .filter_map(|&(k, r)| {
-                let f = posed.get(k)?;
-                Some(rstar::primitives::GeomWithData::new(
-                    [f.pose.x_m, f.pose.y_m],
-                    (k, r),
-                ))
-            })
-            .collect(),
-    );
+    let r_max = centres.iter().map(|c| c.data.3).fold(0.0, f64::max);
+    let tree = RTree::bulk_load(centres);
     for l in landmarks.iter_mut() {
         let at = [l.x_m, l.y_m];
         let mut visible = 0;
         for near in tree.locate_within_distance(at, r_max * r_max) {
-            let (k, r) = near.data;
-            let [cx, cy] = *near.geom();
-            let (dx, dy) = (cx - at[0], cy - at[1]);
-            let (Some(frame), Some((w, h))) = (posed.get(k), posed.get(k).and_then(|f| f.size))
-            else {
-                continue;
-            };
-            if dx * dx + dy * dy > r * r {
+            let (frame, w, h, r) = near.data;
+            if near.distance_2(&at) > r * r {
                 continue;
             }
             let saw = l.sources.iter().any(|s| s.frame == frame.name);

@@ -35,7 +35,7 @@
 //! sorted by their first member. An empty input gives no clusters; an observation linked to
 //! nothing is a cluster of its own.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 use rstar::primitives::{GeomWithData, Rectangle};
 use rstar::{AABB, RTree};
@@ -382,21 +382,6 @@ fn candidate(observations: &[Observation], i: usize, j: usize, gate: f64) -> Opt
     })
 }
 
-/// Puts clusters taken out of `joined` back as they were: a single observation's is not kept (it
-/// is made again from the observation when needed).
-fn put_back(
-    joined: &mut std::collections::HashMap<usize, Cluster>,
-    taken: [(usize, Option<Cluster>); 2],
-) {
-    for (root, cluster) in taken {
-        if let Some(cluster) = cluster
-            && cluster.frames.len() > 1
-        {
-            joined.insert(root, cluster);
-        }
-    }
-}
-
 /// Joins landmarks along `candidates` under the contract's three rules.
 fn agglomerate(
     observations: &[Observation],
@@ -413,35 +398,44 @@ fn agglomerate(
     // The landmarks that have been joined, by their root; a root not in it is one observation
     // alone, whose cluster is made when a candidate reaches it (most never are, and a frame of
     // 100,000 SEPs would otherwise hold a cluster for each).
-    let mut joined: std::collections::HashMap<usize, Cluster> = std::collections::HashMap::new();
-    let cluster_of = |joined: &mut std::collections::HashMap<usize, Cluster>, root: usize| {
-        joined
-            .remove(&root)
-            .or_else(|| observations.get(root).and_then(Cluster::of))
+    let mut joined: HashMap<usize, Cluster> = HashMap::new();
+    let alone = |joined: &HashMap<usize, Cluster>, root: usize| {
+        if joined.contains_key(&root) {
+            None
+        } else {
+            observations.get(root).and_then(Cluster::of)
+        }
     };
     for (_, i, j) in candidates {
         let (ri, rj) = (sets.find(i), sets.find(j));
         if ri == rj {
             continue;
         }
-        let (a, b) = match (cluster_of(&mut joined, ri), cluster_of(&mut joined, rj)) {
-            (Some(a), Some(b)) => (a, b),
-            (a, b) => {
-                put_back(&mut joined, [(ri, a), (rj, b)]);
-                continue;
-            }
+        let (alone_i, alone_j) = (alone(&joined, ri), alone(&joined, rj));
+        let (Some(a), Some(b)) = (
+            joined.get(&ri).or(alone_i.as_ref()),
+            joined.get(&rj).or(alone_j.as_ref()),
+        ) else {
+            continue;
         };
-        let agree = !a.shares_a_frame(&b)
-            && match (a.fused.estimate(), b.fused.estimate()) {
-                (Some((ma, pa)), Some((mb, pb))) => {
-                    mahalanobis2([ma[0] - mb[0], ma[1] - mb[1]], add(pa, pb)) <= gate
-                }
-                _ => false,
-            };
-        if !agree {
-            put_back(&mut joined, [(ri, Some(a)), (rj, Some(b))]);
+        if a.shares_a_frame(b) {
             continue;
         }
+        let agree = match (a.fused.estimate(), b.fused.estimate()) {
+            (Some((ma, pa)), Some((mb, pb))) => {
+                mahalanobis2([ma[0] - mb[0], ma[1] - mb[1]], add(pa, pb)) <= gate
+            }
+            _ => false,
+        };
+        if !agree {
+            continue;
+        }
+        let (Some(a), Some(b)) = (
+            joined.remove(&ri).or(alone_i),
+            joined.remove(&rj).or(alone_j),
+        ) else {
+            continue;
+        };
         sets.union(ri, rj);
         let root = sets.find(ri);
         let (mut kept, taken) = if root == ri { (a, b) } else { (b, a) };
