@@ -15,7 +15,7 @@ use stemmark::annotate::FrameKey;
 use stemmark::dataset::{Dataset, FrameAnnotation, FrameStatus};
 use stemmark::geometry::{Point, polygon_sep_of};
 use stemmark::gui::tools::ToolKind;
-use stemmark::gui::{Source, Workbench};
+use stemmark::gui::{JobKey, Source, Workbench};
 use stemmark::synthetic::{SynthConfig, generate_dataset};
 
 mod support;
@@ -85,7 +85,9 @@ fn wait_up_to(
 /// background until its outcome is in the dialog.
 fn finish_transfer(h: &mut Harness<'_, Workbench>) {
     h.step();
-    wait(h, "the import or export", |a| !a.interchange().is_running());
+    wait(h, "the import or export", |a| {
+        !a.is_running(JobKey::Interchange)
+    });
 }
 
 fn click_image(h: &mut Harness<'_, Workbench>, x: f64, y: f64) {

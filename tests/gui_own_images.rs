@@ -13,7 +13,7 @@ use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 use stemmark::annotate::FrameKey;
 use stemmark::dataset::{Dataset, FrameAnnotation};
-use stemmark::gui::{Source, Workbench};
+use stemmark::gui::{JobKey, Source, Workbench};
 
 mod support;
 
@@ -113,7 +113,7 @@ fn a_new_dataset_and_a_sequence_from_two_folders_through_the_dialogs() {
     h.get_by_label("Create").click();
     h.step();
     wait(&mut h, "the new dataset to open", |a| {
-        !a.new_dataset_dialog().is_running() && !a.is_opening()
+        !a.is_running(JobKey::NewDataset) && !a.is_opening()
     });
     assert!(h.state().document().is_some(), "{:?}", messages(&h));
     assert!(!h.state().new_dataset_dialog().open);
@@ -136,9 +136,7 @@ fn a_new_dataset_and_a_sequence_from_two_folders_through_the_dialogs() {
     file_menu(&mut h, "New dataset…");
     h.get_by_label("Create").click();
     h.step();
-    wait(&mut h, "the refusal", |a| {
-        !a.new_dataset_dialog().is_running()
-    });
+    wait(&mut h, "the refusal", |a| !a.is_running(JobKey::NewDataset));
     let outcome = h.state().new_dataset_dialog().outcome.clone().unwrap().1;
     assert!(outcome.contains("exists already"), "{outcome}");
     assert!(outcome.contains("dataset.json"), "{outcome}");
@@ -159,7 +157,7 @@ fn a_new_dataset_and_a_sequence_from_two_folders_through_the_dialogs() {
     h.get_by_label("Preview").click();
     h.step();
     wait(&mut h, "the pairing", |a| {
-        !a.add_sequence_dialog().is_running()
+        !a.is_running(JobKey::AddSequence)
     });
     let plan = h.state().add_sequence_dialog().current_plan().cloned();
     let plan = plan.unwrap_or_else(|| panic!("{:?}", messages(&h)));
@@ -173,7 +171,7 @@ fn a_new_dataset_and_a_sequence_from_two_folders_through_the_dialogs() {
     h.get_by_label("Add").click();
     h.step();
     wait(&mut h, "the sequence to be written", |a| {
-        !a.add_sequence_dialog().is_running()
+        !a.is_running(JobKey::AddSequence)
     });
     let seq = root.join("sequences/A-W4");
     for file in ["rgb/IMG_0001.png", "nir/IMG_0001.png", "rgb/IMG_0002.png"] {
@@ -235,7 +233,7 @@ fn annotation(h: &Harness<'_, Workbench>) -> FrameAnnotation {
 fn import_now(h: &mut Harness<'_, Workbench>) -> String {
     h.get_by_label("Import now").click();
     h.step();
-    wait(h, "the import", |a| !a.interchange().is_running());
+    wait(h, "the import", |a| !a.is_running(JobKey::Interchange));
     h.state().interchange().outcome.clone().unwrap().1
 }
 

@@ -11,8 +11,9 @@ use std::path::PathBuf;
 use crate::annotate::{Edit, FrameKey, Resolution};
 
 use super::app::Workbench;
+use super::background::Finished;
 use super::command::Command;
-use super::jobs::Job;
+use super::jobs::Tasks;
 use super::messages::Level;
 use super::opening::Source;
 use super::tools::{ToolEffect, ToolInput, ToolKind};
@@ -21,7 +22,6 @@ use super::view::{Adjust, MarkerStyle};
 
 /// One thing a panel asks for.
 #[must_use]
-#[derive(Clone, Debug, PartialEq)]
 pub enum Action {
     /// A user-facing command (menu, button, key).
     Command(Command),
@@ -74,6 +74,94 @@ pub enum Action {
     Review(super::review::ReviewAction),
     /// A setting a panel's widget changed.
     Set(Setting),
+    /// What a background job of the workbench itself ended with.
+    Finished(Box<Finished>),
+    /// What a transfer dialog's job ended with.
+    Transfer(super::transfer::TransferDone),
+}
+
+impl From<Finished> for Action {
+    fn from(finished: Finished) -> Self {
+        Self::Finished(Box::new(finished))
+    }
+}
+
+/// The workbench's background jobs, each finishing into an [`Action`].
+pub type Jobs = Tasks<JobKey, Action>;
+
+/// What a background job is for: the registry runs at most one job per key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JobKey {
+    /// Opening a dataset.
+    Opening,
+    /// A native file dialog.
+    FileDialog,
+    /// Save as…, writing the dataset into a new folder.
+    SaveAs,
+    /// Copy from the previous frame: its proposals.
+    Proposals,
+    /// A save conflict's file being read before its resolution is applied.
+    ConflictRead,
+    /// The rest of the demo dataset being generated after its first frames are on screen.
+    Demo,
+    /// A dataset replaced by another one: waits for its autosave writer and removes its lock
+    /// (the window's close waits for it). Numbered: several can run.
+    Closing(u64),
+    /// Review mode: reading a predictions folder to review, or to compare with.
+    ReviewFolder,
+    CompareFolder,
+    /// Review mode: listing what Compare with can offer.
+    CompareCandidates,
+    /// Review mode: the error gallery's crops.
+    Gallery,
+    /// The map view: reading a map file into slot A (0) or B (1).
+    MapRead(usize),
+    /// The map view: building a map, comparing the two, reading the poses.
+    MapBuild,
+    MapCompare,
+    MapPoses,
+    /// The import or export of the interchange dialog.
+    Interchange,
+    /// Creating a new dataset for the user's own images.
+    NewDataset,
+    /// Adding a sequence of the user's own images.
+    AddSequence,
+    /// The split dialog: its plan preview, reading and saving `splits.json`, the export.
+    SplitPreview,
+    SplitsRead,
+    SplitsSave,
+    SplitExport,
+}
+
+impl JobKey {
+    /// Whether the job's result is for the dataset open when it started (it is dropped when
+    /// another dataset replaces that one).
+    pub fn of_dataset(self) -> bool {
+        match self {
+            Self::Opening
+            | Self::FileDialog
+            | Self::SaveAs
+            | Self::Demo
+            | Self::Closing(_)
+            | Self::MapRead(_)
+            | Self::Interchange
+            | Self::NewDataset
+            | Self::AddSequence
+            | Self::SplitExport => false,
+            Self::Proposals
+            | Self::ConflictRead
+            | Self::ReviewFolder
+            | Self::CompareFolder
+            | Self::CompareCandidates
+            | Self::Gallery
+            | Self::MapBuild
+            | Self::MapCompare
+            | Self::MapPoses
+            | Self::SplitPreview
+            | Self::SplitsRead
+            | Self::SplitsSave => true,
+        }
+    }
 }
 
 /// A setting of the view, the overlays or a text field that a panel's widget changed: the panel
@@ -136,6 +224,8 @@ impl Workbench {
             Action::Train(action) => self.apply_train_action(action),
             Action::Review(action) => self.apply_review(action),
             Action::Set(setting) => self.apply_setting(setting),
+            Action::Finished(finished) => self.apply_finished(*finished),
+            Action::Transfer(done) => self.apply_transfer(done),
         }
     }
 
@@ -289,21 +379,25 @@ impl Workbench {
 
     /// Opens a native dialog in a job; the path it gives goes where `purpose` says.
     pub(super) fn pick_path(&mut self, purpose: PickFor, folder: bool, title: &str) {
-        if self.picker.is_some() {
+        if self.jobs.is_running(JobKey::FileDialog) {
             return;
         }
         let title = title.to_owned();
-        let job = Job::spawn("File dialog", &self.repaint, move |_| {
-            let dialog = rfd::FileDialog::new().set_title(title);
-            if folder {
-                dialog.pick_folder()
-            } else {
-                dialog.pick_file()
-            }
-        });
-        match job {
-            Ok(job) => self.picker = Some((purpose, job)),
-            Err(e) => self.message(Level::Error, e),
+        let job = self.jobs.spawn(
+            JobKey::FileDialog,
+            "File dialog",
+            move |_| {
+                let dialog = rfd::FileDialog::new().set_title(title);
+                if folder {
+                    dialog.pick_folder()
+                } else {
+                    dialog.pick_file()
+                }
+            },
+            move |outcome| Finished::Picked { purpose, outcome }.into(),
+        );
+        if let Err(e) = job {
+            self.message(Level::Error, e);
         }
     }
 
@@ -318,18 +412,22 @@ impl Workbench {
             );
             return;
         }
-        if self.save_as_job.is_some() {
+        if self.jobs.is_running(JobKey::SaveAs) {
             self.message(Level::Info, "Save as… is already running".into());
             return;
         }
         let snapshot = doc.snapshot();
         let target = PathBuf::from(target);
-        let job = Job::spawn("Save as", &self.repaint, move |progress| {
-            super::convert::save_as(&snapshot, &target, progress).map(|n| (n, target))
-        });
-        match job {
-            Ok(job) => self.save_as_job = Some(job),
-            Err(e) => self.message(Level::Error, e),
+        let job = self.jobs.spawn(
+            JobKey::SaveAs,
+            "Save as",
+            move |progress| {
+                super::convert::save_as(&snapshot, &target, progress).map(|n| (n, target))
+            },
+            |outcome| Finished::SavedAs(outcome.and_then(|r| r)).into(),
+        );
+        if let Err(e) = job {
+            self.message(Level::Error, e);
         }
     }
 

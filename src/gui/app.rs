@@ -14,11 +14,11 @@ use crate::dataset::{ClassDef, FrameAnnotation, FrameImage, GeometryKind, Plant}
 use crate::geometry::Point;
 use crate::registration::Shift;
 
-use super::actions::Action;
+use super::actions::{Action, JobKey, Jobs};
+use super::background::Finished;
 use super::canvas::{CanvasView, Transform};
 use super::command::Command;
-use super::editing::ConflictRead;
-use super::jobs::{Job, JobSummary, Repaint};
+use super::jobs::{JobSummary, Repaint};
 use super::loader::{DEFAULT_CACHE_BYTES, Loader};
 use super::maps::MapsState;
 use super::messages::{Level, Message, Messages};
@@ -28,16 +28,13 @@ use super::predict::ModelState;
 use super::review::ReviewState;
 use super::tools::{ToolKind, Tools};
 use super::train::TrainState;
-use super::transfer::{
-    AddSequenceDialog, InterchangeDialog, NewDatasetDialog, PickFor, SplitDialog,
-};
+use super::transfer::{AddSequenceDialog, InterchangeDialog, NewDatasetDialog, SplitDialog};
 use super::view::{Adjust, MarkerStyle, ViewMode};
 
-/// A dataset being opened in a job.
+/// A dataset being opened in the job [`JobKey::Opening`].
 pub struct Opening {
     pub source: Source,
     pub progress: Arc<Progress>,
-    pub(super) job: Job<Result<Document, String>>,
 }
 
 /// State of the ground-truth overlay.
@@ -128,24 +125,14 @@ pub struct Workbench {
     pub(super) pointer_in_image: Option<Point>,
     pub(super) switch: Option<SwitchTiming>,
     pub(super) proposals: Option<Proposals>,
-    pub(super) proposal_job: Option<Job<Proposals>>,
-    /// A native file dialog open in a job, and what its path is for.
-    pub(super) picker: Option<(PickFor, Job<Option<PathBuf>>)>,
-    /// A save conflict's file being read before its resolution is applied.
-    pub(super) conflict_read: Option<ConflictRead>,
-    /// Save as… writing the dataset into a new folder.
-    pub(super) save_as_job: Option<Job<Result<(usize, PathBuf), String>>>,
+    /// Every background job, under the key of what it is for; each finishes into an action.
+    pub(super) jobs: Jobs,
     pub(super) split_dialog: SplitDialog,
     pub(super) interchange: InterchangeDialog,
     pub(super) new_dataset: NewDatasetDialog,
     pub(super) add_sequence: AddSequenceDialog,
     pub(super) title: String,
     pub(super) pan_grab: bool,
-    /// Datasets replaced by another one, closing in jobs: each waits for its autosave writer
-    /// and removes its lock. The window's close waits for them.
-    pub(super) closing: Vec<Job<()>>,
-    /// The rest of the demo dataset being generated after its first frames are on screen.
-    pub(super) demo_job: Option<Job<Result<crate::annotate::Rescan, String>>>,
 }
 
 impl Workbench {
@@ -158,7 +145,7 @@ impl Workbench {
         let overlay_worker = OverlayWorker::spawn(r2)?;
         let model = ModelState::new(repaint.clone())?;
         let mut app = Self {
-            repaint,
+            repaint: repaint.clone(),
             doc: None,
             opening: None,
             loader,
@@ -194,18 +181,13 @@ impl Workbench {
             pointer_in_image: None,
             switch: None,
             proposals: None,
-            proposal_job: None,
-            picker: None,
-            conflict_read: None,
-            save_as_job: None,
+            jobs: Jobs::new(repaint.clone()),
             split_dialog: SplitDialog::default(),
             interchange: InterchangeDialog::default(),
             new_dataset: NewDatasetDialog::default(),
             add_sequence: AddSequenceDialog::default(),
             title: "stemmark".to_owned(),
             pan_grab: false,
-            closing: Vec::new(),
-            demo_job: None,
         };
         app.open(source);
         Ok(app)
@@ -216,17 +198,21 @@ impl Workbench {
         let progress = Arc::new(Progress::default());
         let thread_progress = Arc::clone(&progress);
         let thread_source = source.clone();
-        let job = Job::spawn("Opening", &self.repaint, move |_| {
-            open_dataset(&thread_source, &thread_progress)
-        });
+        let finished_source = source.clone();
+        let job = self.jobs.spawn(
+            JobKey::Opening,
+            "Opening",
+            move |_| open_dataset(&thread_source, &thread_progress),
+            move |outcome| {
+                Finished::Opened {
+                    source: finished_source,
+                    outcome: outcome.and_then(|r| r).map(Box::new),
+                }
+                .into()
+            },
+        );
         match job {
-            Ok(job) => {
-                self.opening = Some(Opening {
-                    source,
-                    progress,
-                    job,
-                });
-            }
+            Ok(()) => self.opening = Some(Opening { source, progress }),
             Err(e) => self.message(Level::Error, e),
         }
     }
@@ -236,6 +222,11 @@ impl Workbench {
     /// Whether a dataset is being opened (or the demo generated).
     pub fn is_opening(&self) -> bool {
         self.opening.is_some()
+    }
+
+    /// Whether the job `key` runs.
+    pub fn is_running(&self, key: JobKey) -> bool {
+        self.jobs.is_running(key)
     }
 
     /// The opened document.
@@ -396,8 +387,10 @@ impl Workbench {
     /// Writes every edit handed to autosave before the process ends (window closed, or a
     /// termination signal); what could not be written is logged, naming the frames.
     pub fn flush_before_exit(&mut self) {
-        for job in self.closing.drain(..) {
-            if let Err(e) = job.wait() {
+        for closed in self.jobs.wait(|key| matches!(key, JobKey::Closing(_))) {
+            if let Action::Finished(finished) = closed
+                && let Finished::Closed(Err(e)) = *finished
+            {
                 tracing::error!("{e}");
             }
         }
@@ -425,6 +418,10 @@ impl Workbench {
     pub fn ui(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
         self.repaint.set(&ctx);
+        // What the jobs finished into is applied first, so the panels draw their results.
+        while let Some(finished) = self.jobs.next_finished() {
+            self.apply(finished, &ctx);
+        }
         self.poll_background();
         self.handle_dropped_files(&ctx);
         if ctx.input(|i| i.events.contains(&egui::Event::WindowFocused(true)))
@@ -459,11 +456,19 @@ impl Workbench {
         // Dropping the old document flushes its autosave and releases its lock: in a job.
         if let Some(old) = self.doc.take() {
             let name = format!("Closing {}", old.name());
-            match Job::spawn(&name, &self.repaint, move |_| drop(old)) {
-                Ok(job) => self.closing.push(job),
-                Err(e) => self.message(Level::Warning, e),
+            let key = JobKey::Closing(self.jobs.serial());
+            let closing = self.jobs.spawn(
+                key,
+                &name,
+                move |_| drop(old),
+                |outcome| Finished::Closed(outcome).into(),
+            );
+            if let Err(e) = closing {
+                self.message(Level::Warning, e);
             }
         }
+        // What the jobs of the dataset it replaces would bring in is for that dataset.
+        self.jobs.forget(|key| key.of_dataset());
         let notices = doc.notices().to_vec();
         let read_only = doc.read_only.clone();
         self.overlay.sigma_px = self
@@ -484,7 +489,6 @@ impl Workbench {
         self.tools = Tools::new();
         self.texture = None;
         self.proposals = None;
-        self.conflict_read = None;
         self.model.forget_dataset();
         self.review.forget_dataset();
         self.train.forget_dataset();

@@ -1,36 +1,103 @@
-//! What the background work finished since the last UI frame, collected once per frame: the
-//! dataset being opened, autosave's events, the loader, proposals, file dialogs, Save as…, the
-//! rest of the demo, the dialogs' jobs and the model.
+//! What the background work finished: the workbench's own jobs (opening a dataset, file
+//! dialogs, Save as…, proposals, the rest of the demo, a conflict's file, closing a replaced
+//! dataset) end in a [`Finished`] action; autosave's events, the loader and the workers that
+//! keep their own progress are collected once per frame.
 
 use std::path::PathBuf;
 
-use crate::annotate::{Document, Rescan, SaveEvent};
+use crate::annotate::{DiskVersion, Document, FrameKey, Rescan, Resolution, SaveEvent};
 
-use super::app::Workbench;
-use super::jobs::{Job, take_finished};
+use super::actions::JobKey;
+use super::app::{Proposals, Workbench};
 use super::messages::Level;
 use super::opening::Source;
 use super::predict::ModelSource;
 use super::transfer::PickFor;
 
+/// What a background job of the workbench itself ended with (the subsystems' jobs end in their
+/// own actions), applied by [`Workbench::apply_finished`].
+pub enum Finished {
+    /// A dataset was opened, or could not be.
+    Opened {
+        source: Source,
+        outcome: Result<Box<Document>, String>,
+    },
+    /// A file dialog gave a path for `purpose` (or nothing).
+    Picked {
+        purpose: PickFor,
+        outcome: Result<Option<PathBuf>, String>,
+    },
+    /// Save as… wrote this many frames into this folder.
+    SavedAs(Result<(usize, PathBuf), String>),
+    /// Copy from the previous frame found these proposals.
+    Proposals(Result<Proposals, String>),
+    /// A replaced dataset is closed.
+    Closed(Result<(), String>),
+    /// The rest of the demo is on disk, its new frames read.
+    Demo(Result<Rescan, String>),
+    /// A save conflict's file was read: its resolution can be applied.
+    ConflictRead {
+        key: FrameKey,
+        resolution: Resolution,
+        outcome: Result<Option<DiskVersion>, String>,
+    },
+}
+
 impl Workbench {
-    /// Collects what the background work finished since the last frame.
-    pub(super) fn poll_background(&mut self) {
-        if let Some(opening) = &mut self.opening {
-            let what = opening.source.describe();
-            let source = opening.source.clone();
-            if let Some(outcome) = opening.job.finished() {
-                let outcome = outcome.and_then(|r| r);
+    /// Applies what a job ended with.
+    pub(super) fn apply_finished(&mut self, finished: Finished) {
+        match finished {
+            Finished::Opened { source, outcome } => {
                 self.opening = None;
                 match outcome {
                     Ok(doc) => {
-                        self.install(doc);
+                        self.install(*doc);
                         self.complete_demo_if_needed(&source);
                     }
-                    Err(e) => self.message(Level::Error, format!("cannot open {what}: {e}")),
+                    Err(e) => {
+                        let what = source.describe();
+                        self.message(Level::Error, format!("cannot open {what}: {e}"));
+                    }
                 }
             }
+            Finished::Picked { purpose, outcome } => match outcome {
+                Ok(Some(path)) => self.picked(purpose, path),
+                Ok(None) => self.message(
+                    Level::Info,
+                    "Nothing picked (where no file dialog is available, type the path into the \
+                     field, or drop a dataset folder on the window)"
+                        .into(),
+                ),
+                Err(e) => self.message(Level::Error, e),
+            },
+            Finished::SavedAs(Ok((n, target))) => {
+                self.message(
+                    Level::Info,
+                    format!(
+                        "Wrote {n} frames in stemmark's format into {}; opening it",
+                        target.display()
+                    ),
+                );
+                self.open(Source::Path(target));
+            }
+            Finished::Proposals(Ok(proposals)) => self.show_proposals(proposals),
+            Finished::Demo(outcome) => self.demo_completed(outcome),
+            Finished::ConflictRead {
+                key,
+                resolution,
+                outcome,
+            } => self.conflict_file_read(key, resolution, outcome),
+            Finished::Closed(Ok(())) => {}
+            Finished::SavedAs(Err(e)) | Finished::Proposals(Err(e)) | Finished::Closed(Err(e)) => {
+                self.message(Level::Error, e);
+            }
         }
+    }
+
+    /// Collects what the long-lived workers and autosave did since the last frame, and what
+    /// the jobs that keep their own progress (the split export, the training, the model) ended
+    /// with.
+    pub(super) fn poll_background(&mut self) {
         let events = self
             .doc
             .as_mut()
@@ -59,42 +126,6 @@ impl Workbench {
         {
             self.recheck_images(&key, &frame);
         }
-        match take_finished(&mut self.proposal_job) {
-            Some(Ok(proposals)) => self.show_proposals(proposals),
-            Some(Err(e)) => self.message(Level::Error, e),
-            None => {}
-        }
-        self.poll_picker();
-        self.poll_conflict_read();
-        match take_finished(&mut self.save_as_job) {
-            Some(Ok(Ok((n, target)))) => {
-                self.message(
-                    Level::Info,
-                    format!(
-                        "Wrote {n} frames in stemmark's format into {}; opening it",
-                        target.display()
-                    ),
-                );
-                self.open(Source::Path(target));
-            }
-            Some(Ok(Err(e)) | Err(e)) => self.message(Level::Error, e),
-            None => {}
-        }
-        let mut closed = Vec::new();
-        self.closing.retain_mut(|job| match job.finished() {
-            None => true,
-            Some(outcome) => {
-                closed.extend(outcome.err());
-                false
-            }
-        });
-        for e in closed {
-            self.message(Level::Error, e);
-        }
-        self.poll_demo();
-        self.poll_interchange();
-        self.poll_new_dataset();
-        self.poll_add_sequence();
         self.poll_split_export();
         self.poll_model();
         self.poll_training();
@@ -105,7 +136,7 @@ impl Workbench {
         let Source::Demo(dir) = source else {
             return;
         };
-        if !super::opening::demo_incomplete(dir) || self.demo_job.is_some() {
+        if !super::opening::demo_incomplete(dir) || self.jobs.is_running(JobKey::Demo) {
             return;
         }
         let Some(doc) = &self.doc else {
@@ -114,32 +145,31 @@ impl Workbench {
         let dir = dir.clone();
         let root = doc.dataset.root.clone();
         let known = doc.frame_keys();
-        let job = Job::spawn("Generating the demo", &self.repaint, move |progress| {
-            super::opening::complete_demo(&dir, &|done, total| progress.set(done, total))?;
-            // The new frames are read here too, off the UI thread.
-            Rescan::read(&root, &known).map_err(|e| e.to_string())
-        });
+        let job = self.jobs.spawn(
+            JobKey::Demo,
+            "Generating the demo",
+            move |progress| {
+                super::opening::complete_demo(&dir, &|done, total| progress.set(done, total))?;
+                // The new frames are read here too, off the UI thread.
+                Rescan::read(&root, &known).map_err(|e| e.to_string())
+            },
+            |outcome| Finished::Demo(outcome.and_then(|r| r)).into(),
+        );
         match job {
-            Ok(job) => {
+            Ok(()) => {
                 self.message(
                     Level::Info,
                     "The demo's first frames are ready; the other frames and sequences are being \
                      generated (see the status bar) and appear when done"
                         .into(),
                 );
-                self.demo_job = Some(job);
             }
             Err(e) => self.message(Level::Error, e),
         }
     }
 
     /// The rest of the demo is on disk: the document takes in its frames.
-    fn poll_demo(&mut self) {
-        let outcome = match take_finished(&mut self.demo_job) {
-            Some(Ok(outcome)) => outcome,
-            Some(Err(e)) => Err(e),
-            None => return,
-        };
+    fn demo_completed(&mut self, outcome: Result<Rescan, String>) {
         // Only into the demo: the user may have opened another dataset meanwhile.
         let rescanned = outcome.map(|rescan| match self.doc.as_mut() {
             Some(doc) if doc.dataset.root == rescan.root() => doc.take_rescan(rescan),
@@ -166,29 +196,7 @@ impl Workbench {
 
     /// Whether the rest of the demo is still being generated.
     pub fn is_completing_demo(&self) -> bool {
-        self.demo_job.is_some()
-    }
-
-    /// The path a file dialog gave goes where it was asked for.
-    fn poll_picker(&mut self) {
-        let Some((purpose, job)) = &mut self.picker else {
-            return;
-        };
-        let purpose = *purpose;
-        let Some(outcome) = job.finished() else {
-            return;
-        };
-        self.picker = None;
-        match outcome {
-            Ok(Some(path)) => self.picked(purpose, path),
-            Ok(None) => self.message(
-                Level::Info,
-                "Nothing picked (where no file dialog is available, type the path into the \
-                 field, or drop a dataset folder on the window)"
-                    .into(),
-            ),
-            Err(e) => self.message(Level::Error, e),
-        }
+        self.jobs.is_running(JobKey::Demo)
     }
 
     /// Puts a path picked in a file dialog where it was asked for.

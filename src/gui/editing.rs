@@ -12,17 +12,11 @@ use crate::annotate::{
 use crate::dataset::{GeometryKind, Plant};
 use crate::registration::{Shift, estimate_shift};
 
+use super::actions::JobKey;
 use super::app::{Proposals, Workbench};
-use super::jobs::Job;
+use super::background::Finished;
 use super::messages::Level;
 use super::tools::{ToolEffect, ToolKind};
-
-/// A conflict's file being read in a job, and what to do with it once read.
-pub struct ConflictRead {
-    pub key: FrameKey,
-    pub resolution: Resolution,
-    pub job: Job<Option<DiskVersion>>,
-}
 
 /// How a refusal of the editing service reads on the canvas.
 fn refusal(e: &DocumentError) -> String {
@@ -185,7 +179,7 @@ impl Workbench {
         };
         let images = (self.loader.get(&prev_key), self.loader.get(&key));
         let job_key = key.clone();
-        let job = Job::spawn("Copy from previous", &self.repaint, move |_| {
+        let work = move |_: &super::jobs::JobProgress| {
             let shift = match images {
                 (Some(Ok(a)), Some(Ok(b))) if a.size() == b.size() => {
                     let nir_a = a.channel_f32(crate::dataset::Channel::Nir);
@@ -206,10 +200,14 @@ impl Workbench {
                 plants,
                 shift,
             }
-        });
-        match job {
-            Ok(job) => self.proposal_job = Some(job),
-            Err(e) => self.message(Level::Error, e),
+        };
+        let job = self
+            .jobs
+            .spawn(JobKey::Proposals, "Copy from previous", work, |outcome| {
+                Finished::Proposals(outcome).into()
+            });
+        if let Err(e) = job {
+            self.message(Level::Error, e);
         }
     }
 
@@ -269,43 +267,38 @@ impl Workbench {
             doc.resolve_conflict_with(&key, resolution, None);
             return;
         }
-        if self.conflict_read.is_some() {
+        if self.jobs.is_running(JobKey::ConflictRead) {
             return;
         }
         let dataset = doc.dataset.clone();
         let thread_key = key.clone();
-        let job = Job::spawn(
-            &format!("Reading {key} from disk"),
-            &self.repaint,
+        let name = format!("Reading {key} from disk");
+        let job = self.jobs.spawn(
+            JobKey::ConflictRead,
+            &name,
             move |_| DiskVersion::read(&dataset, &thread_key),
-        );
-        match job {
-            Ok(job) => {
-                self.conflict_read = Some(ConflictRead {
+            move |outcome| {
+                Finished::ConflictRead {
                     key,
                     resolution,
-                    job,
-                })
-            }
-            Err(e) => self.message(Level::Error, e),
+                    outcome,
+                }
+                .into()
+            },
+        );
+        if let Err(e) = job {
+            self.message(Level::Error, e);
         }
     }
 
     /// Applies a conflict's resolution once its file is read (if the frame is still in conflict:
     /// another dataset may have been opened meanwhile).
-    pub(super) fn poll_conflict_read(&mut self) {
-        let Some(read) = &mut self.conflict_read else {
-            return;
-        };
-        let Some(outcome) = read.job.finished() else {
-            return;
-        };
-        let Some(ConflictRead {
-            key, resolution, ..
-        }) = self.conflict_read.take()
-        else {
-            return;
-        };
+    pub(super) fn conflict_file_read(
+        &mut self,
+        key: FrameKey,
+        resolution: Resolution,
+        outcome: Result<Option<DiskVersion>, String>,
+    ) {
         match outcome {
             Ok(disk) => {
                 if let Some(doc) = &mut self.doc

@@ -328,6 +328,163 @@ impl<R> Drop for ServingThread<R> {
     }
 }
 
+/// Every background job of the workbench, each under the key of what it is for, and what each
+/// becomes when it ends: the UI polls the registry once per frame and applies the actions the
+/// finished jobs turned into, as it applies the panels' actions. So no job needs a field and a
+/// poll function of its own, and none can be forgotten unpolled. The registry holds at most one
+/// job per key: a newer one replaces the older, whose result is then dropped (its thread runs to
+/// its end unheard). `A` is the action type, `K` the key type.
+pub struct Tasks<K, A> {
+    repaint: Repaint,
+    pending: Vec<(K, Box<dyn Pending<A>>)>,
+    serial: u64,
+}
+
+/// A job and what its result becomes.
+trait Pending<A> {
+    fn listed(&self) -> &Listed;
+    /// The action, once the job ended (`None` while it runs).
+    fn poll(&mut self) -> Option<A>;
+    /// Blocks until the job ends: the action.
+    fn wait(self: Box<Self>) -> A;
+}
+
+struct Finishing<T, F> {
+    job: Job<T>,
+    finish: Option<F>,
+}
+
+impl<T, A, F: FnOnce(Result<T, String>) -> A> Pending<A> for Finishing<T, F> {
+    fn listed(&self) -> &Listed {
+        &self.job.listed
+    }
+
+    fn poll(&mut self) -> Option<A> {
+        let outcome = self.job.finished()?;
+        self.finish.take().map(|finish| finish(outcome))
+    }
+
+    fn wait(self: Box<Self>) -> A {
+        let Self { job, finish } = *self;
+        let outcome = job.wait();
+        // `finish` is taken only by `poll`, which removes the job from the registry.
+        let finish = finish.unwrap_or_else(|| unreachable!("a job is finished once"));
+        finish(outcome)
+    }
+}
+
+impl<K: Copy + PartialEq, A> Tasks<K, A> {
+    /// An empty registry whose jobs wake the UI through `repaint` and are listed in its
+    /// registry.
+    pub fn new(repaint: Repaint) -> Self {
+        Self {
+            repaint,
+            pending: Vec::new(),
+            serial: 0,
+        }
+    }
+
+    /// The handle that wakes the UI (for workers started outside the registry).
+    pub fn repaint(&self) -> &Repaint {
+        &self.repaint
+    }
+
+    /// Starts `work` as the job `key`, named `name` in the status bar; its result (or how its
+    /// thread died) becomes `finish`'s action once it ends. A job of the same key is replaced.
+    /// The error is the message for the user when no thread could be started.
+    pub fn spawn<T: Send + 'static>(
+        &mut self,
+        key: K,
+        name: &str,
+        work: impl FnOnce(&JobProgress) -> T + Send + 'static,
+        finish: impl FnOnce(Result<T, String>) -> A + 'static,
+    ) -> Result<(), String>
+    where
+        A: 'static,
+    {
+        let job = Job::spawn(name, &self.repaint, work)?;
+        self.forget(|k| *k == key);
+        let finishing = Finishing {
+            job,
+            finish: Some(finish),
+        };
+        self.pending.push((key, Box::new(finishing)));
+        Ok(())
+    }
+
+    /// A number not given before, for keys of jobs that run side by side.
+    pub fn serial(&mut self) -> u64 {
+        self.serial += 1;
+        self.serial
+    }
+
+    /// Whether the job `key` runs.
+    pub fn is_running(&self, key: K) -> bool {
+        self.pending.iter().any(|(k, _)| *k == key)
+    }
+
+    /// Whether any job whose key `matches` runs.
+    pub fn any_running(&self, matches: impl Fn(&K) -> bool) -> bool {
+        self.pending.iter().any(|(k, _)| matches(k))
+    }
+
+    /// The progress of the job `key`, while it runs.
+    pub fn progress(&self, key: K) -> Option<&JobProgress> {
+        self.find(key).map(|listed| &*listed.progress)
+    }
+
+    /// How long the job `key` has run.
+    pub fn elapsed_secs(&self, key: K) -> Option<f64> {
+        self.find(key)
+            .map(|listed| listed.started.elapsed().as_secs_f64())
+    }
+
+    /// Asks the job `key` to stop at its next check; its result still comes in.
+    pub fn cancel(&self, key: K) {
+        if let Some(listed) = self.find(key) {
+            listed.progress.cancel.store(true, Ordering::Relaxed);
+        }
+    }
+
+    /// Drops the jobs whose key `matches`: their results will not be applied.
+    pub fn forget(&mut self, matches: impl Fn(&K) -> bool) {
+        self.pending.retain(|(k, _)| !matches(k));
+    }
+
+    /// The action of a job that ended, the oldest first; `None` when none has. The UI applies
+    /// each before it asks for the next, so what one does (forgetting the jobs of a dataset
+    /// that another replaced) holds for the next.
+    pub fn next_finished(&mut self) -> Option<A> {
+        let (i, action) = self
+            .pending
+            .iter_mut()
+            .enumerate()
+            .find_map(|(i, (_, pending))| pending.poll().map(|action| (i, action)))?;
+        self.pending.remove(i);
+        Some(action)
+    }
+
+    /// Waits for every job whose key `matches` (the close of the window, which must not leave
+    /// work half done): their actions.
+    pub fn wait(&mut self, matches: impl Fn(&K) -> bool) -> Vec<A> {
+        let (waited, kept): (Vec<_>, Vec<_>) = std::mem::take(&mut self.pending)
+            .into_iter()
+            .partition(|(k, _)| matches(k));
+        self.pending = kept;
+        waited
+            .into_iter()
+            .map(|(_, pending)| pending.wait())
+            .collect()
+    }
+
+    fn find(&self, key: K) -> Option<&Listed> {
+        self.pending
+            .iter()
+            .find(|(k, _)| *k == key)
+            .map(|(_, pending)| pending.listed())
+    }
+}
+
 /// Polls the job in `slot`: its result when done, the message when its thread died (the slot is
 /// emptied in both cases), `None` while it runs or when there is no job.
 pub fn take_finished<T>(slot: &mut Option<Job<T>>) -> Option<Result<T, String>> {

@@ -41,6 +41,7 @@ pub mod view;
 
 use std::path::PathBuf;
 
+pub use actions::JobKey;
 pub use app::Workbench;
 pub use command::Command;
 pub use opening::Source;

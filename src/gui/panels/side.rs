@@ -6,7 +6,7 @@ use egui::{Color32, RichText};
 use crate::annotate::{Edit, Resolution};
 use crate::dataset::GeometryKind;
 
-use super::super::actions::{Action, Setting};
+use super::super::actions::{Action, JobKey, Setting};
 use super::super::app::Workbench;
 use super::super::command::Command;
 use super::super::messages::count;
@@ -209,7 +209,7 @@ fn selection_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
 
 fn proposals_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     let Some(proposals) = &app.proposals else {
-        if app.proposal_job.is_some() {
+        if app.is_running(JobKey::Proposals) {
             ui.label("Estimating the shift from the previous frame…");
         }
         return;
@@ -249,7 +249,7 @@ fn conflicts_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
     }
     ui.heading(RichText::new("Changed on disk").color(theme::ERROR_TEXT));
     // One resolution at a time: the file of the one chosen is being read.
-    let reading = app.conflict_read.is_some();
+    let reading = app.is_running(JobKey::ConflictRead);
     for key in conflicts {
         ui.label(format!("{key} was changed by another program"));
         ui.add_enabled_ui(!reading, |ui| {

@@ -12,12 +12,11 @@ use crate::ingest::{
     parse_channel_map, plan_sequence,
 };
 
-use super::super::actions::Action;
+use super::super::actions::{Action, JobKey};
 use super::super::app::Workbench;
-use super::super::jobs::{Job, take_finished};
 use super::super::messages::{Level, count};
 use super::new_dataset::{field_ui, path_ui};
-use super::{OwnImagesStep, PathField, PickFor, dialog_origin, outcome_ui};
+use super::{OwnImagesStep, PathField, PickFor, TransferDone, dialog_origin, outcome_ui};
 
 /// Where the frames come from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -55,7 +54,6 @@ pub struct AddSequenceDialog {
     /// The last pairing planned; Add writes it while the fields still ask for it.
     pub plan: Option<SequencePlan>,
     pub outcome: Option<(Level, String)>,
-    pub job: Option<Job<SequenceJob>>,
 }
 
 impl Default for AddSequenceDialog {
@@ -74,7 +72,6 @@ impl Default for AddSequenceDialog {
             transfer: Transfer::Auto,
             plan: None,
             outcome: None,
-            job: None,
         }
     }
 }
@@ -87,10 +84,6 @@ fn typed_path(text: &str) -> Option<PathBuf> {
 }
 
 impl AddSequenceDialog {
-    pub fn is_running(&self) -> bool {
-        self.job.is_some()
-    }
-
     /// The request the fields describe; the error says which field is wrong.
     pub fn request(&self) -> Result<SequenceRequest, String> {
         let id = self.id.trim();
@@ -191,7 +184,7 @@ impl Workbench {
 
     /// Pairs and checks the folders in a job; nothing is written.
     fn plan_new_sequence(&mut self) {
-        if self.add_sequence.job.is_some() {
+        if self.jobs.is_running(JobKey::AddSequence) {
             return;
         }
         let Some(doc) = &self.doc else {
@@ -207,17 +200,16 @@ impl Workbench {
             }
         };
         self.add_sequence.plan = None;
-        let job = Job::spawn("Pair images", &self.repaint, move |_| {
+        self.start_sequence_job("Pair images", move || {
             SequenceJob::Planned(
                 plan_sequence(&root, &request).map_err(|e| format!("Not paired: {e}")),
             )
         });
-        self.start_sequence_job(job);
     }
 
     /// Writes the planned sequence in a job.
     fn add_planned_sequence(&mut self) {
-        if self.add_sequence.job.is_some() {
+        if self.jobs.is_running(JobKey::AddSequence) {
             return;
         }
         let Some(plan) = self.add_sequence.current_plan().cloned() else {
@@ -238,7 +230,7 @@ impl Workbench {
                 return;
             }
         };
-        let job = Job::spawn("Add sequence", &self.repaint, move |_| {
+        self.start_sequence_job("Add sequence", move || {
             let added = add_sequence(&plan).map_err(|e| format!("Not added: {e}"));
             // The document's new frames are read here too, off the UI thread.
             SequenceJob::Added(added.and_then(|added| {
@@ -247,27 +239,32 @@ impl Workbench {
                     .map_err(|e| format!("Added, but the dataset did not open again: {e}"))
             }))
         });
-        self.start_sequence_job(job);
     }
 
-    fn start_sequence_job(&mut self, job: Result<Job<SequenceJob>, String>) {
+    fn start_sequence_job(
+        &mut self,
+        name: &str,
+        work: impl FnOnce() -> SequenceJob + Send + 'static,
+    ) {
+        let job = self.jobs.spawn(
+            JobKey::AddSequence,
+            name,
+            move |_| work(),
+            |outcome| Action::Transfer(TransferDone::AddSequence(outcome.map(Box::new))),
+        );
         match job {
-            Ok(job) => {
-                self.add_sequence.outcome = None;
-                self.add_sequence.job = Some(job);
-            }
+            Ok(()) => self.add_sequence.outcome = None,
             Err(e) => self.add_sequence_outcome(Err(e)),
         }
     }
 
     /// A finished pairing is shown; a written sequence joins the document and its first frame
     /// is shown.
-    pub(in crate::gui) fn poll_add_sequence(&mut self) {
-        let outcome = match take_finished(&mut self.add_sequence.job) {
-            None => return,
-            Some(Err(died)) => Err(died),
-            Some(Ok(SequenceJob::Planned(Err(e)) | SequenceJob::Added(Err(e)))) => Err(e),
-            Some(Ok(SequenceJob::Planned(Ok(plan)))) => {
+    pub(super) fn sequence_job_done(&mut self, done: Result<SequenceJob, String>) {
+        let outcome = match done {
+            Err(died) => Err(died),
+            Ok(SequenceJob::Planned(Err(e)) | SequenceJob::Added(Err(e))) => Err(e),
+            Ok(SequenceJob::Planned(Ok(plan))) => {
                 let text = format!(
                     "{} paired; nothing is written until Add",
                     count(plan.frames.len(), "frame", "frames")
@@ -275,9 +272,7 @@ impl Workbench {
                 self.add_sequence.plan = Some(plan);
                 Ok(text)
             }
-            Some(Ok(SequenceJob::Added(Ok((added, rescan))))) => {
-                self.show_added_sequence(&added, rescan)
-            }
+            Ok(SequenceJob::Added(Ok((added, rescan)))) => self.show_added_sequence(&added, rescan),
         };
         self.add_sequence_outcome(outcome);
     }
@@ -379,6 +374,7 @@ fn plan_ui(ui: &mut egui::Ui, plan: &SequencePlan) {
 pub(super) fn ui(
     dialog: &mut AddSequenceDialog,
     doc: Option<&Document>,
+    running: bool,
     ui: &mut egui::Ui,
     out: &mut Vec<Action>,
 ) {
@@ -440,7 +436,6 @@ pub(super) fn ui(
                 ui.radio_value(&mut d.transfer, Transfer::Link, "Link only");
                 ui.radio_value(&mut d.transfer, Transfer::Copy, "Copy");
             });
-            let running = d.job.is_some();
             let current = d.current_plan().is_some();
             ui.horizontal(|ui| {
                 if ui

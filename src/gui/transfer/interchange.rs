@@ -13,11 +13,10 @@ use crate::interop::{
     prepare_import_with, read_annotations_with, write_sequences,
 };
 
-use super::super::actions::Action;
+use super::super::actions::{Action, JobKey};
 use super::super::app::Workbench;
-use super::super::jobs::{Job, take_finished};
 use super::super::messages::{Level, count};
-use super::{PickFor, dialog_origin, outcome_ui};
+use super::{PickFor, TransferDone, dialog_origin, outcome_ui};
 
 /// Import or export of annotations.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -44,14 +43,6 @@ pub struct InterchangeDialog {
     pub left_out: Vec<ShapeNote>,
     pub changed: Vec<ShapeNote>,
     pub outcome: Option<(Level, String)>,
-    /// The import or export running now.
-    pub job: Option<Job<Transfer>>,
-}
-
-impl InterchangeDialog {
-    pub fn is_running(&self) -> bool {
-        self.job.is_some()
-    }
 }
 
 impl Default for InterchangeDialog {
@@ -68,7 +59,6 @@ impl Default for InterchangeDialog {
             left_out: Vec::new(),
             changed: Vec::new(),
             outcome: None,
-            job: None,
         }
     }
 }
@@ -103,7 +93,7 @@ impl Workbench {
             self.interchange_outcome(Err("Choose a file or folder first".to_owned()));
             return;
         }
-        if self.interchange.job.is_some() {
+        if self.jobs.is_running(JobKey::Interchange) {
             return;
         }
         let Some(doc) = &self.doc else { return };
@@ -123,42 +113,49 @@ impl Workbench {
             return;
         }
         let snapshot = doc.snapshot();
+        let finish = |outcome| Action::Transfer(TransferDone::Interchange(outcome));
         let job = match mode {
-            InterchangeMode::Export => Job::spawn("Export annotations", &self.repaint, move |_| {
-                Transfer::Exported(export_annotations(&snapshot, format, &path))
-            }),
-            InterchangeMode::Import => Job::spawn("Import annotations", &self.repaint, move |_| {
-                let read = Read {
-                    format,
-                    overwrite,
-                    sequence: sequence.as_deref(),
-                    options: &options,
-                };
-                let prepared = prepare(&snapshot, &read, &path);
-                Transfer::Read {
-                    input: path,
-                    prepared,
-                }
-            }),
+            InterchangeMode::Export => self.jobs.spawn(
+                JobKey::Interchange,
+                "Export annotations",
+                move |_| Transfer::Exported(export_annotations(&snapshot, format, &path)),
+                finish,
+            ),
+            InterchangeMode::Import => self.jobs.spawn(
+                JobKey::Interchange,
+                "Import annotations",
+                move |_| {
+                    let read = Read {
+                        format,
+                        overwrite,
+                        sequence: sequence.as_deref(),
+                        options: &options,
+                    };
+                    let prepared = prepare(&snapshot, &read, &path);
+                    Transfer::Read {
+                        input: path,
+                        prepared,
+                    }
+                },
+                finish,
+            ),
         };
         match job {
-            Ok(job) => {
+            Ok(()) => {
                 self.interchange.outcome = None;
                 self.interchange.left_out.clear();
                 self.interchange.changed.clear();
-                self.interchange.job = Some(job);
             }
             Err(e) => self.interchange_outcome(Err(e)),
         }
     }
 
-    /// Collects a finished import or export; an import's frames go into the editing service.
-    pub(in crate::gui) fn poll_interchange(&mut self) {
-        let outcome = match take_finished(&mut self.interchange.job) {
-            None => return,
-            Some(Err(died)) => Err(died),
-            Some(Ok(Transfer::Exported(result))) => result,
-            Some(Ok(Transfer::Read { input, prepared })) => {
+    /// A finished import or export; an import's frames go into the editing service.
+    pub(super) fn interchange_done(&mut self, done: Result<Transfer, String>) {
+        let outcome = match done {
+            Err(died) => Err(died),
+            Ok(Transfer::Exported(result)) => result,
+            Ok(Transfer::Read { input, prepared }) => {
                 prepared.and_then(|prepared| self.import_prepared(prepared, &input))
             }
         };
@@ -354,7 +351,12 @@ fn prepare(snapshot: &Snapshot, how: &Read<'_>, input: &Path) -> Result<Prepared
     Ok(prepared)
 }
 
-pub(super) fn ui(dialog: &mut InterchangeDialog, ui: &mut egui::Ui, out: &mut Vec<Action>) {
+pub(super) fn ui(
+    dialog: &mut InterchangeDialog,
+    running: bool,
+    ui: &mut egui::Ui,
+    out: &mut Vec<Action>,
+) {
     let mut open = dialog.open;
     let mut run = false;
     let mut pick: Option<bool> = None;
@@ -425,8 +427,12 @@ pub(super) fn ui(dialog: &mut InterchangeDialog, ui: &mut egui::Ui, out: &mut Ve
                 InterchangeMode::Export => "Export",
             };
             ui.horizontal(|ui| {
-                if ui.button(format!("{action} now")).clicked() {
+                let button = egui::Button::new(format!("{action} now"));
+                if ui.add_enabled(!running, button).clicked() {
                     run = true;
+                }
+                if running {
+                    ui.spinner();
                 }
             });
             outcome_ui(ui, d.outcome.as_ref());

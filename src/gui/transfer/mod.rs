@@ -20,6 +20,9 @@ pub use interchange::{InterchangeDialog, InterchangeMode};
 pub use new_dataset::NewDatasetDialog;
 pub use split_export::{PlanPreview, SplitDialog, SplitPreview};
 
+use std::path::PathBuf;
+
+use super::actions::JobKey;
 use super::app::Workbench;
 use super::messages::Level;
 
@@ -60,6 +63,16 @@ pub enum OwnImagesStep {
     AddSequence,
 }
 
+/// What a transfer dialog's job ended with, applied by [`Workbench::apply_transfer`].
+pub enum TransferDone {
+    /// The interchange dialog's import (read and checked, to go into the frames) or export.
+    Interchange(Result<interchange::Transfer, String>),
+    /// The new dataset's folder, written.
+    NewDataset(Result<PathBuf, String>),
+    /// Add sequence…'s pairing, or the sequence written.
+    AddSequence(Result<Box<add_sequence::SequenceJob>, String>),
+}
+
 /// Bytes for people: 3.6 GB, 512 MB, 20 kB.
 pub fn human_bytes(bytes: u64) -> String {
     let b = bytes as f64;
@@ -73,6 +86,15 @@ pub fn human_bytes(bytes: u64) -> String {
 }
 
 impl Workbench {
+    /// Applies what a transfer dialog's job ended with.
+    pub(in crate::gui) fn apply_transfer(&mut self, done: TransferDone) {
+        match done {
+            TransferDone::Interchange(done) => self.interchange_done(done),
+            TransferDone::NewDataset(created) => self.new_dataset_created(created),
+            TransferDone::AddSequence(done) => self.sequence_job_done(done.map(|done| *done)),
+        }
+    }
+
     /// Brings the open dialogs up to date before they are drawn: the split dialog follows the
     /// open dataset and its preview the settings.
     pub(in crate::gui) fn update_dialogs(&mut self) {
@@ -89,17 +111,21 @@ impl Workbench {
 /// Draws the dialogs that are open: each changes only its own form and pushes the rest.
 pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     let out = &mut app.actions;
+    let jobs = &app.jobs;
     if app.split_dialog.open {
         split_export::ui(&mut app.split_dialog, app.doc.as_ref(), ui, out);
     }
     if app.interchange.open {
-        interchange::ui(&mut app.interchange, ui, out);
+        let running = jobs.is_running(JobKey::Interchange);
+        interchange::ui(&mut app.interchange, running, ui, out);
     }
     if app.new_dataset.open {
-        new_dataset::ui(&mut app.new_dataset, ui, out);
+        let running = jobs.is_running(JobKey::NewDataset);
+        new_dataset::ui(&mut app.new_dataset, running, ui, out);
     }
     if app.add_sequence.open {
-        add_sequence::ui(&mut app.add_sequence, app.doc.as_ref(), ui, out);
+        let running = jobs.is_running(JobKey::AddSequence);
+        add_sequence::ui(&mut app.add_sequence, app.doc.as_ref(), running, ui, out);
     }
 }
 

@@ -7,12 +7,11 @@ use std::path::PathBuf;
 use crate::dataset::{Camera, GeometryKind};
 use crate::ingest::{IngestError, NewDataset, create_dataset, parse_classes};
 
-use super::super::actions::Action;
+use super::super::actions::{Action, JobKey};
 use super::super::app::Workbench;
-use super::super::jobs::{Job, take_finished};
 use super::super::messages::Level;
 use super::super::opening::Source;
-use super::{OwnImagesStep, PathField, PickFor, dialog_origin, outcome_ui};
+use super::{OwnImagesStep, PathField, PickFor, TransferDone, dialog_origin, outcome_ui};
 
 /// State of the "New dataset…" dialog; the fields hold what the user typed.
 pub struct NewDatasetDialog {
@@ -34,8 +33,6 @@ pub struct NewDatasetDialog {
     pub cx_px: String,
     pub cy_px: String,
     pub outcome: Option<(Level, String)>,
-    /// Writing `dataset.json`; gives the new dataset's folder.
-    pub job: Option<Job<Result<PathBuf, String>>>,
 }
 
 impl Default for NewDatasetDialog {
@@ -53,7 +50,6 @@ impl Default for NewDatasetDialog {
             cx_px: String::new(),
             cy_px: String::new(),
             outcome: None,
-            job: None,
         }
     }
 }
@@ -87,10 +83,6 @@ pub(super) fn optional_number(text: &str, field: &str) -> Result<Option<f64>, St
 }
 
 impl NewDatasetDialog {
-    pub fn is_running(&self) -> bool {
-        self.job.is_some()
-    }
-
     /// The folder and what to write into it, from the fields; the error says which field is
     /// wrong.
     pub fn request(&self) -> Result<(PathBuf, NewDataset), String> {
@@ -153,9 +145,9 @@ impl Workbench {
         &mut self.new_dataset
     }
 
-    /// Writes the dialog's dataset in a job; [`Self::poll_new_dataset`] opens it.
+    /// Writes the dialog's dataset in a job; [`Self::new_dataset_created`] opens it.
     pub(in crate::gui) fn create_new_dataset(&mut self) {
-        if self.new_dataset.job.is_some() {
+        if self.jobs.is_running(JobKey::NewDataset) {
             return;
         }
         let (root, request) = match self.new_dataset.request() {
@@ -165,33 +157,34 @@ impl Workbench {
                 return;
             }
         };
-        let job = Job::spawn("Create dataset", &self.repaint, move |_| {
-            create_dataset(&root, &request)
-                .map(|dataset| dataset.root)
-                .map_err(|e| match e {
-                    IngestError::DatasetExists { what, path } => format!(
-                        "Not created: a dataset exists already here ({what}); open it with Open \
-                         dataset… and add sequences with Add sequence…: {}",
-                        path.display()
-                    ),
-                    other => format!("Not created: {other}"),
-                })
-        });
+        let job = self.jobs.spawn(
+            JobKey::NewDataset,
+            "Create dataset",
+            move |_| {
+                create_dataset(&root, &request)
+                    .map(|dataset| dataset.root)
+                    .map_err(|e| match e {
+                        IngestError::DatasetExists { what, path } => format!(
+                            "Not created: a dataset exists already here ({what}); open it with \
+                             Open dataset… and add sequences with Add sequence…: {}",
+                            path.display()
+                        ),
+                        other => format!("Not created: {other}"),
+                    })
+            },
+            |outcome| Action::Transfer(TransferDone::NewDataset(outcome.and_then(|r| r))),
+        );
         match job {
-            Ok(job) => {
-                self.new_dataset.outcome = None;
-                self.new_dataset.job = Some(job);
-            }
+            Ok(()) => self.new_dataset.outcome = None,
             Err(e) => self.new_dataset_outcome(Err(e)),
         }
     }
 
     /// The dataset is written: it is opened, and the dialog closes.
-    pub(in crate::gui) fn poll_new_dataset(&mut self) {
-        let root = match take_finished(&mut self.new_dataset.job) {
-            None => return,
-            Some(Ok(Ok(root))) => root,
-            Some(Ok(Err(e)) | Err(e)) => {
+    pub(super) fn new_dataset_created(&mut self, created: Result<PathBuf, String>) {
+        let root = match created {
+            Ok(root) => root,
+            Err(e) => {
                 self.new_dataset_outcome(Err(e));
                 return;
             }
@@ -248,7 +241,12 @@ pub(super) fn path_ui(
     .inner
 }
 
-pub(super) fn ui(dialog: &mut NewDatasetDialog, ui: &mut egui::Ui, out: &mut Vec<Action>) {
+pub(super) fn ui(
+    dialog: &mut NewDatasetDialog,
+    running: bool,
+    ui: &mut egui::Ui,
+    out: &mut Vec<Action>,
+) {
     let mut open = dialog.open;
     let mut create = false;
     let mut pick = false;
@@ -328,7 +326,6 @@ pub(super) fn ui(dialog: &mut NewDatasetDialog, ui: &mut egui::Ui, out: &mut Vec
                 });
             }
             ui.horizontal(|ui| {
-                let running = d.job.is_some();
                 if ui
                     .add_enabled(!running, egui::Button::new("Create"))
                     .clicked()
