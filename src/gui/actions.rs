@@ -76,6 +76,8 @@ pub enum Action {
     Set(Setting),
     /// What a background job of the workbench itself ended with.
     Finished(Box<Finished>),
+    /// What a review job ended with.
+    ReviewDone(super::review::ReviewDone),
     /// What a transfer dialog's job ended with.
     Transfer(super::transfer::TransferDone),
 }
@@ -226,6 +228,7 @@ impl Workbench {
             Action::Set(setting) => self.apply_setting(setting),
             Action::Finished(finished) => self.apply_finished(*finished),
             Action::Transfer(done) => self.apply_transfer(done),
+            Action::ReviewDone(done) => self.apply_review_done(done),
         }
     }
 

@@ -446,9 +446,20 @@ impl<K: Copy + PartialEq, A> Tasks<K, A> {
         }
     }
 
-    /// Drops the jobs whose key `matches`: their results will not be applied.
+    /// Drops the jobs whose key `matches`, asking them to stop: their results will not be
+    /// applied.
     pub fn forget(&mut self, matches: impl Fn(&K) -> bool) {
-        self.pending.retain(|(k, _)| !matches(k));
+        self.pending.retain(|(k, pending)| {
+            let forgotten = matches(k);
+            if forgotten {
+                pending
+                    .listed()
+                    .progress
+                    .cancel
+                    .store(true, Ordering::Relaxed);
+            }
+            !forgotten
+        });
     }
 
     /// The action of a job that ended, the oldest first; `None` when none has. The UI applies

@@ -17,7 +17,6 @@ impl Workbench {
     /// Sets the thresholds of a newly opened dataset, and recomputes what is stale. Called once
     /// per UI frame, after the actions.
     pub(in crate::gui) fn update_review(&mut self, ctx: &egui::Context) {
-        self.poll_review_folder();
         let Some(doc) = &self.doc else {
             return;
         };

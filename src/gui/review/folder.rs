@@ -8,9 +8,10 @@ use std::path::{Path, PathBuf};
 use crate::annotate::FrameKey;
 use crate::dataset::{Dataset, ScoredSep};
 
+use super::super::actions::JobKey;
 use super::super::app::Workbench;
-use super::super::jobs::{Job, take_finished};
 use super::super::messages::Level;
+use super::ReviewDone;
 use super::SourceChoice;
 
 /// The predictions of one folder, by frame.
@@ -113,11 +114,14 @@ impl Workbench {
             return;
         };
         let dataset = doc.dataset.clone();
-        match Job::spawn("Reading predictions", &self.repaint, move |_| {
-            read(&dataset, &dir)
-        }) {
-            Ok(job) => self.review.folder_job = Some(job),
-            Err(e) => self.message(Level::Error, e),
+        let job = self.jobs.spawn(
+            JobKey::ReviewFolder,
+            "Reading predictions",
+            move |_| read(&dataset, &dir),
+            |outcome| ReviewDone::Folder(outcome.and_then(|r| r).map(Box::new)).into(),
+        );
+        if let Err(e) = job {
+            self.message(Level::Error, e);
         }
     }
 
@@ -128,20 +132,26 @@ impl Workbench {
             return;
         };
         let dataset = doc.dataset.clone();
-        match Job::spawn("Reading predictions", &self.repaint, move |_| {
-            read(&dataset, &dir).map(|mut set| {
-                set.name = name;
-                set
-            })
-        }) {
-            Ok(job) => self.review.compare_job = Some(job),
-            Err(e) => self.message(Level::Error, e),
+        let job = self.jobs.spawn(
+            JobKey::CompareFolder,
+            "Reading predictions",
+            move |_| {
+                read(&dataset, &dir).map(|mut set| {
+                    set.name = name;
+                    set
+                })
+            },
+            |outcome| ReviewDone::CompareFolder(outcome.and_then(|r| r).map(Box::new)).into(),
+        );
+        if let Err(e) = job {
+            self.message(Level::Error, e);
         }
     }
 
-    pub(super) fn poll_review_folder(&mut self) {
-        match take_finished(&mut self.review.compare_job) {
-            Some(Ok(Ok(set))) => {
+    /// A predictions folder to compare with is read.
+    pub(super) fn compare_folder_read(&mut self, outcome: Result<PredictionSet, String>) {
+        match outcome {
+            Ok(set) => {
                 let text = format!(
                     "Comparing with {} ({} predictions files)",
                     set.name,
@@ -152,11 +162,14 @@ impl Workbench {
                 self.review.compare = Some(SourceChoice::Folder(self.review.folders.len() - 1));
                 self.message(Level::Info, text);
             }
-            Some(Ok(Err(e)) | Err(e)) => self.message(Level::Error, e),
-            None => {}
+            Err(e) => self.message(Level::Error, e),
         }
-        match take_finished(&mut self.review.folder_job) {
-            Some(Ok(Ok(set))) => {
+    }
+
+    /// A predictions folder to review is read.
+    pub(super) fn folder_read(&mut self, outcome: Result<PredictionSet, String>) {
+        match outcome {
+            Ok(set) => {
                 let text = format!(
                     "Read {} predictions files from {}",
                     set.seps.len(),
@@ -168,8 +181,7 @@ impl Workbench {
                 self.review.open = true;
                 self.message(Level::Info, text);
             }
-            Some(Ok(Err(e)) | Err(e)) => self.message(Level::Error, e),
-            None => {}
+            Err(e) => self.message(Level::Error, e),
         }
     }
 }

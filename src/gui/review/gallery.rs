@@ -15,11 +15,13 @@ use std::sync::mpsc;
 use egui::{ColorImage, RichText, TextureHandle, TextureOptions};
 
 use super::super::actions::Action;
+use super::super::actions::JobKey;
 use super::super::app::Workbench;
-use super::super::jobs::{Job, take_finished};
+use super::super::jobs::JobProgress;
 use super::super::messages::Level;
 use super::super::theme;
 use super::super::view::Adjust;
+use super::ReviewDone;
 use super::{ErrorRef, ReviewAction};
 use crate::dataset::{Frame, load_frame_image};
 use crate::geometry::Point;
@@ -54,23 +56,17 @@ pub struct Gallery {
     sequence: Option<(usize, u64)>,
     /// Crops asked for and not answered yet.
     pending: HashSet<CropKey>,
-    job: Option<Job<()>>,
     results: Option<mpsc::Receiver<(CropKey, ColorImage)>>,
 }
 
 impl Gallery {
+    /// Forgets the crops (the job that cuts them is forgotten by the caller, or stops at its
+    /// next crop, which has nowhere to go).
     pub fn forget(&mut self) {
-        if let Some(job) = &self.job {
-            job.cancel();
-        }
         *self = Self {
             open: self.open,
             ..Self::default()
         };
-    }
-
-    pub fn job(&self) -> Option<&Job<()>> {
-        self.job.as_ref()
     }
 
     /// Whether every crop asked for is cut.
@@ -132,14 +128,6 @@ impl Workbench {
                 self.review.gallery.crops.insert(key, texture);
             }
         }
-        match take_finished(&mut self.review.gallery.job) {
-            Some(Err(e)) => self.message(Level::Error, format!("Error gallery: {e}")),
-            Some(Ok(())) => {
-                self.review.gallery.results = None;
-                self.review.gallery.pending.clear();
-            }
-            None => {}
-        }
         if !(self.review.open && self.review.gallery.open) {
             return;
         }
@@ -147,9 +135,10 @@ impl Workbench {
         let sequence = (self.current.0, doc.revision());
         if self.review.gallery.sequence.map(|s| s.0) != Some(sequence.0) {
             self.review.gallery.forget();
+            self.jobs.forget(|key| *key == JobKey::Gallery);
             self.review.gallery.sequence = Some(sequence);
         }
-        if self.review.gallery.job.is_some() {
+        if self.jobs.is_running(JobKey::Gallery) {
             return;
         }
         let missing: Vec<ErrorRef> = self
@@ -177,7 +166,7 @@ impl Workbench {
         work.sort_by_key(|(_, errors)| errors.first().map(|e| e.frame));
         let (tx, rx) = mpsc::channel();
         let total = work.len();
-        let job = Job::spawn("Error gallery", &self.repaint, move |progress| {
+        let work = move |progress: &JobProgress| {
             for (done, (frame, errors)) in work.into_iter().enumerate() {
                 if progress.is_cancelled() {
                     return;
@@ -196,14 +185,29 @@ impl Workbench {
                     }
                 }
             }
-        });
+        };
+        let job = self
+            .jobs
+            .spawn(JobKey::Gallery, "Error gallery", work, |outcome| {
+                ReviewDone::Gallery(outcome).into()
+            });
         match job {
-            Ok(job) => {
+            Ok(()) => {
                 self.review.gallery.pending = missing.iter().map(crop_key).collect();
-                self.review.gallery.job = Some(job);
                 self.review.gallery.results = Some(rx);
             }
             Err(e) => self.message(Level::Error, e),
+        }
+    }
+
+    /// The gallery's job cut every crop it was asked for (they came in as it cut them).
+    pub(super) fn gallery_done(&mut self, outcome: Result<(), String>) {
+        match outcome {
+            Err(e) => self.message(Level::Error, format!("Error gallery: {e}")),
+            Ok(()) => {
+                self.review.gallery.results = None;
+                self.review.gallery.pending.clear();
+            }
         }
     }
 }
@@ -232,9 +236,9 @@ pub(in crate::gui) fn gallery_window(app: &Workbench, ui: &mut egui::Ui, out: &m
                 "{fp} false positives (best scored first), then {} false negatives",
                 errors.len() - fp
             ));
-            if let Some(job) = app.review.gallery.job() {
+            if let Some(progress) = app.jobs.progress(JobKey::Gallery) {
                 ui.spinner();
-                let (done, total) = job.progress().done_total();
+                let (done, total) = progress.done_total();
                 ui.label(format!("cutting crops: frame {done} of {total}"));
             }
         });

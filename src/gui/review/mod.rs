@@ -30,8 +30,8 @@ use crate::dataset::ScoredSep;
 use crate::evaluation::{Evaluation, FrameCounts, FrameInput, Outcome, Review};
 use crate::geometry::Point;
 
+use super::actions::JobKey;
 use super::app::Workbench;
-use super::jobs::Job;
 
 pub(super) use canvas::paint_review;
 pub use compare::Comparison;
@@ -42,7 +42,7 @@ pub use gallery::{CROP_PX, Gallery, gallery_label, maybe_missed};
 pub use maps::{MapChoice, ReviewMap, colorize_difference, difference_colour};
 pub(super) use overlays::paint_review_map;
 pub(super) use panel::review_panel;
-pub use sources::{CompareCandidate, RECENT_KEPT, ReviewAction, list_candidates};
+pub use sources::{CompareCandidate, RECENT_KEPT, ReviewAction, ReviewDone, list_candidates};
 
 /// Which predictions the review shows.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -196,9 +196,6 @@ pub struct ReviewState {
     /// The predictions folder typed in the panel.
     pub folder_input: String,
     pub folders: Vec<PredictionSet>,
-    pub folder_job: Option<Job<Result<PredictionSet, String>>>,
-    /// A predictions folder being read to be the comparison (B).
-    pub compare_job: Option<Job<Result<PredictionSet, String>>>,
     /// The predictions compared with the reviewed ones, when a comparison is chosen.
     pub compare: Option<SourceChoice>,
     /// What "Compare with" offers that is not open yet.
@@ -229,8 +226,6 @@ impl Default for ReviewState {
             filter: ErrorFilter::All,
             folder_input: String::new(),
             folders: Vec::new(),
-            folder_job: None,
-            compare_job: None,
             compare: None,
             candidates: sources::Candidates::default(),
             comparison: None,
@@ -320,7 +315,8 @@ impl Workbench {
 
     /// Whether a predictions folder is being read.
     pub fn is_reading_predictions(&self) -> bool {
-        self.review.folder_job.is_some() || self.review.compare_job.is_some()
+        self.jobs
+            .any_running(|key| matches!(key, JobKey::ReviewFolder | JobKey::CompareFolder))
     }
 
     /// How the review names a predictions source.

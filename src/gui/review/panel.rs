@@ -4,7 +4,7 @@
 
 use egui::RichText;
 
-use super::super::actions::Action;
+use super::super::actions::{Action, JobKey};
 use super::super::app::Workbench;
 use super::super::command::Command;
 use super::super::panels::command_button;
@@ -118,7 +118,7 @@ fn header_ui(app: &Workbench, ui: &mut egui::Ui, out: &mut Vec<Action>) {
             out.push(Action::Review(ReviewAction::FolderInput(folder)));
         }
         command_button(out, ui, Command::OpenPredictions);
-        if app.review.folder_job.is_some() {
+        if app.is_running(JobKey::ReviewFolder) {
             ui.spinner();
         }
         if app.review.folded {
@@ -185,7 +185,7 @@ fn compare_ui(
         .response
         .labelled_by(text.id)
         .on_hover_text("A second predictions set (another model, or an older run): its curve, its Table I rows and the errors only one of the two makes");
-    if app.review.compare_job.is_some() {
+    if app.is_running(JobKey::CompareFolder) {
         ui.spinner();
     }
     if let Some(action) = chosen {

@@ -6,9 +6,10 @@
 
 use std::path::{Path, PathBuf};
 
+use super::super::actions::{Action, JobKey};
 use super::super::app::Workbench;
-use super::super::jobs::{Job, take_finished};
 use super::super::messages::Level;
+use super::PredictionSet;
 use super::SourceChoice;
 use crate::predictions::PREDICT_MARKER;
 
@@ -62,21 +63,34 @@ pub enum ReviewAction {
 /// What the candidates were listed for: the dataset, the model's revision and the recent list.
 type ListedFor = (PathBuf, u64, Vec<PathBuf>);
 
-/// The drop-down's candidates and the job that lists them.
+/// What a review job ended with, applied by [`Workbench::apply_review_done`].
+pub enum ReviewDone {
+    /// A predictions folder to review, read.
+    Folder(Result<Box<PredictionSet>, String>),
+    /// A predictions folder to compare with, read.
+    CompareFolder(Result<Box<PredictionSet>, String>),
+    /// What Compare with can offer, listed.
+    Candidates(Result<Vec<CompareCandidate>, String>),
+    /// The error gallery's crops are cut.
+    Gallery(Result<(), String>),
+}
+
+impl From<ReviewDone> for Action {
+    fn from(done: ReviewDone) -> Self {
+        Self::ReviewDone(done)
+    }
+}
+
+/// The drop-down's candidates (listed in the job [`JobKey::CompareCandidates`]).
 #[derive(Default)]
 pub struct Candidates {
     pub listed: Vec<CompareCandidate>,
-    job: Option<Job<Vec<CompareCandidate>>>,
     listed_for: Option<ListedFor>,
     /// Folders opened in review mode, most recent first (kept in the view settings).
     pub recent: Vec<PathBuf>,
 }
 
 impl Candidates {
-    pub fn job(&self) -> Option<&Job<Vec<CompareCandidate>>> {
-        self.job.as_ref()
-    }
-
     /// Puts `dir` first in the recent folders.
     /// `dir` is an opened set's folder, canonical already ([`super::folder::read`]).
     pub fn remember(&mut self, dir: &Path) {
@@ -198,28 +212,35 @@ impl Workbench {
     /// recent folders changed; takes the list when the job is done. Called while review mode
     /// is open.
     pub(super) fn update_compare_candidates(&mut self) {
-        match take_finished(&mut self.review.candidates.job) {
-            Some(Ok(listed)) => self.review.candidates.listed = listed,
-            Some(Err(e)) => self.message(Level::Warning, e),
-            None => {}
-        }
         let Some(doc) = &self.doc else {
             return;
         };
         let root = doc.dataset.root.clone();
         let recent = self.review.candidates.recent.clone();
         let wanted = (root.clone(), self.model.revision(), recent.clone());
-        let idle = self.review.candidates.job.is_none() && !self.model.is_busy();
+        let idle = !self.jobs.is_running(JobKey::CompareCandidates) && !self.model.is_busy();
         if idle && self.review.candidates.listed_for.as_ref() != Some(&wanted) {
-            match Job::spawn("Listing predictions to compare", &self.repaint, move |_| {
-                list_candidates(&root, &recent)
-            }) {
-                Ok(job) => {
-                    self.review.candidates.job = Some(job);
-                    self.review.candidates.listed_for = Some(wanted);
-                }
+            let job = self.jobs.spawn(
+                JobKey::CompareCandidates,
+                "Listing predictions to compare",
+                move |_| list_candidates(&root, &recent),
+                |outcome| ReviewDone::Candidates(outcome).into(),
+            );
+            match job {
+                Ok(()) => self.review.candidates.listed_for = Some(wanted),
                 Err(e) => self.message(Level::Warning, e),
             }
+        }
+    }
+
+    /// Applies what a review job ended with.
+    pub(in crate::gui) fn apply_review_done(&mut self, done: ReviewDone) {
+        match done {
+            ReviewDone::Folder(outcome) => self.folder_read(outcome.map(|set| *set)),
+            ReviewDone::CompareFolder(outcome) => self.compare_folder_read(outcome.map(|set| *set)),
+            ReviewDone::Candidates(Ok(listed)) => self.review.candidates.listed = listed,
+            ReviewDone::Candidates(Err(e)) => self.message(Level::Warning, e),
+            ReviewDone::Gallery(outcome) => self.gallery_done(outcome),
         }
     }
 
