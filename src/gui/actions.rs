@@ -76,6 +76,8 @@ pub enum Action {
     Set(Setting),
     /// What a background job of the workbench itself ended with.
     Finished(Box<Finished>),
+    /// What a map view job ended with.
+    MapsDone(super::maps::MapsDone),
     /// What a review job ended with.
     ReviewDone(super::review::ReviewDone),
     /// What a transfer dialog's job ended with.
@@ -116,10 +118,10 @@ pub enum JobKey {
     CompareCandidates,
     /// Review mode: the error gallery's crops.
     Gallery,
-    /// The map view: reading a map file into slot A (0) or B (1).
-    MapRead(usize),
-    /// The map view: building a map, comparing the two, reading the poses.
-    MapBuild,
+    /// The map view: reading a map file into a slot, building a map into one, comparing the
+    /// two, reading the poses of the sequence on screen.
+    MapRead(super::maps::MapSlot),
+    MapBuild(super::maps::MapSlot),
     MapCompare,
     MapPoses,
     /// The import or export of the interchange dialog.
@@ -156,7 +158,7 @@ impl JobKey {
             | Self::CompareFolder
             | Self::CompareCandidates
             | Self::Gallery
-            | Self::MapBuild
+            | Self::MapBuild(_)
             | Self::MapCompare
             | Self::MapPoses
             | Self::SplitPreview
@@ -229,6 +231,7 @@ impl Workbench {
             Action::Finished(finished) => self.apply_finished(*finished),
             Action::Transfer(done) => self.apply_transfer(done),
             Action::ReviewDone(done) => self.apply_review_done(done),
+            Action::MapsDone(done) => self.apply_maps_done(done),
         }
     }
 

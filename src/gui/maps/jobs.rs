@@ -10,11 +10,12 @@ use crate::landmarks::map::MapSource;
 use crate::landmarks::sequence::{seps_of_annotation, seps_of_predictions, sequence_map};
 use crate::landmarks::{BuildOptions, FrameInput, SepInput, check_comparable, compare_maps};
 
+use super::super::actions::JobKey;
 use super::super::app::Workbench;
-use super::super::jobs::{Job, take_finished};
+use super::super::jobs::JobProgress;
 use super::super::messages::Level;
 use super::super::transfer::PickFor;
-use super::{BuildFrom, MapSlot, SequencePoses, ShownMap};
+use super::{BuildFrom, MapSlot, MapsDone, SequencePoses, ShownMap};
 
 /// What a map read from `path` is called: its sequence and source, and the file.
 fn label_of(map: &crate::landmarks::LandmarkMap, origin: &str) -> String {
@@ -132,13 +133,14 @@ impl Workbench {
             *input = path.display().to_string();
         }
         let name = format!("Reading map {}", slot.name());
-        match Job::spawn(&name, &self.repaint, move |_| read(&path)) {
-            Ok(job) => {
-                if let Some(place) = self.maps.read_jobs.get_mut(slot.index()) {
-                    *place = Some(job);
-                }
-            }
-            Err(e) => self.message(Level::Error, e),
+        let job = self.jobs.spawn(
+            JobKey::MapRead(slot),
+            &name,
+            move |_| read(&path),
+            move |outcome| MapsDone::Map(slot, outcome.and_then(|m| m).map(Box::new)).into(),
+        );
+        if let Err(e) = job {
+            self.message(Level::Error, e);
         }
     }
 
@@ -163,7 +165,10 @@ impl Workbench {
             self.message(Level::Info, "Open a dataset first".into());
             return;
         };
-        if self.maps.build_job.is_some() {
+        if self
+            .jobs
+            .any_running(|key| matches!(key, JobKey::MapBuild(_)))
+        {
             self.message(Level::Info, "A map is already being built".into());
             return;
         }
@@ -230,71 +235,47 @@ impl Workbench {
         };
         let dataset = doc.dataset.clone();
         let name = format!("Building map {} of {}", slot.name(), sequence.id());
-        match Job::spawn(&name, &self.repaint, move |_| {
-            build(&dataset, seq, frames, &options, source).map(|mut shown| {
-                shown.map.min_score_from = min_score_from;
-                shown
-            })
-        }) {
-            Ok(job) => self.maps.build_job = Some((slot, job)),
-            Err(e) => self.message(Level::Error, e),
+        let job = self.jobs.spawn(
+            JobKey::MapBuild(slot),
+            &name,
+            move |_| {
+                build(&dataset, seq, frames, &options, source).map(|mut shown| {
+                    shown.map.min_score_from = min_score_from;
+                    shown
+                })
+            },
+            move |outcome| MapsDone::Map(slot, outcome.and_then(|m| m).map(Box::new)).into(),
+        );
+        if let Err(e) = job {
+            self.message(Level::Error, e);
         }
     }
 
-    /// Collects the maps read or built, the comparison and the poses.
-    pub(super) fn poll_map_jobs(&mut self) {
-        for slot in MapSlot::BOTH {
-            let finished = self
-                .maps
-                .read_jobs
-                .get_mut(slot.index())
-                .and_then(take_finished);
-            self.map_arrived(slot, finished);
-        }
-        if let Some((slot, job)) = &mut self.maps.build_job {
-            let slot = *slot;
-            if let Some(outcome) = job.finished() {
-                self.maps.build_job = None;
-                self.map_arrived(slot, Some(outcome));
-            }
-        }
-        if let Some((key, job)) = &mut self.maps.compare_job {
-            let key = *key;
-            if let Some(outcome) = job.finished() {
-                self.maps.compare_job = None;
-                self.maps.comparison = Some((key, outcome.and_then(|c| c)));
-            }
-        }
-        if let Some((key, job)) = &mut self.maps.poses_job {
-            let key = key.clone();
-            if let Some(outcome) = job.finished() {
-                self.maps.poses_job = None;
-                self.maps.poses = Some(SequencePoses {
-                    key,
-                    poses: outcome.and_then(|p| p),
-                });
-            }
-        }
-    }
-
-    fn map_arrived(
-        &mut self,
-        slot: MapSlot,
-        outcome: Option<Result<Result<ShownMap, String>, String>>,
-    ) {
-        match outcome.map(|o| o.and_then(|m| m)) {
-            Some(Ok(shown)) => {
+    /// Applies what a map view job ended with.
+    pub(in crate::gui) fn apply_maps_done(&mut self, done: MapsDone) {
+        match done {
+            MapsDone::Map(slot, Ok(shown)) => {
                 let text = format!(
                     "Map {}: {} landmarks, {}",
                     slot.name(),
                     shown.map.landmarks.len(),
                     shown.label
                 );
-                self.maps.put(slot, shown);
+                self.maps.put(slot, *shown);
                 self.message(Level::Info, text);
             }
-            Some(Err(e)) => self.message(Level::Error, format!("Map {}: {e}", slot.name())),
-            None => {}
+            MapsDone::Map(slot, Err(e)) => {
+                self.message(Level::Error, format!("Map {}: {e}", slot.name()));
+            }
+            MapsDone::Compared(key, outcome) => {
+                self.maps.comparison = Some((key, outcome.map(|c| *c)));
+            }
+            MapsDone::Poses(key, outcome) => {
+                self.maps.poses = Some(SequencePoses {
+                    key,
+                    poses: outcome.and_then(|p| p),
+                });
+            }
         }
     }
 
@@ -308,12 +289,7 @@ impl Workbench {
             .comparison
             .as_ref()
             .is_some_and(|(k, _)| *k == key);
-        let running = self
-            .maps
-            .compare_job
-            .as_ref()
-            .is_some_and(|(k, _)| *k == key);
-        if done || running || self.maps.compare_job.is_some() {
+        if done || self.jobs.is_running(JobKey::MapCompare) {
             // A job for older inputs finishes first; the next frame starts one for these.
             return;
         }
@@ -327,17 +303,21 @@ impl Workbench {
         let (a_map, b_map) = (a.map.clone(), b.map.clone());
         let a_path = a.path.clone().unwrap_or_else(|| PathBuf::from(&a.label));
         let b_path = b.path.clone().unwrap_or_else(|| PathBuf::from(&b.label));
-        let job = Job::spawn("Comparing maps", &self.repaint, move |_| {
+        let work = move |_: &JobProgress| {
             check_comparable(&a_map, &a_path, &b_map, &b_path).map_err(|e| e.to_string())?;
             Ok(compare_maps(
                 &a_map.landmarks,
                 &b_map.landmarks,
                 key.match_radius_mm * 1e-3,
             ))
-        });
-        match job {
-            Ok(job) => self.maps.compare_job = Some((key, job)),
-            Err(e) => self.message(Level::Error, e),
+        };
+        let job = self
+            .jobs
+            .spawn(JobKey::MapCompare, "Comparing maps", work, move |outcome| {
+                MapsDone::Compared(key, outcome.and_then(|c| c).map(Box::new)).into()
+            });
+        if let Err(e) = job {
+            self.message(Level::Error, e);
         }
     }
 
@@ -348,23 +328,21 @@ impl Workbench {
         };
         let wanted = (doc.dataset.root.clone(), key.sequence.clone());
         let have = self.maps.poses.as_ref().is_some_and(|p| p.key == wanted);
-        let reading = self
-            .maps
-            .poses_job
-            .as_ref()
-            .is_some_and(|(k, _)| *k == wanted);
-        if have || reading || self.maps.poses_job.is_some() {
+        if have || self.jobs.is_running(JobKey::MapPoses) {
             return;
         }
         let Some(sequence) = doc.dataset.sequences.get(self.current.0) else {
             return;
         };
         let dir = sequence.dir.clone();
-        match Job::spawn("Reading poses", &self.repaint, move |_| {
-            read_sequence_poses(&dir)
-        }) {
-            Ok(job) => self.maps.poses_job = Some((wanted, job)),
-            Err(e) => self.message(Level::Error, e),
+        let job = self.jobs.spawn(
+            JobKey::MapPoses,
+            "Reading poses",
+            move |_| read_sequence_poses(&dir),
+            move |outcome| MapsDone::Poses(wanted, outcome).into(),
+        );
+        if let Err(e) = job {
+            self.message(Level::Error, e);
         }
     }
 

@@ -28,9 +28,9 @@ use crate::geometry::Point;
 use crate::landmarks::merge::MergeMethod;
 use crate::landmarks::{Comparison, DEFAULT_MATCH_RADIUS_MM, DEFAULT_MERGE_RADIUS_MM, LandmarkMap};
 
+use super::actions::JobKey;
 use super::app::Workbench;
 use super::command::Command;
-use super::jobs::Job;
 
 pub(in crate::gui) use open::paint_highlight;
 pub(in crate::gui) use window::maps_window;
@@ -127,13 +127,29 @@ pub struct ShownMap {
 
 /// What a comparison was computed from: when any of it changes, the maps are compared again.
 #[derive(Clone, Copy, Debug, PartialEq)]
-struct CompareKey {
+pub struct CompareKey {
     revisions: [u64; 2],
     match_radius_mm: f64,
 }
 
 /// The dataset's root and a sequence's id.
-type PosesKey = (PathBuf, String);
+pub type PosesKey = (PathBuf, String);
+
+/// What a map view job ended with, applied by [`Workbench::apply_maps_done`].
+pub enum MapsDone {
+    /// A map read or built for a slot.
+    Map(MapSlot, Result<Box<ShownMap>, String>),
+    /// The two maps compared, for these inputs.
+    Compared(CompareKey, Result<Box<Comparison>, String>),
+    /// The poses of a sequence.
+    Poses(PosesKey, Result<Result<PoseTable, String>, String>),
+}
+
+impl From<MapsDone> for super::actions::Action {
+    fn from(done: MapsDone) -> Self {
+        Self::MapsDone(done)
+    }
+}
 
 /// The poses of one sequence, for the footprint of the frame on screen.
 struct SequencePoses {
@@ -171,12 +187,8 @@ pub struct MapsState {
     /// For maps built from predictions without the model's cut-off: detections scored below
     /// this are left out.
     pub min_score: f64,
-    read_jobs: [Option<Job<Result<ShownMap, String>>>; 2],
-    build_job: Option<(MapSlot, Job<Result<ShownMap, String>>)>,
-    compare_job: Option<(CompareKey, Job<Result<Comparison, String>>)>,
     comparison: Option<(CompareKey, Result<Comparison, String>)>,
     poses: Option<SequencePoses>,
-    poses_job: Option<(PosesKey, Job<Result<PoseTable, String>>)>,
     /// The landmark last clicked.
     pub selected: Option<(MapSlot, u64)>,
     highlight: Option<Highlight>,
@@ -215,12 +227,8 @@ impl Default for MapsState {
             merge_radius_mm: DEFAULT_MERGE_RADIUS_MM,
             use_model_cut_off: true,
             min_score: 0.0,
-            read_jobs: [None, None],
-            build_job: None,
-            compare_job: None,
             comparison: None,
             poses: None,
-            poses_job: None,
             selected: None,
             highlight: None,
             next_revision: 1,
@@ -239,13 +247,6 @@ impl Workbench {
 impl MapsState {
     fn slot(&self, slot: MapSlot) -> Option<&ShownMap> {
         self.maps.get(slot.index())?.as_ref()
-    }
-
-    fn is_busy(&self, slot: MapSlot) -> bool {
-        self.read_jobs
-            .get(slot.index())
-            .is_some_and(Option::is_some)
-            || self.build_job.as_ref().is_some_and(|(s, _)| *s == slot)
     }
 
     fn put(&mut self, slot: MapSlot, mut shown: ShownMap) {
@@ -291,7 +292,7 @@ impl Workbench {
 
     /// Whether a map is being read or built for `slot`.
     pub fn is_loading_map(&self, slot: MapSlot) -> bool {
-        self.maps.is_busy(slot)
+        self.jobs.is_running(JobKey::MapRead(slot)) || self.jobs.is_running(JobKey::MapBuild(slot))
     }
 
     /// The comparison of maps A and B at the chosen match radius, once computed; an error when
@@ -391,10 +392,9 @@ impl Workbench {
         }
     }
 
-    /// Collects the map view's jobs and starts what is stale (the comparison, the poses of the
-    /// sequence on screen). Called once per UI frame, after the actions.
+    /// Starts what is stale in the map view (the comparison, the poses of the sequence on
+    /// screen). Called once per UI frame, after the actions.
     pub(in crate::gui) fn update_maps(&mut self) {
-        self.poll_map_jobs();
         if !self.maps.open {
             return;
         }
