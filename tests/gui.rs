@@ -484,7 +484,7 @@ fn plan_preview(h: &mut Harness<'_, Workbench>) -> stemmark::gui::transfer::Plan
 fn wait_preview(h: &mut Harness<'_, Workbench>) {
     h.step();
     wait(h, "the export's preview", |a| {
-        !a.split_dialog().is_previewing()
+        !a.is_running(JobKey::SplitPreview)
     });
 }
 
@@ -505,13 +505,13 @@ fn file_menu(h: &mut Harness<'_, Workbench>, entry: &str) {
 /// assignment.
 fn wait_splits_read(h: &mut Harness<'_, Workbench>) {
     wait(h, "splits.json to be read", |a| {
-        !a.split_dialog().is_reading_splits()
+        !a.is_running(JobKey::SplitsRead)
     });
 }
 
 fn wait_export(h: &mut Harness<'_, Workbench>) -> String {
     wait(h, "the export to finish", |a| {
-        !a.split_dialog().is_running()
+        !a.is_running(JobKey::SplitExport)
     });
     h.state()
         .split_dialog()
@@ -578,7 +578,7 @@ fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
     h.get_by_label("Export").click();
     h.step();
     // The job started in that frame; its result is collected in a later one.
-    assert!(h.state().split_dialog().is_running());
+    assert!(h.state().is_running(JobKey::SplitExport));
     let outcome = wait_export(&mut h);
     assert!(outcome.contains("Exported 36 samples"), "{outcome}");
     let lines = manifest_lines(&out);
@@ -602,7 +602,7 @@ fn export_split_dialog_plans_from_memory_and_exports_in_the_background() {
     h.get_by_label("Save to splits.json").click();
     h.step();
     wait(&mut h, "splits.json to be written", |a| {
-        !a.split_dialog().is_saving_splits()
+        !a.is_running(JobKey::SplitsSave)
     });
     let outcome = h.state().split_dialog().outcome.clone().unwrap();
     assert!(

@@ -126,7 +126,6 @@ impl Workbench {
         {
             self.recheck_images(&key, &frame);
         }
-        self.poll_split_export();
         self.poll_model();
         self.poll_training();
     }

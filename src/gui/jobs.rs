@@ -496,6 +496,21 @@ impl<K: Copy + PartialEq, A> Tasks<K, A> {
     }
 }
 
+impl<K, A> Drop for Tasks<K, A> {
+    /// The workbench is going away: every job still running is asked to stop (a split export
+    /// resumes when it is run again; the jobs that must end are waited for before, in
+    /// [`Tasks::wait`]).
+    fn drop(&mut self) {
+        for (_, pending) in &self.pending {
+            pending
+                .listed()
+                .progress
+                .cancel
+                .store(true, Ordering::Relaxed);
+        }
+    }
+}
+
 /// Polls the job in `slot`: its result when done, the message when its thread died (the slot is
 /// emptied in both cases), `None` while it runs or when there is no job.
 pub fn take_finished<T>(slot: &mut Option<Job<T>>) -> Option<Result<T, String>> {

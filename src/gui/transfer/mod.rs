@@ -71,6 +71,23 @@ pub enum TransferDone {
     NewDataset(Result<PathBuf, String>),
     /// Add sequence…'s pairing, or the sequence written.
     AddSequence(Result<Box<add_sequence::SequenceJob>, String>),
+    /// The split dialog's preview of these settings.
+    SplitPreview(Box<(split_export::PreviewKey, Result<PlanPreview, String>)>),
+    /// The dataset's `splits.json`, read (`None`: it has none).
+    SplitsRead(Result<Option<crate::export::SplitSpec>, String>),
+    /// The splits saved into `splits.json`: the dialog's outcome line.
+    SplitsSaved((Level, String)),
+    /// The split export ended after this long.
+    SplitExported {
+        outcome: Result<crate::export::ExportSummary, String>,
+        seconds: f64,
+    },
+}
+
+impl From<TransferDone> for super::actions::Action {
+    fn from(done: TransferDone) -> Self {
+        Self::Transfer(done)
+    }
 }
 
 /// Bytes for people: 3.6 GB, 512 MB, 20 kB.
@@ -92,6 +109,15 @@ impl Workbench {
             TransferDone::Interchange(done) => self.interchange_done(done),
             TransferDone::NewDataset(created) => self.new_dataset_created(created),
             TransferDone::AddSequence(done) => self.sequence_job_done(done.map(|done| *done)),
+            TransferDone::SplitPreview(planned) => {
+                let (key, preview) = *planned;
+                self.split_preview_planned(key, preview);
+            }
+            TransferDone::SplitsRead(read) => self.splits_file_read(read),
+            TransferDone::SplitsSaved(outcome) => self.split_dialog.outcome = Some(outcome),
+            TransferDone::SplitExported { outcome, seconds } => {
+                self.split_exported(outcome, seconds);
+            }
         }
     }
 
@@ -101,7 +127,7 @@ impl Workbench {
         if self.split_dialog.open {
             // Another dataset may have been opened since the dialog was: start over for it.
             if let Some(doc) = &self.doc {
-                self.split_dialog.prepare(&doc.dataset, &self.repaint);
+                self.split_dialog.prepare(&doc.dataset, &mut self.jobs);
             }
             self.refresh_split_preview();
         }
@@ -113,7 +139,7 @@ pub fn ui(app: &mut Workbench, ui: &mut egui::Ui) {
     let out = &mut app.actions;
     let jobs = &app.jobs;
     if app.split_dialog.open {
-        split_export::ui(&mut app.split_dialog, app.doc.as_ref(), ui, out);
+        split_export::ui(&mut app.split_dialog, app.doc.as_ref(), jobs, ui, out);
     }
     if app.interchange.open {
         let running = jobs.is_running(JobKey::Interchange);

@@ -6,6 +6,7 @@
 mod splits_file;
 
 use std::path::PathBuf;
+use std::time::Instant;
 
 use crate::annotate::{Document, FrameKey, Snapshot};
 use crate::dataset::{Dataset, Frame, FrameStatus, Sequence};
@@ -14,12 +15,10 @@ use crate::export::{
     Split, SplitSpec, plan_with, run_export,
 };
 
-use super::super::actions::Action;
+use super::super::actions::{Action, JobKey, Jobs};
 use super::super::app::Workbench;
-use super::super::jobs::Job;
-use super::super::jobs::Repaint;
 use super::super::messages::{Level, count};
-use super::{PickFor, dialog_origin, human_bytes, outcome_ui};
+use super::{PickFor, TransferDone, dialog_origin, human_bytes, outcome_ui};
 use splits_file::assignment_of;
 
 /// One split's line of the plan preview.
@@ -65,41 +64,26 @@ impl PlanPreview {
 
 /// Everything the preview depends on: recomputed only when this changes.
 #[derive(Clone, Debug, PartialEq)]
-struct PreviewKey {
+pub struct PreviewKey {
     spec: SplitSpec,
     options: ExportOptions,
     statuses: Vec<Option<FrameStatus>>,
 }
 
-/// The split export running as a job: where it writes and how many samples it makes.
-pub struct ExportJob {
+/// The split export running in the job [`JobKey::SplitExport`]: where it writes and how many
+/// samples it makes.
+pub struct Exporting {
     pub out: PathBuf,
     pub total: usize,
-    job: Job<Result<ExportSummary, String>>,
 }
 
-impl ExportJob {
-    pub fn fraction(&self) -> f32 {
+impl Exporting {
+    /// The fraction done when `done` samples are written or found already there.
+    pub fn fraction(&self, done: usize) -> f32 {
         if self.total == 0 {
             return 1.0;
         }
-        self.done() as f32 / self.total as f32
-    }
-
-    /// Samples written or found already there.
-    pub fn done(&self) -> usize {
-        self.job.progress().done_total().0
-    }
-
-    pub fn is_stopping(&self) -> bool {
-        self.job.progress().is_cancelled()
-    }
-}
-
-impl Drop for ExportJob {
-    /// Closing the window stops the export after the samples in flight; it resumes on a rerun.
-    fn drop(&mut self) {
-        self.job.cancel();
+        done as f32 / self.total as f32
     }
 }
 
@@ -114,13 +98,11 @@ pub struct SplitDialog {
     pub options: ExportOptions,
     pub out: String,
     preview: Option<(PreviewKey, Result<PlanPreview, String>)>,
-    /// The preview being planned (in a job: the plantcentroids sizes read the image files).
-    preview_job: Option<(PreviewKey, Job<Result<PlanPreview, String>>)>,
-    pub job: Option<ExportJob>,
-    /// `splits.json` being read for the dataset (`None` in the result: the dataset has none).
-    splits_read: Option<Job<Result<Option<SplitSpec>, String>>>,
-    /// The splits being written into `splits.json`: the outcome line.
-    splits_save: Option<Job<(Level, String)>>,
+    /// What the preview being planned in [`JobKey::SplitPreview`] is of (in a job: the
+    /// plantcentroids sizes read the image files).
+    planning: Option<PreviewKey>,
+    /// The export running, if one is.
+    pub exporting: Option<Exporting>,
     /// The outcome of the last run.
     pub outcome: Option<(Level, String)>,
 }
@@ -140,40 +122,22 @@ impl SplitDialog {
         SplitSpec::new(list(Split::Train), list(Split::Val), list(Split::Test))
     }
 
-    /// The last preview computed (of the current settings unless [`Self::is_previewing`]).
+    /// The last preview computed (of the current settings unless a newer one is planned).
     pub fn preview(&self) -> Option<&Result<PlanPreview, String>> {
         self.preview.as_ref().map(|(_, p)| p)
-    }
-
-    /// Whether a preview of newer settings is being planned.
-    pub fn is_previewing(&self) -> bool {
-        self.preview_job.is_some()
-    }
-
-    pub fn is_running(&self) -> bool {
-        self.job.is_some()
-    }
-
-    /// Whether the dataset's `splits.json` is being read into the dialog.
-    pub fn is_reading_splits(&self) -> bool {
-        self.splits_read.is_some()
-    }
-
-    /// Whether the splits are being written into `splits.json`.
-    pub fn is_saving_splits(&self) -> bool {
-        self.splits_save.is_some()
     }
 
     /// Sets up the dialog for `dataset` (once per dataset): every sequence unassigned until the
     /// splits of `splits.json` are read (in a job) when the dataset has one, the dataset's σ, and
     /// an output folder next to the dataset.
-    pub(super) fn prepare(&mut self, dataset: &Dataset, repaint: &Repaint) {
+    pub(super) fn prepare(&mut self, dataset: &Dataset, jobs: &mut Jobs) {
         if self.root.as_deref() == Some(dataset.root.as_path()) {
             return;
         }
         self.root = Some(dataset.root.clone());
         self.preview = None;
-        self.preview_job = None;
+        self.planning = None;
+        jobs.forget(|key| *key == JobKey::SplitPreview);
         self.outcome = None;
         self.assignment = assignment_of(dataset, None);
         self.options = ExportOptions {
@@ -186,7 +150,7 @@ impl SplitDialog {
         let parent = dataset.root.parent().unwrap_or(&dataset.root);
         let name = crate::dataset::load::folder_name(&dataset.root);
         self.out = parent.join(format!("{name}-export")).display().to_string();
-        self.start_reading_splits(dataset.root.clone(), repaint);
+        self.start_reading_splits(dataset.root.clone(), jobs);
     }
 }
 /// Plans an export of `spec` from the annotations of `snapshot`.
@@ -210,7 +174,7 @@ impl Workbench {
             self.message(Level::Info, "Open a dataset first".into());
             return;
         };
-        self.split_dialog.prepare(&doc.dataset, &self.repaint);
+        self.split_dialog.prepare(&doc.dataset, &mut self.jobs);
         self.split_dialog.open = true;
     }
 
@@ -236,15 +200,8 @@ impl Workbench {
     /// Plans the preview again, in a job, when the splits, the options or a frame's status
     /// changed; takes the preview of the settings still current when the job is done.
     pub(in crate::gui) fn refresh_split_preview(&mut self) {
-        if let Some((key, job)) = &mut self.split_dialog.preview_job
-            && let Some(outcome) = job.finished()
-        {
-            let key = key.clone();
-            self.split_dialog.preview = Some((key, outcome.and_then(|p| p)));
-            self.split_dialog.preview_job = None;
-        }
         let Some(doc) = &self.doc else { return };
-        if self.split_dialog.is_reading_splits() {
+        if self.jobs.is_running(JobKey::SplitsRead) {
             // The assignment is not the dataset's yet.
             return;
         }
@@ -262,32 +219,49 @@ impl Workbench {
         };
         let dialog = &self.split_dialog;
         let planned = |k: Option<&PreviewKey>| k == Some(&key);
-        if planned(dialog.preview.as_ref().map(|(k, _)| k))
-            || planned(dialog.preview_job.as_ref().map(|(k, _)| k))
-        {
+        if planned(dialog.preview.as_ref().map(|(k, _)| k)) || planned(dialog.planning.as_ref()) {
             return;
         }
         if key.spec.splits.is_empty() {
             let text = "Put at least one sequence into Train, Val or Test".to_owned();
             self.split_dialog.preview = Some((key, Err(text)));
-            self.split_dialog.preview_job = None;
+            self.split_dialog.planning = None;
+            self.jobs.forget(|key| *key == JobKey::SplitPreview);
             return;
         }
-        // A job of older settings is left to end on its own; its preview is not taken.
+        // A job of older settings is replaced: its preview is not taken.
         let snapshot = doc.snapshot();
         let (spec, options) = (key.spec.clone(), key.options.clone());
-        let job = Job::spawn("Planning the export", &self.repaint, move |_| {
-            plan_from(&snapshot, &spec, &options).map(|p| PlanPreview::of(&p))
-        });
+        let planned = key.clone();
+        let job = self.jobs.spawn(
+            JobKey::SplitPreview,
+            "Planning the export",
+            move |_| plan_from(&snapshot, &spec, &options).map(|p| PlanPreview::of(&p)),
+            move |outcome| {
+                TransferDone::SplitPreview(Box::new((planned, outcome.and_then(|p| p)))).into()
+            },
+        );
         match job {
-            Ok(job) => self.split_dialog.preview_job = Some((key, job)),
+            Ok(()) => self.split_dialog.planning = Some(key),
             Err(e) => self.split_dialog.preview = Some((key, Err(e))),
         }
     }
 
+    /// The preview of `key` is planned.
+    pub(in crate::gui) fn split_preview_planned(
+        &mut self,
+        key: PreviewKey,
+        preview: Result<PlanPreview, String>,
+    ) {
+        if self.split_dialog.planning.as_ref() == Some(&key) {
+            self.split_dialog.planning = None;
+        }
+        self.split_dialog.preview = Some((key, preview));
+    }
+
     /// Starts the export on a background thread.
     pub fn start_split_export(&mut self) {
-        if self.split_dialog.job.is_some() {
+        if self.jobs.is_running(JobKey::SplitExport) {
             return;
         }
         let out = self.split_dialog.out.trim().to_owned();
@@ -306,18 +280,30 @@ impl Workbench {
         let out = PathBuf::from(out);
         let total = plan.total_samples();
         let thread_out = out.clone();
-        let job = Job::spawn("Export split", &self.repaint, move |progress| {
-            let report = |n: usize, total: usize| {
-                let (done, _) = progress.done_total();
-                progress.set(done.max(n), total);
-            };
-            run_export(&plan, &thread_out, &report, progress.cancel_flag())
-                .map_err(|e| e.to_string())
-        });
+        let started = Instant::now();
+        let job = self.jobs.spawn(
+            JobKey::SplitExport,
+            "Export split",
+            move |progress| {
+                let report = |n: usize, total: usize| {
+                    let (done, _) = progress.done_total();
+                    progress.set(done.max(n), total);
+                };
+                run_export(&plan, &thread_out, &report, progress.cancel_flag())
+                    .map_err(|e| e.to_string())
+            },
+            move |outcome| {
+                TransferDone::SplitExported {
+                    outcome: outcome.and_then(|r| r),
+                    seconds: started.elapsed().as_secs_f64(),
+                }
+                .into()
+            },
+        );
         match job {
-            Ok(job) => {
+            Ok(()) => {
                 self.split_dialog.outcome = None;
-                self.split_dialog.job = Some(ExportJob { out, total, job });
+                self.split_dialog.exporting = Some(Exporting { out, total });
             }
             Err(e) => self.split_dialog.outcome = Some((Level::Error, e)),
         }
@@ -325,26 +311,23 @@ impl Workbench {
 
     /// Asks the running export to stop after the samples in flight.
     pub fn cancel_split_export(&mut self) {
-        if let Some(export) = &self.split_dialog.job {
-            export.job.cancel();
-        }
+        self.jobs.cancel(JobKey::SplitExport);
     }
 
-    /// Collects the results of the dialog's finished jobs: the splits read or saved, the export.
-    pub(in crate::gui) fn poll_split_export(&mut self) {
-        self.poll_splits_file();
-        let Some(export) = &mut self.split_dialog.job else {
-            return;
-        };
-        let out = export.out.display().to_string();
-        let seconds = export.job.elapsed_secs();
-        let Some(result) = export.job.finished() else {
-            return;
-        };
-        self.split_dialog.job = None;
-        let result = result
-            .and_then(|r| r)
-            .map_err(|e| format!("{e}; run the export into {out} again to complete it"));
+    /// The export ended after `seconds`: its outcome line.
+    pub(in crate::gui) fn split_exported(
+        &mut self,
+        outcome: Result<ExportSummary, String>,
+        seconds: f64,
+    ) {
+        let out = self
+            .split_dialog
+            .exporting
+            .take()
+            .map(|e| e.out.display().to_string())
+            .unwrap_or_default();
+        let result =
+            outcome.map_err(|e| format!("{e}; run the export into {out} again to complete it"));
         let (level, text) = match result {
             Ok(summary) => (
                 Level::Info,
@@ -363,13 +346,15 @@ impl Workbench {
 pub(super) fn ui(
     dialog: &mut SplitDialog,
     doc: Option<&Document>,
+    jobs: &Jobs,
     ui: &mut egui::Ui,
     out: &mut Vec<Action>,
 ) {
     let mut open = dialog.open;
-    let running = dialog.is_running();
+    let running = jobs.is_running(JobKey::SplitExport);
     // The assignment waits for splits.json to be read, and its save to be written.
-    let busy = running || dialog.is_reading_splits() || dialog.is_saving_splits();
+    let busy =
+        running || jobs.is_running(JobKey::SplitsRead) || jobs.is_running(JobKey::SplitsSave);
     let weeks: Vec<String> = doc
         .map(|d| {
             d.dataset
@@ -472,7 +457,7 @@ pub(super) fn ui(
                 });
             });
             ui.separator();
-            if d.is_previewing() {
+            if jobs.is_running(JobKey::SplitPreview) {
                 ui.horizontal(|ui| {
                     ui.spinner();
                     ui.label("Planning the export of these settings…");
@@ -510,9 +495,11 @@ pub(super) fn ui(
             }
             let ready = matches!(d.preview(), Some(Ok(_)));
             ui.horizontal(|ui| {
-                if let Some(job) = &d.job {
-                    let done = job.done();
-                    let elapsed = job.job.elapsed_secs();
+                if let (Some(job), Some(progress)) =
+                    (&d.exporting, jobs.progress(JobKey::SplitExport))
+                {
+                    let done = progress.done_total().0;
+                    let elapsed = jobs.elapsed_secs(JobKey::SplitExport).unwrap_or(0.0);
                     let rate = if elapsed > 0.0 { done as f64 / elapsed } else { 0.0 };
                     let left = if rate > 0.0 {
                         format!(", {:.0} s left", (job.total - done.min(job.total)) as f64 / rate)
@@ -520,11 +507,11 @@ pub(super) fn ui(
                         String::new()
                     };
                     ui.add(
-                        egui::ProgressBar::new(job.fraction())
+                        egui::ProgressBar::new(job.fraction(done))
                             .desired_width(300.0)
                             .text(format!("{done} / {} samples, {rate:.1}/s{left}", job.total)),
                     );
-                    let stopping = job.is_stopping();
+                    let stopping = progress.is_cancelled();
                     if ui
                         .add_enabled(!stopping, egui::Button::new(if stopping { "Stopping…" } else { "Cancel export" }))
                         .clicked()

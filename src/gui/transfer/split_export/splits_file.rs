@@ -6,19 +6,23 @@ use std::path::{Path, PathBuf};
 use crate::dataset::Dataset;
 use crate::export::{Split, SplitSpec, read_splits_file};
 
+use super::super::super::actions::{JobKey, Jobs};
 use super::super::super::app::Workbench;
-use super::super::super::jobs::Repaint;
-use super::super::super::jobs::{Job, take_finished};
 use super::super::super::messages::Level;
+use super::super::TransferDone;
 use super::SplitDialog;
 
 impl SplitDialog {
     /// Starts reading `<root>/splits.json` in a job (replacing any read in flight).
-    pub(super) fn start_reading_splits(&mut self, root: PathBuf, repaint: &Repaint) {
-        self.splits_read = None;
-        match Job::spawn("Reading splits.json", repaint, move |_| read_splits(&root)) {
-            Ok(job) => self.splits_read = Some(job),
-            Err(e) => self.outcome = Some((Level::Error, e)),
+    pub(super) fn start_reading_splits(&mut self, root: PathBuf, jobs: &mut Jobs) {
+        let job = jobs.spawn(
+            JobKey::SplitsRead,
+            "Reading splits.json",
+            move |_| read_splits(&root),
+            |outcome| TransferDone::SplitsRead(outcome.and_then(|r| r)).into(),
+        );
+        if let Err(e) = job {
+            self.outcome = Some((Level::Error, e));
         }
     }
 
@@ -117,23 +121,15 @@ fn write_splits(root: &Path, spec: SplitSpec) -> (Level, String) {
 }
 
 impl Workbench {
-    /// Collects the splits read or saved by the dialog's jobs.
-    pub(super) fn poll_splits_file(&mut self) {
-        if let Some(read) = take_finished(&mut self.split_dialog.splits_read) {
-            // Only into the dataset it was read for: another may have been opened meanwhile (the
-            // dialog then starts over for it when it is shown).
-            match &self.doc {
-                Some(doc)
-                    if self.split_dialog.root.as_deref() == Some(doc.dataset.root.as_path()) =>
-                {
-                    self.split_dialog
-                        .take_splits(&doc.dataset, read.and_then(|r| r));
-                }
-                _ => self.split_dialog.root = None,
+    /// The dataset's `splits.json` is read (`None`: it has none).
+    pub(in crate::gui) fn splits_file_read(&mut self, read: Result<Option<SplitSpec>, String>) {
+        // Only into the dataset it was read for: another may have been opened meanwhile (the
+        // dialog then starts over for it when it is shown).
+        match &self.doc {
+            Some(doc) if self.split_dialog.root.as_deref() == Some(doc.dataset.root.as_path()) => {
+                self.split_dialog.take_splits(&doc.dataset, read);
             }
-        }
-        if let Some(saved) = take_finished(&mut self.split_dialog.splits_save) {
-            self.split_dialog.outcome = Some(saved.unwrap_or_else(|e| (Level::Error, e)));
+            _ => self.split_dialog.root = None,
         }
     }
 
@@ -145,16 +141,21 @@ impl Workbench {
             self.split_dialog.outcome = Some((Level::Error, format!("Not saved: {reason}")));
             return;
         }
-        if self.split_dialog.is_saving_splits() {
+        if self.jobs.is_running(JobKey::SplitsSave) {
             return;
         }
         let root = doc.dataset.root.clone();
         let spec = self.split_dialog.spec();
-        match Job::spawn("Saving splits.json", &self.repaint, move |_| {
-            write_splits(&root, spec)
-        }) {
-            Ok(job) => self.split_dialog.splits_save = Some(job),
-            Err(e) => self.split_dialog.outcome = Some((Level::Error, e)),
+        let job = self.jobs.spawn(
+            JobKey::SplitsSave,
+            "Saving splits.json",
+            move |_| write_splits(&root, spec),
+            |outcome| {
+                TransferDone::SplitsSaved(outcome.unwrap_or_else(|e| (Level::Error, e))).into()
+            },
+        );
+        if let Err(e) = job {
+            self.split_dialog.outcome = Some((Level::Error, e));
         }
     }
 }
