@@ -120,12 +120,12 @@ fn train_on_this_dataset_trains_uses_and_compares_the_new_model() {
     train_button(&h).click();
     steps(&mut h);
     assert!(
-        h.state().training().job.is_some(),
+        h.state().training().running.is_some(),
         "{:?}",
         h.state().training().outcome
     );
     wait_for(&mut h, "the training", minutes, |a| {
-        a.training().job.is_none()
+        a.training().running.is_none()
     });
     let card = h
         .state()

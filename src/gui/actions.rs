@@ -76,6 +76,8 @@ pub enum Action {
     Set(Setting),
     /// What a background job of the workbench itself ended with.
     Finished(Box<Finished>),
+    /// A training's job ended.
+    TrainDone(Box<super::train::TrainResult>),
     /// What a map view job ended with.
     MapsDone(super::maps::MapsDone),
     /// What a review job ended with.
@@ -135,6 +137,8 @@ pub enum JobKey {
     SplitsRead,
     SplitsSave,
     SplitExport,
+    /// A training of the network on the dataset.
+    Training,
 }
 
 impl JobKey {
@@ -151,7 +155,8 @@ impl JobKey {
             | Self::Interchange
             | Self::NewDataset
             | Self::AddSequence
-            | Self::SplitExport => false,
+            | Self::SplitExport
+            | Self::Training => false,
             Self::Proposals
             | Self::ConflictRead
             | Self::ReviewFolder
@@ -232,6 +237,7 @@ impl Workbench {
             Action::Transfer(done) => self.apply_transfer(done),
             Action::ReviewDone(done) => self.apply_review_done(done),
             Action::MapsDone(done) => self.apply_maps_done(done),
+            Action::TrainDone(result) => self.training_ended(*result),
         }
     }
 

@@ -565,6 +565,16 @@ impl Workbench {
     }
 }
 
+impl Drop for Workbench {
+    /// A training still running stops at its next step with a checkpoint (Resume, or `stemmark
+    /// train --resume`, goes on); the window waits for it a while. Every other job is asked to
+    /// stop when the registry goes.
+    fn drop(&mut self) {
+        self.jobs
+            .stop_and_wait(JobKey::Training, super::train::STOP_WAIT);
+    }
+}
+
 impl eframe::App for Workbench {
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         Workbench::ui(self, ui);

@@ -488,6 +488,28 @@ impl<K: Copy + PartialEq, A> Tasks<K, A> {
             .collect()
     }
 
+    /// Asks the job `key` to stop and waits for it to end, at most `timeout`; its result is
+    /// dropped (the close of the window: a training stops at its next step, with a checkpoint,
+    /// so that none goes on after stemmark has closed).
+    pub fn stop_and_wait(&mut self, key: K, timeout: Duration) {
+        self.cancel(key);
+        let started = Instant::now();
+        while let Some(i) = self.pending.iter().position(|(k, _)| *k == key) {
+            let ended = self
+                .pending
+                .get_mut(i)
+                .is_none_or(|(_, pending)| pending.poll().is_some());
+            if ended {
+                self.pending.remove(i);
+                return;
+            }
+            if started.elapsed() >= timeout {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
     fn find(&self, key: K) -> Option<&Listed> {
         self.pending
             .iter()

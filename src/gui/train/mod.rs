@@ -27,8 +27,9 @@ use crate::training::{
     TrainOutcome, check_model_name, list_models, models_dir, next_model_name, unfinished_trainings,
 };
 
+use super::actions::{Action, JobKey};
 use super::app::Workbench;
-use super::jobs::Job;
+use super::jobs::JobProgress;
 use super::messages::Level;
 use super::predict::ModelSource;
 use super::review::SourceChoice;
@@ -93,46 +94,27 @@ struct Previous {
     cache_key: Option<String>,
 }
 
-/// A training running as a job.
-pub struct TrainJob {
+/// A training running in the job [`JobKey::Training`].
+pub struct TrainRun {
     pub name: String,
     pub out: PathBuf,
     options: TrainOptions,
     progress: Arc<Mutex<Progress>>,
-    job: Job<(Result<TrainOutcome, TrainError>, Option<PathBuf>)>,
     previous: Previous,
 }
 
-impl TrainJob {
+impl TrainRun {
     /// Where the training is (phase, steps, losses, validations).
     pub fn progress(&self) -> Progress {
         self.progress.lock().map(|p| p.clone()).unwrap_or_default()
     }
-
-    pub fn is_stopping(&self) -> bool {
-        self.job.progress().is_cancelled()
-    }
-
-    pub fn elapsed_secs(&self) -> f64 {
-        self.job.elapsed_secs()
-    }
 }
+
+/// What a training's job ended with: the outcome, and the previous model's prediction cache.
+pub type TrainResult = Result<(Result<TrainOutcome, TrainError>, Option<PathBuf>), String>;
 
 /// How long closing the window waits for a training to stop with its checkpoint.
-const STOP_WAIT: std::time::Duration = std::time::Duration::from_secs(15);
-
-impl Drop for TrainJob {
-    /// Closing the window stops the training at its next step with a checkpoint (Resume, or
-    /// `stemmark train --resume`, goes on), and waits for it a while, so that no training goes
-    /// on in the background after stemmark has closed.
-    fn drop(&mut self) {
-        self.job.cancel();
-        let started = std::time::Instant::now();
-        while self.job.finished().is_none() && started.elapsed() < STOP_WAIT {
-            std::thread::sleep(std::time::Duration::from_millis(50));
-        }
-    }
-}
+pub(in crate::gui) const STOP_WAIT: std::time::Duration = std::time::Duration::from_secs(15);
 
 /// A finished training waiting for its model to load: then the model runs on the sequence on
 /// screen and review mode compares it with the previous model.
@@ -166,7 +148,8 @@ pub struct TrainState {
     pub models: Vec<DatasetModel>,
     pub unfinished: Vec<String>,
     listed_for: Option<PathBuf>,
-    pub job: Option<TrainJob>,
+    /// The training running, if one is.
+    pub running: Option<TrainRun>,
     /// The options of a training that stopped before its end: Resume runs them again.
     pub resumable: Option<TrainOptions>,
     pub outcome: Option<(Level, String)>,
@@ -275,11 +258,7 @@ impl Workbench {
         match action {
             TrainAction::Start => self.start_training(false),
             TrainAction::Resume => self.start_training(true),
-            TrainAction::Cancel => {
-                if let Some(job) = &self.train.job {
-                    job.job.cancel();
-                }
-            }
+            TrainAction::Cancel => self.jobs.cancel(JobKey::Training),
             TrainAction::UseModel(path) => self.use_model(ModelSource::File(path)),
             TrainAction::UseBuiltin => self.use_builtin_model(),
             TrainAction::Refresh => self.list_dataset_models(true),
@@ -341,7 +320,7 @@ impl Workbench {
     }
 
     fn start_training(&mut self, resume: bool) {
-        if self.train.job.is_some() {
+        if self.train.running.is_some() {
             self.message(Level::Info, "A training is running already".into());
             return;
         }
@@ -388,7 +367,7 @@ impl Workbench {
         let thread_options = options.clone();
         let repaint = self.repaint.clone();
         let key = previous.cache_key.clone();
-        let job = Job::spawn(&format!("Training {name}"), &self.repaint, move |job| {
+        let work = move |job: &JobProgress| {
             let mut on_progress = |p: &Progress| {
                 if p.phase == "training" {
                     job.set(p.done as usize, p.total as usize);
@@ -411,17 +390,22 @@ impl Workbench {
             });
             let dir = key.map(|k| model_cache_dir(&thread_options.dataset, &k));
             (outcome, dir)
-        });
+        };
+        let job = self.jobs.spawn(
+            JobKey::Training,
+            &format!("Training {name}"),
+            work,
+            |result| Action::TrainDone(Box::new(result)),
+        );
         match job {
-            Ok(job) => {
+            Ok(()) => {
                 self.train.outcome = None;
                 self.train.resumable = None;
-                self.train.job = Some(TrainJob {
+                self.train.running = Some(TrainRun {
                     name,
                     out: options.out.clone(),
                     options,
                     progress,
-                    job,
                     previous,
                 });
             }
@@ -429,25 +413,16 @@ impl Workbench {
         }
     }
 
-    /// Polls the training and, once its model is loaded, runs it and opens the comparison.
+    /// Once the trained model is loaded, runs it and opens the comparison.
     pub(in crate::gui) fn poll_training(&mut self) {
-        let finished = match self.train.job.as_mut() {
-            Some(t) => t.job.finished(),
-            None => None,
-        };
-        if let Some(result) = finished
-            && let Some(job) = self.train.job.take()
-        {
-            self.on_training_ended(&job, result);
-        }
         self.compare_after_training();
     }
 
-    fn on_training_ended(
-        &mut self,
-        job: &TrainJob,
-        result: Result<(Result<TrainOutcome, TrainError>, Option<PathBuf>), String>,
-    ) {
+    /// The training's job ended.
+    pub(in crate::gui) fn training_ended(&mut self, result: TrainResult) {
+        let Some(job) = self.train.running.take() else {
+            return;
+        };
         self.list_dataset_models(true);
         match result {
             Ok((Ok(outcome), previous_dir)) => {

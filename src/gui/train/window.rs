@@ -6,8 +6,9 @@ use egui_plot::{Corner, Legend, Line, MarkerShape, Plot, PlotPoints, Points};
 
 use crate::training::{DatasetModel, Device, ModelCard, Progress, estimate_seconds};
 
-use super::super::actions::Action;
+use super::super::actions::{Action, JobKey, Jobs};
 use super::super::app::Workbench;
+use super::super::jobs::JobProgress;
 use super::super::messages::Level;
 use super::super::theme;
 use super::super::transfer::{dialog_origin, outcome_ui};
@@ -68,7 +69,7 @@ pub(in crate::gui) fn train_window(app: &mut Workbench, ui: &mut egui::Ui) {
         .collapsible(false)
         .default_width(560.0)
         .show(ui.ctx(), |ui| {
-            dialog_ui(ui, &mut app.train, &view, &mut actions);
+            dialog_ui(ui, &mut app.train, &app.jobs, &view, &mut actions);
         });
     app.train.dialog.open = open;
     app.actions.extend(actions);
@@ -77,10 +78,14 @@ pub(in crate::gui) fn train_window(app: &mut Workbench, ui: &mut egui::Ui) {
 fn dialog_ui(
     ui: &mut egui::Ui,
     state: &mut TrainState,
+    jobs: &Jobs,
     view: &DatasetView,
     actions: &mut Vec<Action>,
 ) {
-    let busy = state.job.is_some();
+    let busy = state.running.is_some();
+    let stopping = jobs
+        .progress(JobKey::Training)
+        .is_some_and(JobProgress::is_cancelled);
     ui.add_enabled_ui(!busy, |ui| {
         settings_ui(ui, &mut state.dialog, &state.models, view);
     });
@@ -95,14 +100,10 @@ fn dialog_ui(
         {
             actions.push(Action::Train(TrainAction::Start));
         }
-        if let Some(job) = &state.job {
-            let label = if job.is_stopping() {
-                "Stopping…"
-            } else {
-                "Cancel"
-            };
+        if busy {
+            let label = if stopping { "Stopping…" } else { "Cancel" };
             if ui
-                .add_enabled(!job.is_stopping(), egui::Button::new(label))
+                .add_enabled(!stopping, egui::Button::new(label))
                 .on_hover_text("Stop at the next step; its checkpoint is kept for Resume")
                 .clicked()
             {
@@ -123,9 +124,10 @@ fn dialog_ui(
             }
         }
     });
-    if let Some(job) = &state.job {
+    if let Some(job) = &state.running {
         let p = job.progress();
-        progress_ui(ui, &p, job.elapsed_secs());
+        let elapsed = jobs.elapsed_secs(JobKey::Training).unwrap_or(0.0);
+        progress_ui(ui, &p, elapsed);
         curves_ui(ui, &p);
     } else if let Some(card) = &state.last_card {
         card_ui(ui, card);
