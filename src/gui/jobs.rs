@@ -226,19 +226,6 @@ impl<T> Job<T> {
         &self.listed.progress
     }
 
-    /// Asks the job to stop at its next check.
-    pub fn cancel(&self) {
-        self.listed.progress.cancel.store(true, Ordering::Relaxed);
-    }
-
-    pub fn elapsed_secs(&self) -> f64 {
-        self.listed.started.elapsed().as_secs_f64()
-    }
-
-    pub fn summary(&self) -> JobSummary {
-        self.listed.summary()
-    }
-
     /// Once the job ended: its result, or the message of how its thread died.
     pub fn finished(&mut self) -> Option<Result<T, String>> {
         match self.poll() {
@@ -533,14 +520,6 @@ impl<K, A> Drop for Tasks<K, A> {
     }
 }
 
-/// Polls the job in `slot`: its result when done, the message when its thread died (the slot is
-/// emptied in both cases), `None` while it runs or when there is no job.
-pub fn take_finished<T>(slot: &mut Option<Job<T>>) -> Option<Result<T, String>> {
-    let outcome = slot.as_mut()?.finished()?;
-    *slot = None;
-    Some(outcome)
-}
-
 /// The message a panic carried.
 fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
     if let Some(s) = payload.downcast_ref::<&str>() {
@@ -556,55 +535,156 @@ fn panic_text(payload: &(dyn std::any::Any + Send)) -> String {
 mod tests {
     use super::*;
 
-    fn wait<T>(job: &mut Job<T>) -> Poll<T> {
-        for _ in 0..500 {
-            match job.poll() {
-                Poll::Running => std::thread::sleep(std::time::Duration::from_millis(5)),
-                other => return other,
-            }
-        }
-        panic!("the job did not end");
-    }
+    /// A registry of tests: keys are numbers, actions texts.
+    type TestTasks = Tasks<u8, String>;
 
-    /// [`take_finished`] once the job in `slot` ends (within 2.5 s).
-    fn take_when_finished<T>(slot: &mut Option<Job<T>>) -> Option<Result<T, String>> {
+    /// The next action of `tasks`, once a job ends (within 2.5 s).
+    fn next(tasks: &mut TestTasks) -> Option<String> {
         for _ in 0..500 {
-            let outcome = take_finished(slot);
-            if outcome.is_some() {
-                return outcome;
+            if let Some(action) = tasks.next_finished() {
+                return Some(action);
             }
-            std::thread::sleep(std::time::Duration::from_millis(5));
+            std::thread::sleep(Duration::from_millis(5));
         }
         None
     }
 
+    fn text<T: std::fmt::Debug>(outcome: Result<T, String>) -> String {
+        match outcome {
+            Ok(value) => format!("{value:?}"),
+            Err(e) => format!("died: {e}"),
+        }
+    }
+
     #[test]
-    fn a_job_returns_its_result_and_progress() {
-        let mut job = Job::spawn("Count", &Repaint::default(), |p| {
-            p.set(3, 4);
-            42
-        })
-        .unwrap();
-        assert_eq!(wait(&mut job), Poll::Done(42));
-        assert_eq!(job.progress().fraction(), Some(0.75));
-        assert_eq!(job.summary().name, "Count");
+    fn a_job_finishes_into_its_action_and_leaves_the_registry() {
+        let mut tasks = TestTasks::new(Repaint::default());
+        let (go, wait_for_go) = mpsc::channel::<()>();
+        tasks
+            .spawn(
+                1,
+                "Count",
+                move |p| {
+                    p.set(3, 4);
+                    let _ = wait_for_go.recv();
+                    42
+                },
+                |outcome| format!("counted {}", text(outcome)),
+            )
+            .unwrap();
+        assert!(tasks.is_running(1));
+        assert!(!tasks.is_running(2));
+        assert_eq!(tasks.next_finished(), None, "it waits for go");
+        for _ in 0..500 {
+            if tasks.progress(1).and_then(JobProgress::fraction).is_some() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        assert_eq!(
+            tasks.progress(1).and_then(JobProgress::fraction),
+            Some(0.75)
+        );
+        go.send(()).unwrap();
+        assert_eq!(next(&mut tasks).as_deref(), Some("counted 42"));
+        assert!(!tasks.is_running(1));
+        assert!(tasks.progress(1).is_none());
+    }
+
+    #[test]
+    fn a_newer_job_of_a_key_replaces_the_older_whose_result_is_dropped() {
+        let mut tasks = TestTasks::new(Repaint::default());
+        let (release, held) = mpsc::channel::<()>();
+        tasks
+            .spawn(
+                7,
+                "Plan",
+                move |p| {
+                    let _ = held.recv();
+                    p.is_cancelled()
+                },
+                |outcome| format!("old {}", text(outcome)),
+            )
+            .unwrap();
+        tasks
+            .spawn(
+                7,
+                "Plan",
+                |_| "new settings",
+                |o| format!("new {}", text(o)),
+            )
+            .unwrap();
+        drop(release);
+        assert_eq!(next(&mut tasks).as_deref(), Some("new \"new settings\""));
+        // The older job is no longer held: its result has nowhere to come.
+        assert!(!tasks.is_running(7));
+        assert_eq!(tasks.next_finished(), None);
+    }
+
+    #[test]
+    fn forgotten_jobs_are_asked_to_stop_and_never_applied() {
+        let mut tasks = TestTasks::new(Repaint::default());
+        let (stopped, seen) = mpsc::channel();
+        tasks
+            .spawn(
+                1,
+                "Read",
+                move |p| {
+                    while !p.is_cancelled() {
+                        std::thread::sleep(Duration::from_millis(1));
+                    }
+                    let _ = stopped.send(());
+                },
+                |_| "applied".to_owned(),
+            )
+            .unwrap();
+        tasks
+            .spawn(2, "Keep", |_| 2, |o| format!("kept {}", text(o)))
+            .unwrap();
+        tasks.forget(|key| *key == 1);
+        assert!(
+            seen.recv_timeout(Duration::from_secs(5)).is_ok(),
+            "the thread stops"
+        );
+        assert_eq!(next(&mut tasks).as_deref(), Some("kept 2"));
+        assert_eq!(tasks.next_finished(), None);
+    }
+
+    #[test]
+    fn finished_jobs_come_oldest_first_one_at_a_time() {
+        let mut tasks = TestTasks::new(Repaint::default());
+        for key in [3, 1, 2] {
+            tasks.spawn(key, "Job", move |_| key, text).unwrap();
+        }
+        std::thread::sleep(Duration::from_millis(50));
+        let order: Vec<_> = (0..3).filter_map(|_| next(&mut tasks)).collect();
+        assert_eq!(order, ["3", "1", "2"]);
     }
 
     #[test]
     fn the_registry_lists_every_job_while_it_is_held() {
         let repaint = Repaint::default();
-        let mut first = Some(Job::spawn("First", &repaint, |_| 1).unwrap());
-        let second = Job::spawn("Second", &repaint, |p| {
-            p.set(1, 2);
-            2
-        })
-        .unwrap();
+        let mut tasks = TestTasks::new(repaint.clone());
+        let (release, held) = mpsc::channel::<()>();
+        tasks.spawn(1, "First", |_| 1, text).unwrap();
+        tasks
+            .spawn(
+                2,
+                "Second",
+                move |p| {
+                    p.set(1, 2);
+                    let _ = held.recv();
+                },
+                text,
+            )
+            .unwrap();
         let names = |r: &Repaint| r.running().into_iter().map(|j| j.name).collect::<Vec<_>>();
         assert_eq!(names(&repaint), ["First", "Second"]);
-        // Taking a finished job's result drops it, and it leaves the list.
-        assert_eq!(take_when_finished(&mut first), Some(Ok(1)));
+        // A finished job's action taken, the job leaves the list.
+        assert_eq!(next(&mut tasks).as_deref(), Some("1"));
         assert_eq!(names(&repaint), ["Second"]);
-        drop(second);
+        drop(release);
+        drop(tasks);
         assert!(repaint.running().is_empty());
     }
 
@@ -626,32 +706,73 @@ mod tests {
     }
 
     #[test]
-    fn a_dead_thread_is_reported_with_its_panic() {
-        let mut job: Job<u8> = Job::spawn("Crash", &Repaint::default(), |_| {
-            panic!("disk on fire");
-        })
-        .unwrap();
-        match wait(&mut job) {
-            Poll::Died(message) => {
-                assert!(message.contains("Crash"), "{message}");
-                assert!(message.contains("disk on fire"), "{message}");
-            }
-            other => panic!("{other:?}"),
-        }
+    fn a_dead_thread_finishes_into_its_action_with_the_panic() {
+        let mut tasks = TestTasks::new(Repaint::default());
+        tasks
+            .spawn(1, "Crash", |_| -> u8 { panic!("disk on fire") }, text)
+            .unwrap();
+        let action = next(&mut tasks).unwrap();
+        assert!(
+            action.starts_with("died: Crash stopped unexpectedly"),
+            "{action}"
+        );
+        assert!(action.contains("disk on fire"), "{action}");
     }
 
     #[test]
-    fn cancel_reaches_the_thread() {
-        let job = Job::spawn("Wait", &Repaint::default(), |p| {
+    fn cancel_reaches_the_thread_and_its_result_still_comes_in() {
+        let mut tasks = TestTasks::new(Repaint::default());
+        let wait = |p: &JobProgress| {
             while !p.is_cancelled() {
-                std::thread::sleep(std::time::Duration::from_millis(1));
+                std::thread::sleep(Duration::from_millis(1));
             }
             "stopped"
-        })
-        .unwrap();
-        job.cancel();
-        let mut slot = Some(job);
-        assert_eq!(take_when_finished(&mut slot), Some(Ok("stopped")));
-        assert!(slot.is_none());
+        };
+        tasks.spawn(1, "Wait", wait, text).unwrap();
+        tasks.cancel(1);
+        assert_eq!(next(&mut tasks).as_deref(), Some("\"stopped\""));
+    }
+
+    #[test]
+    fn waiting_ends_the_jobs_it_names_and_keeps_the_others() {
+        let mut tasks = TestTasks::new(Repaint::default());
+        let slow = |_: &JobProgress| {
+            std::thread::sleep(Duration::from_millis(30));
+            "closed"
+        };
+        tasks.spawn(1, "Closing A", slow, text).unwrap();
+        tasks.spawn(2, "Closing B", slow, text).unwrap();
+        let (release, held) = mpsc::channel::<()>();
+        tasks
+            .spawn(9, "Other", move |_| held.recv().is_ok(), text)
+            .unwrap();
+        let waited = tasks.wait(|key| *key < 9);
+        assert_eq!(waited, ["\"closed\"", "\"closed\""]);
+        assert!(tasks.is_running(9));
+        drop(release);
+    }
+
+    #[test]
+    fn stop_and_wait_asks_the_job_to_stop_and_waits_for_it_at_most_the_timeout() {
+        let mut tasks = TestTasks::new(Repaint::default());
+        let until_cancelled = |p: &JobProgress| {
+            while !p.is_cancelled() {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+        };
+        tasks.spawn(1, "Training", until_cancelled, text).unwrap();
+        tasks.stop_and_wait(1, Duration::from_secs(10));
+        assert!(!tasks.is_running(1), "it stopped within the timeout");
+        let (_release, held) = mpsc::channel::<()>();
+        tasks
+            .spawn(2, "Stubborn", move |_| held.recv().is_ok(), text)
+            .unwrap();
+        let started = Instant::now();
+        tasks.stop_and_wait(2, Duration::from_millis(50));
+        assert!(started.elapsed() < Duration::from_secs(5));
+        assert!(
+            tasks.is_running(2),
+            "a job that does not stop is left after the timeout"
+        );
     }
 }
