@@ -1,6 +1,8 @@
-//! The eframe application: the workbench's state and its frame loop. Each UI frame polls the
-//! background work, draws the panels (which only read the state and push [`Action`]s), then
-//! applies the actions once ([`super::actions`]), then brings the textures up to date.
+//! The eframe application: the workbench's state and its frame loop. Each UI frame applies what
+//! the background jobs that ended finished into (actions, from the registry [`Jobs`]) and
+//! collects the workers' events, draws the panels (which only read the state and push
+//! [`Action`]s), then applies the actions once ([`super::actions`]), then brings the textures up
+//! to date.
 
 use std::collections::BTreeSet;
 use std::path::PathBuf;

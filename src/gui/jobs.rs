@@ -1,12 +1,14 @@
 //! Named background jobs: every piece of work that would block the UI thread (opening a dataset,
 //! copy from the previous frame, Save as…, importing and exporting annotations, reading and
-//! saving `splits.json`, reading a file changed on disk to resolve a conflict, a file dialog)
-//! runs as a [`Job`] on a thread of its own, with a name, progress, a cancel flag and a result,
-//! and is reported when its thread dies without one. The UI polls each job once per frame. Every
-//! job registers itself, on spawn, in the registry that [`Repaint`] carries, and leaves it when
-//! it is dropped; the long-lived worker threads (frame loader, overlay and review-map renderers)
-//! list each request they work on the same way ([`Repaint::busy`]). The status bar lists that
-//! registry, so no list of jobs is kept by hand.
+//! saving `splits.json`, reading a file changed on disk to resolve a conflict, a file dialog,
+//! building a map, a training) runs as a [`Job`] on a thread of its own, with a name, progress, a
+//! cancel flag and a result, and is reported when its thread dies without one. The workbench
+//! holds its jobs in one registry, [`Tasks`], each under the key of what it is for and with what
+//! its result becomes (an action); the UI takes the actions of the jobs that ended once per
+//! frame. Every job also lists itself, on spawn, in the list that [`Repaint`] carries, and leaves
+//! it when it is dropped; the long-lived worker threads (frame loader, overlay and review-map
+//! renderers) list each request they work on the same way ([`Repaint::busy`]). The status bar
+//! shows that list, so no list of jobs is kept by hand.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{self, Receiver, Sender, TryRecvError};
