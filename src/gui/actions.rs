@@ -143,7 +143,10 @@ pub enum JobKey {
 
 impl JobKey {
     /// Whether the job's result is for the dataset open when it started (it is dropped when
-    /// another dataset replaces that one).
+    /// another dataset replaces that one). The split dialog's jobs are not: the dialog starts
+    /// over for a dataset of another folder itself, and takes `splits.json` only into the
+    /// dataset it was read for. Nor are the map view's maps and their comparison: a map, once
+    /// built, is a file's content like any map opened.
     pub fn of_dataset(self) -> bool {
         match self {
             Self::Opening
@@ -152,9 +155,14 @@ impl JobKey {
             | Self::Demo
             | Self::Closing(_)
             | Self::MapRead(_)
+            | Self::MapBuild(_)
+            | Self::MapCompare
             | Self::Interchange
             | Self::NewDataset
             | Self::AddSequence
+            | Self::SplitPreview
+            | Self::SplitsRead
+            | Self::SplitsSave
             | Self::SplitExport
             | Self::Training => false,
             Self::Proposals
@@ -163,12 +171,7 @@ impl JobKey {
             | Self::CompareFolder
             | Self::CompareCandidates
             | Self::Gallery
-            | Self::MapBuild(_)
-            | Self::MapCompare
-            | Self::MapPoses
-            | Self::SplitPreview
-            | Self::SplitsRead
-            | Self::SplitsSave => true,
+            | Self::MapPoses => true,
         }
     }
 }

@@ -94,9 +94,8 @@ impl Workbench {
         }
     }
 
-    /// Collects what the long-lived workers and autosave did since the last frame, and what
-    /// the jobs that keep their own progress (the split export, the training, the model) ended
-    /// with.
+    /// Collects what autosave and the long-lived workers (the loader, the model thread) did
+    /// since the last frame; once a trained model is loaded, it is run and compared.
     pub(super) fn poll_background(&mut self) {
         let events = self
             .doc
@@ -127,7 +126,7 @@ impl Workbench {
             self.recheck_images(&key, &frame);
         }
         self.poll_model();
-        self.poll_training();
+        self.compare_after_training();
     }
 
     /// The demo opened with only its first frames: the rest is generated in a job.

@@ -413,11 +413,6 @@ impl Workbench {
         }
     }
 
-    /// Once the trained model is loaded, runs it and opens the comparison.
-    pub(in crate::gui) fn poll_training(&mut self) {
-        self.compare_after_training();
-    }
-
     /// The training's job ended.
     pub(in crate::gui) fn training_ended(&mut self, result: TrainResult) {
         let Some(job) = self.train.running.take() else {
@@ -488,7 +483,7 @@ impl Workbench {
     /// Once the trained model is the one in use: review mode on, the model run on the sequence
     /// on screen, and the previous model's predictions of the dataset (when it made any)
     /// opened as Compare with.
-    fn compare_after_training(&mut self) {
+    pub(in crate::gui) fn compare_after_training(&mut self) {
         let ready = self.train.after.as_ref().is_some_and(|a| {
             !self.model.is_loading()
                 && self

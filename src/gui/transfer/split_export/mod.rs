@@ -218,8 +218,8 @@ impl Workbench {
             statuses,
         };
         let dialog = &self.split_dialog;
-        let planned = |k: Option<&PreviewKey>| k == Some(&key);
-        if planned(dialog.preview.as_ref().map(|(k, _)| k)) || planned(dialog.planning.as_ref()) {
+        let is_key = |k: Option<&PreviewKey>| k == Some(&key);
+        if is_key(dialog.preview.as_ref().map(|(k, _)| k)) || is_key(dialog.planning.as_ref()) {
             return;
         }
         if key.spec.splits.is_empty() {
