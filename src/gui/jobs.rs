@@ -373,11 +373,6 @@ impl<K: Copy + PartialEq, A> Tasks<K, A> {
         }
     }
 
-    /// The handle that wakes the UI (for workers started outside the registry).
-    pub fn repaint(&self) -> &Repaint {
-        &self.repaint
-    }
-
     /// Starts `work` as the job `key`, named `name` in the status bar; its result (or how its
     /// thread died) becomes `finish`'s action once it ends. A job of the same key is replaced.
     /// The error is the message for the user when no thread could be started.
