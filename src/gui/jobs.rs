@@ -150,6 +150,11 @@ impl JobProgress {
         &self.cancel
     }
 
+    /// Asks the job to stop at its next check.
+    pub fn cancel(&self) {
+        self.cancel.store(true, Ordering::Relaxed);
+    }
+
     /// Whether the user asked the job to stop; long jobs check it between steps.
     pub fn is_cancelled(&self) -> bool {
         self.cancel.load(Ordering::Relaxed)
@@ -222,10 +227,6 @@ impl<T: Send + 'static> Job<T> {
 impl<T> Job<T> {
     pub fn name(&self) -> &str {
         &self.listed.name
-    }
-
-    pub fn progress(&self) -> &JobProgress {
-        &self.listed.progress
     }
 
     /// Once the job ended: its result, or the message of how its thread died.
@@ -426,7 +427,7 @@ impl<K: Copy + PartialEq, A> Tasks<K, A> {
     /// Asks the job `key` to stop at its next check; its result still comes in.
     pub fn cancel(&self, key: K) {
         if let Some(listed) = self.find(key) {
-            listed.progress.cancel.store(true, Ordering::Relaxed);
+            listed.progress.cancel();
         }
     }
 
@@ -436,11 +437,7 @@ impl<K: Copy + PartialEq, A> Tasks<K, A> {
         self.pending.retain(|(k, pending)| {
             let forgotten = matches(k);
             if forgotten {
-                pending
-                    .listed()
-                    .progress
-                    .cancel
-                    .store(true, Ordering::Relaxed);
+                pending.listed().progress.cancel();
             }
             !forgotten
         });
@@ -508,11 +505,7 @@ impl<K, A> Drop for Tasks<K, A> {
     /// [`Tasks::wait`]).
     fn drop(&mut self) {
         for (_, pending) in &self.pending {
-            pending
-                .listed()
-                .progress
-                .cancel
-                .store(true, Ordering::Relaxed);
+            pending.listed().progress.cancel();
         }
     }
 }

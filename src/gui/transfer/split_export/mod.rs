@@ -127,6 +127,12 @@ impl SplitDialog {
         self.preview.as_ref().map(|(_, p)| p)
     }
 
+    /// Drops the preview being planned, with the key it was planned for.
+    fn stop_planning(&mut self, jobs: &mut Jobs) {
+        self.planning = None;
+        jobs.forget(|key| *key == JobKey::SplitPreview);
+    }
+
     /// Sets up the dialog for `dataset` (once per dataset): every sequence unassigned until the
     /// splits of `splits.json` are read (in a job) when the dataset has one, the dataset's σ, and
     /// an output folder next to the dataset.
@@ -136,8 +142,7 @@ impl SplitDialog {
         }
         self.root = Some(dataset.root.clone());
         self.preview = None;
-        self.planning = None;
-        jobs.forget(|key| *key == JobKey::SplitPreview);
+        self.stop_planning(jobs);
         self.outcome = None;
         self.assignment = assignment_of(dataset, None);
         self.options = ExportOptions {
@@ -225,8 +230,7 @@ impl Workbench {
         if key.spec.splits.is_empty() {
             let text = "Put at least one sequence into Train, Val or Test".to_owned();
             self.split_dialog.preview = Some((key, Err(text)));
-            self.split_dialog.planning = None;
-            self.jobs.forget(|key| *key == JobKey::SplitPreview);
+            self.split_dialog.stop_planning(&mut self.jobs);
             return;
         }
         // A job of older settings is replaced: its preview is not taken.
